@@ -1,0 +1,144 @@
+//! The frozen controller artifact (DESIGN §6): everything the online step
+//! needs, plus the provenance an auditor needs to recompute the fit.
+//!
+//! This file holds the types. Their byte encoding (magic, version, checksum,
+//! bincode payload with a byte limit) lives in [`crate::encoding`] only, so the
+//! format can move without touching the types' users.
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::DiscreteModel;
+use crate::schedule::Schedule;
+
+/// Version of the artifact layout; bump on any change of the types below.
+pub const FORMAT_VERSION: u32 = 1;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Artifact {
+    pub format_version: u32,
+    /// Prediction horizon H [steps of `model.dt_s`].
+    pub horizon: usize,
+    pub dt_s: f64,
+    /// Heater capacity [W].
+    pub u_max_w: f64,
+    pub model: DiscreteModel,
+    pub schedule: Schedule,
+    pub site: SiteInfo,
+    pub cost: Cost,
+    pub sets: Sets,
+    /// RMPC budget-set scales σ_m (DESIGN §4.3), length 2H: ambient leads
+    /// 0..H then solar leads 0..H, in the units of w (K, W/m²).
+    pub rmpc_sigma: Vec<f64>,
+    /// Steady-state Kalman filter for requests that give only air temperature.
+    pub estimator: Estimator,
+    pub provenance: Provenance,
+}
+
+/// Where the greenhouse is: the controller needs it to turn forecast cloud
+/// cover into irradiance for the request's hour.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SiteInfo {
+    pub name: String,
+    pub latitude_deg: f64,
+    /// East positive.
+    pub longitude_deg: f64,
+    /// Ground temperature seen by the floor [°C] (known exactly).
+    pub ground_c: f64,
+}
+
+/// LP objective: Σ_j h_j·Δt [kWh] + ρ·Σ_k s_k, ρ in kWh per K of floor slack.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cost {
+    pub penalty_kwh_per_k: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Sets {
+    pub ambient: SvcSet,
+    pub solar: SvcSet,
+}
+
+/// One SVC-WGIK uncertainty set D = {u ∈ R^d : f(u) ≤ θ},
+/// f(u) = Σ_i α_i ‖Q(u − u⁽ⁱ⁾)‖₁ over the support vectors (DESIGN §4.1–4.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SvcSet {
+    /// d × d whitening matrix Σ^{-1/2}.
+    pub q: Vec<Vec<f64>>,
+    /// n_sv × d.
+    pub support_vectors: Vec<Vec<f64>>,
+    /// n_sv weights, each in (0, 1/(N ν)], summing to at most 1.
+    pub alpha: Vec<f64>,
+    pub theta: f64,
+    pub nu: f64,
+    /// WGIK offsets l_k, length d.
+    pub l: Vec<f64>,
+    pub n_train: usize,
+    /// Number of boundary support vectors (0 < α < 1/(Nν)).
+    pub n_bsv: usize,
+    pub n_calib: usize,
+    pub epsilon: f64,
+    pub beta: f64,
+    /// f at the calibration samples, ascending.
+    pub calibration_scores: Vec<f64>,
+    /// θ = calibration_scores[order_statistic_k − 1] (1-based k*).
+    pub order_statistic_k: usize,
+    /// Decision hours (Unix seconds, UTC) of the training samples used.
+    pub train_hours_utc: Vec<i64>,
+    /// Decision hours (Unix seconds, UTC) of the calibration samples.
+    pub calib_hours_utc: Vec<i64>,
+}
+
+impl SvcSet {
+    pub fn dim(&self) -> usize {
+        self.q.len()
+    }
+
+    /// f(u) = Σ_i α_i ‖Q(u − u⁽ⁱ⁾)‖₁.
+    pub fn score(&self, u: &[f64]) -> f64 {
+        let d = self.dim();
+        let mut diff = vec![0.0; d];
+        let mut total = 0.0;
+        for (sv, &a) in self.support_vectors.iter().zip(&self.alpha) {
+            for k in 0..d {
+                diff[k] = u[k] - sv[k];
+            }
+            let l1: f64 = self.q.iter().map(|row| row.iter().zip(&diff).map(|(q, x)| q * x).sum::<f64>().abs()).sum();
+            total += a * l1;
+        }
+        total
+    }
+}
+
+/// x̂⁺ = A x̂ + B_u u + B_v v̂ + L (y − x̂_air), a steady-state Kalman
+/// predictor on the air temperature measurement (see `crate::estimator`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Estimator {
+    /// Gain L, length n.
+    pub gain: Vec<f64>,
+    /// Process noise variances per state [K²] assumed when computing L.
+    pub process_noise_k2: Vec<f64>,
+    /// Air temperature measurement noise variance [K²].
+    pub measurement_noise_k2: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    pub tool: String,
+    pub tool_version: String,
+    /// Given on the command line or taken from the data, so files are reproducible.
+    pub created_at_utc: String,
+    pub site_file: String,
+    pub inputs: Vec<InputFile>,
+    /// [start, end] ISO UTC dates of the training season.
+    pub train_season: [String; 2],
+    pub seed: u64,
+    /// Free-form `key = value` settings of the fit (ν, max_train, …).
+    pub settings: Vec<(String, String)>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InputFile {
+    pub path: String,
+    pub sha256: String,
+    pub bytes: u64,
+}

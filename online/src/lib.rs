@@ -1,0 +1,18 @@
+//! `ddrmpc-online`: the frozen side of data-driven robust MPC for greenhouse
+//! heating. It loads one artifact and turns (state, forecast, time) into a
+//! heating power by solving a robust MPC step as an LP on clarabel.
+//!
+//! Nothing here knows about CSV, polars, plotting or training.
+
+pub mod artifact;
+pub mod encoding;
+pub mod estimator;
+pub mod lp;
+pub mod model;
+pub mod protocol;
+pub mod schedule;
+pub mod sets;
+pub mod solar;
+pub mod step;
+pub mod time;
+pub mod worst_case;

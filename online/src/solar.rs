@@ -1,0 +1,99 @@
+//! Solar elevation from UTC time and position, and hourly global horizontal
+//! irradiance from cloud cover (DESIGN §3.2).
+//!
+//! Position: the NOAA Solar Calculator spreadsheet equations (declination,
+//! equation of time, hour angle; J. Meeus, *Astronomical Algorithms*), without
+//! atmospheric refraction. Irradiance: Kasten & Czeplak (1980), *Solar and
+//! terrestrial radiation dependent on the amount and type of cloud*, Solar
+//! Energy 24, as used by Chen & You (their Eqs. 4–5):
+//! R0 = 990·sin φ̄ − 30 (clipped at 0), R = R0·(1 − 0.75·(n/8)^3.4).
+
+/// Solar elevation angle [degrees] at Unix time `t_utc` for a site at
+/// `latitude_deg` (north positive) and `longitude_deg` (east positive).
+pub fn elevation_deg(t_utc: i64, latitude_deg: f64, longitude_deg: f64) -> f64 {
+    let jd = t_utc as f64 / 86_400.0 + 2_440_587.5;
+    let jc = (jd - 2_451_545.0) / 36_525.0;
+    let l0 = (280.46646 + jc * (36_000.76983 + jc * 0.0003032)).rem_euclid(360.0);
+    let m = 357.52911 + jc * (35_999.05029 - 0.0001537 * jc);
+    let e = 0.016708634 - jc * (0.000042037 + 0.0000001267 * jc);
+    let mr = m.to_radians();
+    let center = mr.sin() * (1.914602 - jc * (0.004817 + 0.000014 * jc))
+        + (2.0 * mr).sin() * (0.019993 - 0.000101 * jc)
+        + (3.0 * mr).sin() * 0.000289;
+    let true_long = l0 + center;
+    let omega = (125.04 - 1934.136 * jc).to_radians();
+    let app_long = true_long - 0.00569 - 0.00478 * omega.sin();
+    let mean_obliq = 23.0 + (26.0 + (21.448 - jc * (46.815 + jc * (0.00059 - jc * 0.001813))) / 60.0) / 60.0;
+    let obliq = (mean_obliq + 0.00256 * omega.cos()).to_radians();
+    let decl = (obliq.sin() * app_long.to_radians().sin()).asin();
+    let y = (obliq / 2.0).tan().powi(2);
+    let l0r = l0.to_radians();
+    let eq_time_min = 4.0
+        * (y * (2.0 * l0r).sin() - 2.0 * e * mr.sin() + 4.0 * e * y * mr.sin() * (2.0 * l0r).cos()
+            - 0.5 * y * y * (4.0 * l0r).sin()
+            - 1.25 * e * e * (2.0 * mr).sin())
+        .to_degrees();
+    let minutes_utc = t_utc.rem_euclid(86_400) as f64 / 60.0;
+    let true_solar_min = (minutes_utc + eq_time_min + 4.0 * longitude_deg).rem_euclid(1440.0);
+    let hour_angle = if true_solar_min / 4.0 < 0.0 {
+        true_solar_min / 4.0 + 180.0
+    } else {
+        true_solar_min / 4.0 - 180.0
+    };
+    let lat = latitude_deg.to_radians();
+    let cos_zenith = lat.sin() * decl.sin() + lat.cos() * decl.cos() * hour_angle.to_radians().cos();
+    90.0 - cos_zenith.clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+/// Clear-sky irradiance R0 [W/m²] for a mean solar elevation [degrees].
+pub fn clear_sky_w_m2(mean_elevation_deg: f64) -> f64 {
+    (990.0 * mean_elevation_deg.to_radians().sin() - 30.0).max(0.0)
+}
+
+/// Kasten–Czeplak cloud factor 1 − 0.75·(n/8)^3.4 for `okta` in [0, 8] (clamped).
+pub fn cloud_factor(okta: f64) -> f64 {
+    1.0 - 0.75 * (okta.clamp(0.0, 8.0) / 8.0).powf(3.4)
+}
+
+/// Mean solar elevation over the hour [t, t + 1 h): the mean of the
+/// elevations at its start and end (DESIGN §3.2).
+pub fn hour_mean_elevation_deg(hour_start_utc: i64, latitude_deg: f64, longitude_deg: f64) -> f64 {
+    0.5 * (elevation_deg(hour_start_utc, latitude_deg, longitude_deg)
+        + elevation_deg(hour_start_utc + 3600, latitude_deg, longitude_deg))
+}
+
+/// Global horizontal irradiance [W/m²] over the hour starting at
+/// `hour_start_utc` under `okta` eighths of cloud cover.
+pub fn ghi_from_cloud_w_m2(hour_start_utc: i64, okta: f64, latitude_deg: f64, longitude_deg: f64) -> f64 {
+    clear_sky_w_m2(hour_mean_elevation_deg(hour_start_utc, latitude_deg, longitude_deg)) * cloud_factor(okta)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::time::parse_utc;
+
+    // Reference values from the NOAA Solar Calculator (esrl.noaa.gov/gmd/grad/solcalc)
+    // for New York (40.73 N, 73.98 W): solar noon on 2017-06-21 is 12:57 EDT
+    // (16:57 UTC) with elevation 72.7°; at the winter solstice 2017-12-21
+    // noon (16:54 UTC) it is 25.8°.
+    #[test]
+    fn noon_elevations_match_solar_calculator() {
+        let summer = elevation_deg(parse_utc("2017-06-21T16:57:00Z").unwrap(), 40.73, -73.98);
+        assert!((summer - 72.7).abs() < 0.15, "summer noon {summer}");
+        let winter = elevation_deg(parse_utc("2017-12-21T16:54:00Z").unwrap(), 40.73, -73.98);
+        assert!((winter - 25.8).abs() < 0.15, "winter noon {winter}");
+        // Upper bound by geometry: 90 − |lat − decl| with decl ≤ 23.44°.
+        assert!(summer <= 90.0 - (40.73 - 23.44) + 1e-6);
+    }
+
+    #[test]
+    fn night_is_dark_and_clouds_dim() {
+        let midnight = parse_utc("2017-01-15T05:00:00Z").unwrap(); // 00:00 EST
+        assert!(elevation_deg(midnight, 40.73, -73.98) < -30.0);
+        assert_eq!(ghi_from_cloud_w_m2(midnight, 0.0, 40.73, -73.98), 0.0);
+        assert_eq!(cloud_factor(0.0), 1.0);
+        assert!((cloud_factor(8.0) - 0.25).abs() < 1e-15);
+        assert!((clear_sky_w_m2(90.0) - 960.0).abs() < 1e-9);
+    }
+}

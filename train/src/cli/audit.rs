@@ -1,0 +1,10 @@
+//! `ddrmpc-train audit` (in progress).
+
+use std::process::ExitCode;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
+    anyhow::bail!("`audit` is not available yet")
+}

@@ -1,0 +1,75 @@
+//! The `ddrmpc-train` command line: clap parses, each subcommand module
+//! validates its own options and runs.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+pub mod audit;
+pub mod data;
+pub mod fit;
+pub mod forecast;
+pub mod import;
+pub mod inspect;
+pub mod model;
+
+/// Offline side of data-driven robust MPC for greenhouse heating.
+#[derive(Debug, Parser)]
+#[command(name = "ddrmpc-train", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Build the greenhouse RC model and print its exact discretization.
+    Model(model::Args),
+    /// Import a site's raw weather files into hourly observations.
+    Import(import::Args),
+    /// Run the baseline forecaster over an observation file.
+    Forecast(forecast::Args),
+    /// Summarise a site's seasons: gaps, forecast bias and RMSE per lead.
+    Data(data::Args),
+    /// Fit and calibrate the uncertainty sets; write the artifact.
+    Fit(fit::Args),
+    /// Print an artifact, for people or (with --json) for tools.
+    Inspect(inspect::Args),
+    /// Recompute and check an artifact's calibration guarantee.
+    Audit(audit::Args),
+}
+
+/// Error that carries its own process exit code (e.g. an unusable artifact).
+pub trait ExitCoded {
+    fn exit_code(&self) -> u8;
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Model(a) => model::run(a),
+        Command::Import(a) => import::run(a),
+        Command::Forecast(a) => forecast::run(a),
+        Command::Data(a) => data::run(a),
+        Command::Fit(a) => fit::run(a),
+        Command::Inspect(a) => inspect::run(a),
+        Command::Audit(a) => audit::run(a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("ddrmpc-train: error: {e:#}");
+            ExitCode::from(exit_code_of(&e))
+        }
+    }
+}
+
+/// The exit code of the first error in the chain that declares one, else 1.
+fn exit_code_of(e: &anyhow::Error) -> u8 {
+    for cause in e.chain() {
+        if let Some(a) = cause.downcast_ref::<ddrmpc_online::encoding::ArtifactError>() {
+            return a.exit_code();
+        }
+    }
+    1
+}

@@ -1,0 +1,20 @@
+//! `ddrmpc-train`: everything offline. The greenhouse RC model and its exact
+//! discretization, weather ingestion, the baseline forecaster, error samples,
+//! SVC-WGIK uncertainty sets and their calibration, the artifact writer, the
+//! audit, and the closed-loop evaluation. Uses `ddrmpc-online` as a library,
+//! so the simulated controller is the deployed controller.
+
+pub mod audit;
+pub mod calibrate;
+pub mod cli;
+pub mod discretize;
+pub mod fit;
+pub mod forecast;
+pub mod import;
+pub mod kalman;
+pub mod observations;
+pub mod rc;
+pub mod samples;
+pub mod site;
+pub mod spec;
+pub mod svc;

@@ -1,0 +1,466 @@
+//! Site files (`data/sites/*.toml`): where a site is, its clock, its seasons
+//! and which raw weather files to import (DESIGN §3.1).
+//!
+//! ```toml
+//! name = "nyc-jfk"
+//! latitude_deg = 40.6386        # north positive
+//! longitude_deg = -73.7622      # east positive
+//! utc_offset_h = -5             # local standard time = UTC + offset, all year
+//! ground_c = 18.0               # optional, default 18 °C
+//! train = { start = "2017-01-01", end = "2017-06-30" }   # local dates, both inclusive
+//! eval = { start = "2018-01-01", end = "2018-05-31" }
+//!
+//! [weather]
+//! format = "lcd"                # "isd-lite" | "lcd" (legacy or current LCD column names)
+//! files = ["../shared/data/nyc/jfk-lcd-2017-2018-jan-jun.csv"]
+//!
+//! [irradiance]                  # optional: measured solar from irradiance data
+//! format = "nsrdb"
+//! latitude_deg = 40.73
+//! longitude_deg = -73.98
+//! files = ["../shared/data/nyc/nsrdb-1245973-2017.csv"]
+//! ```
+//!
+//! Relative data paths are looked up first against the site file's
+//! directory, then against the project root (the nearest ancestor directory
+//! whose `Cargo.toml` has a `[workspace]` table); the first that exists wins.
+//! A relative path may not climb out of the directory it is resolved
+//! against, with one exception: against the project root it may name a
+//! sibling of the checkout (`../shared/...`), the layout in which the
+//! shared New York data sit beside the project. Anything else must be an
+//! absolute path.
+
+use std::fs;
+use std::path::{Component, Path, PathBuf};
+
+use ddrmpc_online::time::{days_from_civil, days_in_month, HOUR_S};
+use serde::Deserialize;
+use thiserror::Error;
+
+/// Ground temperature under the greenhouse when the site file gives none [°C].
+pub const DEFAULT_GROUND_C: f64 = 18.0;
+
+/// A span of decision hours, UTC, [start_utc, end_utc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Season {
+    pub start_utc: i64,
+    /// Exclusive.
+    pub end_utc: i64,
+}
+
+impl Season {
+    /// Number of hours in the season.
+    pub fn hours(&self) -> usize {
+        ((self.end_utc - self.start_utc) / HOUR_S).max(0) as usize
+    }
+
+    /// Whether the hour starting at `t_utc` belongs to the season.
+    pub fn contains(&self, t_utc: i64) -> bool {
+        (self.start_utc..self.end_utc).contains(&t_utc)
+    }
+}
+
+/// Raw format of the hourly weather observations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WeatherFormat {
+    /// NOAA ISD-Lite (UTC, fixed columns, `.gz` or plain).
+    IsdLite,
+    /// NOAA Local Climatological Data CSV, legacy or current column names.
+    Lcd,
+}
+
+/// Raw format of measured irradiance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IrradianceFormat {
+    /// NREL NSRDB PSM v3 CSV (half-hourly, local standard time).
+    Nsrdb,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct WeatherSource {
+    pub format: WeatherFormat,
+    /// Resolved paths, in the order given.
+    pub files: Vec<PathBuf>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct IrradianceSource {
+    pub format: IrradianceFormat,
+    pub files: Vec<PathBuf>,
+    /// Position of the irradiance grid cell (may differ from the station's).
+    pub latitude_deg: f64,
+    pub longitude_deg: f64,
+}
+
+/// A site, validated, with its data paths resolved.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Site {
+    pub name: String,
+    pub latitude_deg: f64,
+    pub longitude_deg: f64,
+    /// Local standard time = UTC + `utc_offset_h` hours (no daylight saving).
+    pub utc_offset_h: i32,
+    pub ground_c: f64,
+    pub train: Season,
+    pub eval: Season,
+    pub weather: WeatherSource,
+    pub irradiance: Option<IrradianceSource>,
+    /// The site file this was loaded from.
+    pub path: PathBuf,
+}
+
+/// Why a site file was refused.
+#[derive(Debug, Error)]
+pub enum SiteError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {source}")]
+    Parse { path: PathBuf, source: toml::de::Error },
+    #[error("{path}: key `{key}`: {reason}")]
+    Invalid { path: PathBuf, key: String, reason: String },
+    #[error(
+        "{path}: key `{key}`: data path {file:?} leaves the site file's directory and the project root; \
+         use an absolute path"
+    )]
+    PathEscapes { path: PathBuf, key: String, file: PathBuf },
+    #[error("{path}: key `{key}`: data file {file:?} not found (tried {tried:?})")]
+    FileNotFound {
+        path: PathBuf,
+        key: String,
+        file: PathBuf,
+        tried: Vec<PathBuf>,
+    },
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSeason {
+    start: String,
+    end: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawWeather {
+    format: WeatherFormat,
+    files: Vec<PathBuf>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawIrradiance {
+    format: IrradianceFormat,
+    files: Vec<PathBuf>,
+    latitude_deg: f64,
+    longitude_deg: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSite {
+    name: String,
+    latitude_deg: f64,
+    longitude_deg: f64,
+    utc_offset_h: i32,
+    ground_c: Option<f64>,
+    train: RawSeason,
+    eval: RawSeason,
+    weather: RawWeather,
+    irradiance: Option<RawIrradiance>,
+}
+
+/// Days since 1970-01-01 of a `YYYY-MM-DD` date, or why not.
+fn parse_date(text: &str) -> Result<i64, String> {
+    let b = text.as_bytes();
+    let digits = |r: std::ops::Range<usize>| b[r].iter().all(u8::is_ascii_digit);
+    if b.len() != 10 || b[4] != b'-' || b[7] != b'-' || !digits(0..4) || !digits(5..7) || !digits(8..10) {
+        return Err(format!("{text:?} is not a YYYY-MM-DD date"));
+    }
+    let year: i64 = text[0..4].parse().map_err(|_| format!("{text:?}: bad year"))?;
+    let month: u32 = text[5..7].parse().map_err(|_| format!("{text:?}: bad month"))?;
+    let day: u32 = text[8..10].parse().map_err(|_| format!("{text:?}: bad day"))?;
+    if !(1..=12).contains(&month) || day == 0 || day > days_in_month(year, month) {
+        return Err(format!("{text:?} is not a calendar date"));
+    }
+    Ok(days_from_civil(year, month, day))
+}
+
+/// `base.join(rel)` normalised without touching the file system, if it never
+/// climbs more than `max_up` levels above `base`.
+fn join_within(base: &Path, rel: &Path, max_up: usize) -> Option<PathBuf> {
+    let mut out = base.to_path_buf();
+    let mut depth: i64 = 0;
+    for c in rel.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                depth -= 1;
+                if depth < -(max_up as i64) || !out.pop() {
+                    return None;
+                }
+            }
+            Component::Normal(s) => {
+                depth += 1;
+                out.push(s);
+            }
+            Component::RootDir | Component::Prefix(_) => return None,
+        }
+    }
+    Some(out)
+}
+
+/// The nearest ancestor of `dir` (itself included) holding a workspace `Cargo.toml`.
+fn project_root(dir: &Path) -> Option<PathBuf> {
+    dir.ancestors()
+        .find(|d| {
+            fs::read_to_string(d.join("Cargo.toml"))
+                .map(|t| t.lines().any(|l| l.trim() == "[workspace]"))
+                .unwrap_or(false)
+        })
+        .map(Path::to_path_buf)
+}
+
+impl Site {
+    /// Read, validate and resolve a site file.
+    pub fn load(path: &Path) -> Result<Site, SiteError> {
+        let text = fs::read_to_string(path).map_err(|source| SiteError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let raw: RawSite = toml::from_str(&text).map_err(|source| SiteError::Parse {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let invalid = |key: &str, reason: String| SiteError::Invalid {
+            path: path.to_path_buf(),
+            key: key.to_string(),
+            reason,
+        };
+        if raw.name.trim().is_empty() {
+            return Err(invalid("name", "must not be empty".into()));
+        }
+        let check_lat = |key: &str, v: f64| {
+            if v.is_finite() && (-90.0..=90.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(invalid(key, format!("{v} is not a latitude in [-90, 90] degrees")))
+            }
+        };
+        let check_lon = |key: &str, v: f64| {
+            if v.is_finite() && (-180.0..=180.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(invalid(
+                    key,
+                    format!("{v} is not a longitude in [-180, 180] degrees east"),
+                ))
+            }
+        };
+        check_lat("latitude_deg", raw.latitude_deg)?;
+        check_lon("longitude_deg", raw.longitude_deg)?;
+        if !(-12..=14).contains(&raw.utc_offset_h) {
+            return Err(invalid(
+                "utc_offset_h",
+                format!("{} is not a UTC offset in -12..=14 hours", raw.utc_offset_h),
+            ));
+        }
+        let ground_c = raw.ground_c.unwrap_or(DEFAULT_GROUND_C);
+        if !ground_c.is_finite() || !(-50.0..=60.0).contains(&ground_c) {
+            return Err(invalid(
+                "ground_c",
+                format!("{ground_c} °C is not a plausible ground temperature"),
+            ));
+        }
+        let offset_s = raw.utc_offset_h as i64 * HOUR_S;
+        let season = |key: &str, s: &RawSeason| -> Result<Season, SiteError> {
+            let start = parse_date(&s.start).map_err(|r| invalid(&format!("{key}.start"), r))?;
+            let end = parse_date(&s.end).map_err(|r| invalid(&format!("{key}.end"), r))?;
+            if end < start {
+                return Err(invalid(
+                    &format!("{key}.end"),
+                    format!("{} is before {key}.start {}", s.end, s.start),
+                ));
+            }
+            // Local midnight → UTC: subtract the offset (UTC−5 midnight is 05:00 UTC).
+            Ok(Season {
+                start_utc: start * 86_400 - offset_s,
+                end_utc: (end + 1) * 86_400 - offset_s,
+            })
+        };
+        let train = season("train", &raw.train)?;
+        let eval = season("eval", &raw.eval)?;
+
+        let site_dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let site_dir = fs::canonicalize(&site_dir).unwrap_or(site_dir);
+        let root = project_root(&site_dir);
+        let resolve = |key: &str, files: &[PathBuf]| -> Result<Vec<PathBuf>, SiteError> {
+            if files.is_empty() {
+                return Err(invalid(key, "lists no files".into()));
+            }
+            files
+                .iter()
+                .map(|f| {
+                    if f.is_absolute() {
+                        return if f.is_file() {
+                            Ok(f.clone())
+                        } else {
+                            Err(SiteError::FileNotFound {
+                                path: path.to_path_buf(),
+                                key: key.to_string(),
+                                file: f.clone(),
+                                tried: vec![f.clone()],
+                            })
+                        };
+                    }
+                    let mut tried = Vec::new();
+                    tried.extend(join_within(&site_dir, f, 0));
+                    if let Some(r) = &root {
+                        tried.extend(join_within(r, f, 1));
+                    }
+                    if tried.is_empty() {
+                        return Err(SiteError::PathEscapes {
+                            path: path.to_path_buf(),
+                            key: key.to_string(),
+                            file: f.clone(),
+                        });
+                    }
+                    tried
+                        .iter()
+                        .find(|p| p.is_file())
+                        .cloned()
+                        .ok_or_else(|| SiteError::FileNotFound {
+                            path: path.to_path_buf(),
+                            key: key.to_string(),
+                            file: f.clone(),
+                            tried: tried.clone(),
+                        })
+                })
+                .collect()
+        };
+        let weather = WeatherSource {
+            format: raw.weather.format,
+            files: resolve("weather.files", &raw.weather.files)?,
+        };
+        let irradiance = match raw.irradiance {
+            None => None,
+            Some(ir) => {
+                check_lat("irradiance.latitude_deg", ir.latitude_deg)?;
+                check_lon("irradiance.longitude_deg", ir.longitude_deg)?;
+                Some(IrradianceSource {
+                    format: ir.format,
+                    files: resolve("irradiance.files", &ir.files)?,
+                    latitude_deg: ir.latitude_deg,
+                    longitude_deg: ir.longitude_deg,
+                })
+            }
+        };
+        Ok(Site {
+            name: raw.name,
+            latitude_deg: raw.latitude_deg,
+            longitude_deg: raw.longitude_deg,
+            utc_offset_h: raw.utc_offset_h,
+            ground_c,
+            train,
+            eval,
+            weather,
+            irradiance,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// The seasons whose hours the importer must produce: train and eval,
+    /// merged where they overlap or touch, sorted.
+    pub fn import_seasons(&self) -> Vec<Season> {
+        let mut s = vec![self.train, self.eval];
+        s.sort_by_key(|x| x.start_utc);
+        let mut out: Vec<Season> = Vec::new();
+        for x in s {
+            match out.last_mut() {
+                Some(last) if x.start_utc <= last.end_utc => last.end_utc = last.end_utc.max(x.end_utc),
+                _ => out.push(x),
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+        let p = dir.join(name);
+        fs::create_dir_all(p.parent().unwrap()).unwrap();
+        fs::write(&p, text).unwrap();
+        p
+    }
+
+    const BODY: &str = r#"
+name = "test"
+latitude_deg = 41.96
+longitude_deg = -87.932
+utc_offset_h = -6
+train = { start = "2016-01-01", end = "2016-06-30" }
+eval = { start = "2017-01-01", end = "2017-05-31" }
+[weather]
+format = "isd-lite"
+"#;
+
+    #[test]
+    fn seasons_are_local_dates_inclusive_and_paths_resolve_site_dir_then_root() {
+        let root = tempfile::tempdir().unwrap();
+        let proj = root.path().join("checkout");
+        write(&proj, "Cargo.toml", "[workspace]\nmembers = []\n");
+        write(&proj, "data/noaa/a.gz", "x");
+        write(&proj, "data/sites/b.txt", "x");
+        write(root.path(), "shared/c.csv", "x");
+        let text = format!("{BODY}files = [\"data/noaa/a.gz\", \"b.txt\", \"../shared/c.csv\"]\n");
+        let site = Site::load(&write(&proj, "data/sites/s.toml", &text)).unwrap();
+        // 2016-01-01 00:00 CST = 06:00 UTC (`date -u -d '2016-01-01 06:00' +%s`).
+        assert_eq!(site.train.start_utc, 1_451_628_000);
+        // Jan..Jun 2016 = 182 days (leap year).
+        assert_eq!(site.train.hours(), 182 * 24);
+        assert_eq!(site.eval.hours(), 151 * 24);
+        assert_eq!(site.ground_c, DEFAULT_GROUND_C);
+        let files = &site.weather.files;
+        assert!(files[0].ends_with("checkout/data/noaa/a.gz"), "{files:?}");
+        assert!(files[1].ends_with("checkout/data/sites/b.txt"), "{files:?}");
+        assert!(files[2].ends_with("shared/c.csv") && !files[2].to_string_lossy().contains("checkout"));
+        assert_eq!(site.import_seasons(), vec![site.train, site.eval]);
+    }
+
+    #[test]
+    fn refusals_name_the_key() {
+        let root = tempfile::tempdir().unwrap();
+        let proj = root.path().join("checkout");
+        write(&proj, "Cargo.toml", "[workspace]\n");
+        let escape = format!("{BODY}files = [\"../../etc/passwd\"]\n");
+        let e = Site::load(&write(&proj, "data/sites/e.toml", &escape)).unwrap_err();
+        assert!(matches!(e, SiteError::PathEscapes { .. }), "{e}");
+        let missing = format!("{BODY}files = [\"nope.gz\"]\n");
+        let e = Site::load(&write(&proj, "data/sites/m.toml", &missing))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("weather.files") && e.contains("nope.gz"), "{e}");
+        let bad_date = format!("{}files = [\"x\"]\n", BODY.replace("2016-06-30", "2016-06-31"));
+        let e = Site::load(&write(&proj, "data/sites/d.toml", &bad_date))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("train.end") && e.contains("2016-06-31"), "{e}");
+        let bad_lat = format!("{}files = [\"x\"]\n", BODY.replace("41.96", "141.96"));
+        let e = Site::load(&write(&proj, "data/sites/l.toml", &bad_lat))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("latitude_deg"), "{e}");
+        let unknown = format!("{BODY}files = [\"x\"]\ncolour = 1\n");
+        let e = Site::load(&write(&proj, "data/sites/u.toml", &unknown))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("colour"), "{e}");
+    }
+}
