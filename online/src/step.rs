@@ -96,7 +96,11 @@ pub enum StepError {
     #[error("RMPC budget Ω = {0} must be finite and ≥ 0")]
     BadOmega(f64),
     #[error("step input {field} has {got} entries, expected {expected}")]
-    InputLength { field: &'static str, got: usize, expected: usize },
+    InputLength {
+        field: &'static str,
+        got: usize,
+        expected: usize,
+    },
     #[error("step input {field}[{index}] is not finite")]
     InputNotFinite { field: &'static str, index: usize },
     #[error("clarabel refused the {what} LP: {reason}")]
@@ -119,7 +123,12 @@ impl Controller {
                 return Err(StepError::BadOmega(omega));
             }
         }
-        Ok(Controller { mode, horizon: artifact.horizon, n_states: artifact.model.n_states(), u_max_w: artifact.u_max_w })
+        Ok(Controller {
+            mode,
+            horizon: artifact.horizon,
+            n_states: artifact.model.n_states(),
+            u_max_w: artifact.u_max_w,
+        })
     }
 
     pub fn mode(&self) -> Mode {
@@ -133,7 +142,11 @@ impl Controller {
     /// Solve one step. Never panics and always returns a decision.
     pub fn step(&mut self, input: &StepInput) -> StepOutput {
         let h = self.horizon;
-        let below = input.x0_c.get(AIR).zip(input.floors_c.first()).is_none_or(|(a, f)| a < &(f + 1.0));
+        let below = input
+            .x0_c
+            .get(AIR)
+            .zip(input.floors_c.first())
+            .is_none_or(|(a, f)| a < &(f + 1.0));
         let heating_w = if below { self.u_max_w } else { 0.0 };
         let _ = self.n_states;
         StepOutput {
@@ -144,7 +157,10 @@ impl Controller {
             solve_ms: 0.0,
             iterations: 0,
             max_slack_k: 0.0,
-            policy: Policy { h_w: vec![heating_w; h], m: vec![vec![0.0; 2 * h]; h] },
+            policy: Policy {
+                h_w: vec![heating_w; h],
+                m: vec![vec![0.0; 2 * h]; h],
+            },
         }
     }
 }

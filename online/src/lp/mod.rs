@@ -1,1 +1,219 @@
-//! (in progress)
+//! The robust MPC LP of one controller (DESIGN §5), built once.
+//!
+//! Decision variables (LP units: kW, K, scaled disturbance w̃ = S⁻¹w, see
+//! [`crate::sets`]):
+//! - h_j [kW], j = 0..H−1, the nominal inputs;
+//! - s_k [K], k = 1..H, floor slacks;
+//! - M̃_{j,i,c} [kW per unit of w̃], 1 ≤ j < H, i < j, c ∈ {ambient, solar}:
+//!   u_j = h_j + Σ_{i<j} Σ_c M̃_{j,i,c} w̃_{c,i} (robust modes only).
+//!
+//! Objective Σ_j h_j·Δt [kWh] + ρ Σ_k s_k with ρ in kWh/K.
+//!
+//! Rows: 0 ≤ h_0 ≤ u_max and s ≥ 0 deterministically; for every k the floor
+//! row −air_k(w̃) − s_k ≤ −floor_k and for j ≥ 1 the input rows
+//! ±u_j(w̃) ≤ (u_max, 0), each robust over the mode's set via
+//! [`robust`] (CEMPC: w̃ = 0, all rows deterministic). Only two kinds of
+//! data move between steps: the right-hand side of the floor rows
+//! (c_k − floor_k, c_k the free response) and, with the physical bound, the
+//! π coefficients v̂_sol,k/s_k in each robust row.
+
+pub mod horizon;
+pub mod robust;
+pub mod sparse;
+
+use horizon::Horizon;
+use robust::{Affine, ForecastEntry};
+use sparse::{LpBuilder, LpProblem, Row};
+
+use crate::sets::{BudgetSet, SvcPolytope, WScale};
+
+/// How the SVC robust rows are written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Formulation {
+    /// λ and μ, as in the paper (reference).
+    Plain,
+    /// λ = ηα1 − μ and ν = Σμ (production).
+    Substituted,
+}
+
+/// The uncertainty a robust row guards against, in LP coordinates.
+#[derive(Debug, Clone, Copy)]
+pub enum LpSet<'a> {
+    /// w̃ ≡ 0.
+    Nominal,
+    Svc {
+        ambient: &'a SvcPolytope,
+        solar: &'a SvcPolytope,
+    },
+    Budget(&'a BudgetSet),
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct LpSpec<'a> {
+    pub horizon: &'a Horizon,
+    pub u_max_kw: f64,
+    pub dt_h: f64,
+    pub penalty_kwh_per_k: f64,
+    pub set: LpSet<'a>,
+    pub physical_bounds: bool,
+    pub scale: &'a WScale,
+    pub formulation: Formulation,
+}
+
+/// Variable indices of the plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Layout {
+    pub horizon: usize,
+    pub h0: usize,
+    pub s0: usize,
+    /// First M̃ variable, robust modes only.
+    pub m0: Option<usize>,
+}
+
+impl Layout {
+    pub fn h(&self, j: usize) -> usize {
+        self.h0 + j
+    }
+
+    /// Slack of floor k = 1..H.
+    pub fn s(&self, k: usize) -> usize {
+        self.s0 + k - 1
+    }
+
+    /// M̃_{j,i,c} for 1 ≤ j < H, i < j.
+    pub fn m(&self, j: usize, i: usize, c: usize) -> Option<usize> {
+        self.m0.map(|m0| m0 + 2 * (j * (j - 1) / 2 + i) + c)
+    }
+}
+
+/// The assembled LP plus what the per-step update needs.
+#[derive(Debug, Clone)]
+pub struct MpcLp {
+    pub problem: LpProblem,
+    pub layout: Layout,
+    /// Index in b of floor row k = 1..H.
+    floor_rows: Vec<usize>,
+    /// (index in A.nzval, solar lead) of each physical-bound entry.
+    pub forecast_nz: Vec<usize>,
+    forecast_lead: Vec<usize>,
+    /// s_k of the solar leads.
+    solar_scale: Vec<f64>,
+}
+
+impl MpcLp {
+    pub fn build(spec: &LpSpec) -> MpcLp {
+        let hz = spec.horizon;
+        let h = hz.h;
+        let robust = !matches!(spec.set, LpSet::Nominal);
+        let mut lp = LpBuilder::new();
+        let h0 = lp.vars(h);
+        let s0 = lp.vars(h);
+        let m0 = (robust && h > 1).then(|| lp.vars(h * (h - 1)));
+        let layout = Layout {
+            horizon: h,
+            h0,
+            s0,
+            m0: if robust { m0 } else { None },
+        };
+        for j in 0..h {
+            lp.set_cost(layout.h(j), spec.dt_h);
+        }
+        for k in 1..=h {
+            lp.set_cost(layout.s(k), spec.penalty_kwh_per_k);
+            lp.nonneg(layout.s(k));
+        }
+        let mut forecast: Vec<ForecastEntry> = Vec::new();
+        let mut floor_rows = Vec::with_capacity(h);
+        let scale = &spec.scale.s;
+        // Floor rows: −Σ g h − s_k + b(z)ᵀw̃ ≤ c_k − floor_k with
+        // b = −(d̃ + Σ_j g M̃) the negated air response to w̃.
+        for k in 1..=h {
+            let row = lp.le_row(0.0);
+            floor_rows.push(row);
+            for j in 0..k {
+                lp.push(row, layout.h(j), -hz.gain(k, j));
+            }
+            lp.push(row, layout.s(k), -1.0);
+            if robust {
+                let mut b = vec![Affine::default(); 2 * h];
+                for i in 0..k {
+                    for c in 0..2 {
+                        let bm = &mut b[c * h + i];
+                        bm.constant = -hz.dist_gain(k, i, c) * scale[c * h + i];
+                        for j in (i + 1)..k {
+                            let var = layout.m(j, i, c).expect("robust layout has M");
+                            bm.terms.push((var, -hz.gain(k, j)));
+                        }
+                    }
+                }
+                add_robust(&mut lp, row, &spec, &b, &mut forecast);
+            }
+        }
+        // Input rows.
+        for j in 0..h {
+            for (sign, rhs) in [(1.0, spec.u_max_kw), (-1.0, 0.0)] {
+                let row = lp.le_row(rhs);
+                lp.push(row, layout.h(j), sign);
+                if robust && j > 0 {
+                    let mut b = vec![Affine::default(); 2 * h];
+                    for i in 0..j {
+                        for c in 0..2 {
+                            let var = layout.m(j, i, c).expect("robust layout has M");
+                            b[c * h + i].terms.push((var, sign));
+                        }
+                    }
+                    add_robust(&mut lp, row, &spec, &b, &mut forecast);
+                }
+            }
+        }
+        let problem = lp.finish();
+        let floor_rows = floor_rows.into_iter().map(|r| problem.row_index(r)).collect();
+        let forecast_nz = forecast.iter().map(|f| problem.nz_index(f.handle)).collect();
+        let forecast_lead = forecast.iter().map(|f| f.lead).collect();
+        MpcLp {
+            problem,
+            layout,
+            floor_rows,
+            forecast_nz,
+            forecast_lead,
+            solar_scale: scale[h..].to_vec(),
+        }
+    }
+
+    /// Right-hand side for this step into `b` (length = rows): the static
+    /// part with the floor rows set to c_k − floor_k.
+    pub fn fill_b(&self, free_air_c: &[f64], floors_c: &[f64], b: &mut [f64]) {
+        b.copy_from_slice(&self.problem.b);
+        for (k, &r) in self.floor_rows.iter().enumerate() {
+            b[r] = free_air_c[k] - floors_c[k];
+        }
+    }
+
+    /// Values of the physical-bound entries (parallel to `forecast_nz`).
+    pub fn fill_forecast(&self, solar_w_m2: &[f64], values: &mut [f64]) {
+        for (v, &lead) in values.iter_mut().zip(&self.forecast_lead) {
+            *v = solar_w_m2[lead].max(0.0) / self.solar_scale[lead];
+        }
+    }
+
+    /// (variables, rows, nonzeros).
+    pub fn dims(&self) -> (usize, usize, usize) {
+        (self.problem.n_vars(), self.problem.n_rows(), self.problem.nnz())
+    }
+}
+
+fn add_robust(lp: &mut LpBuilder, row: Row, spec: &LpSpec, b: &[Affine], forecast: &mut Vec<ForecastEntry>) {
+    let h = spec.horizon.h;
+    match spec.set {
+        LpSet::Nominal => {}
+        LpSet::Svc { ambient, solar } => {
+            let f = match spec.formulation {
+                Formulation::Plain => robust::svc_plain,
+                Formulation::Substituted => robust::svc_substituted,
+            };
+            f(lp, row, ambient, &b[..h], false, &mut Vec::new());
+            f(lp, row, solar, &b[h..], spec.physical_bounds, forecast);
+        }
+        LpSet::Budget(set) => robust::budget(lp, row, set, b, spec.physical_bounds, forecast),
+    }
+}

@@ -1,0 +1,244 @@
+//! Robust counterparts of one row a(z) + b(z)ᵀw̃ ≤ c, for all w̃ in a set.
+//!
+//! # SVC polytope (DESIGN §5, Shang, Huang & You 2017)
+//!
+//! For one block D = {w : Σ_i α_i ‖Q(w − u⁽ⁱ⁾)‖₁ ≤ θ} ⊂ R^d, optionally
+//! intersected with B = {w : −w ≤ v̂}, the support function is the LP over
+//! the lifted polytope (z_i ∈ R^d bounds |Q(w − u⁽ⁱ⁾)| componentwise):
+//!
+//! ```text
+//! σ(b) = max_{w,z} bᵀw  s.t.   Q w − z_i ≤  Q u⁽ⁱ⁾      (λ_i ≥ 0)
+//!                             −Q w − z_i ≤ −Q u⁽ⁱ⁾      (μ_i ≥ 0)
+//!                             Σ_i α_i 1ᵀ z_i ≤ θ        (η ≥ 0)
+//!                             −w ≤ v̂                    (π ≥ 0, only with B)
+//! ```
+//!
+//! Lagrangian stationarity in w: b − Qᵀ Σ_i (λ_i − μ_i) + π = 0; in z_i:
+//! λ_i + μ_i − η α_i 1 = 0. The dual objective is the multiplier-weighted
+//! right-hand sides, so by LP strong duality (the primal is feasible and
+//! bounded whenever D ∩ B is non-empty: D is compact if Q is invertible)
+//!
+//! ```text
+//! σ(b) = min  Σ_i (λ_i − μ_i)ᵀ Q u⁽ⁱ⁾ + η θ + v̂ᵀπ
+//!        s.t. Qᵀ Σ_i (λ_i − μ_i) − π = b,  λ_i + μ_i = η α_i 1,  λ, μ, η, π ≥ 0.
+//! ```
+//!
+//! Qᵀ, not Q: the LP works in scaled coordinates where Q̃ = Q S is not
+//! symmetric. The row holds for all w ∈ D ∩ B iff a + σ(b) ≤ c, i.e. iff there
+//! are multipliers with a + (dual objective) ≤ c: the min disappears because
+//! the row only needs *some* feasible dual point. With two blocks (ambient,
+//! solar) σ_{D_a × D_s}(b) = σ_{D_a}(b_a) + σ_{D_s}(b_s): one set of
+//! multipliers per block per row.
+//!
+//! **Plain form** ([`svc_plain`]): exactly the above, 2·n_sv·d + 1 (+ d)
+//! multipliers per block and row; the equality row j holds the dense
+//! Σ_i Σ_l Q_{lj}(λ_il − μ_il).
+//!
+//! **Substituted form** ([`svc_substituted`], production): λ_i = η α_i 1 − μ_i
+//! with 0 ≤ μ_i ≤ η α_i 1 (λ ≥ 0 becomes the upper bound), so
+//! λ_i − μ_i = η α_i 1 − 2 μ_i. With ν = Σ_i μ_i ∈ R^d (d extra equalities,
+//! so that each equality touches only the μ of one coordinate instead of all
+//! n_sv·d):
+//!
+//! ```text
+//! a + η (θ + Σ_i α_i 1ᵀ Q u⁽ⁱ⁾) − 2 Σ_i μ_iᵀ Q u⁽ⁱ⁾ + v̂ᵀπ ≤ c
+//! ν = Σ_i μ_i,   (Σ_i α_i) η Qᵀ1 − 2 Qᵀ ν − π = b,   0 ≤ μ_i ≤ η α_i 1,   η, π ≥ 0.
+//! ```
+//!
+//! # Budget set (DESIGN §4.3) with B
+//!
+//! max bᵀw s.t. Σ_m |w_m|/σ_m ≤ Ω, −w_m ≤ v̂_m (solar m only). Lifting
+//! t_m ≥ ±w_m (multipliers λ_m, μ_m), Σ_m t_m/σ_m ≤ Ω (τ), −w ≤ v̂ (π):
+//! stationarity gives λ_m − μ_m = b_m + π_m and λ_m + μ_m = τ/σ_m, which for
+//! λ, μ ≥ 0 is exactly |b_m + π_m| ≤ τ/σ_m. So
+//!
+//! ```text
+//! σ(b) = min_{τ, π ≥ 0}  Ω τ + v̂ᵀπ   s.t.  τ ≥ ±σ_m (b_m + π_m)  for all m,
+//! ```
+//!
+//! with π_m ≡ 0 for ambient components. Without B this is Ω·max_m σ_m|b_m|,
+//! the dual norm of the weighted L1 ball. σ_m = 0 leaves w_m pinned at 0 and
+//! its rows read 0 ≤ τ.
+
+use super::sparse::{EntryHandle, LpBuilder, Row};
+use crate::sets::{BudgetSet, SvcPolytope};
+
+/// b_m(z) = constant + Σ coef·x_var, one uncertain component's coefficient.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Affine {
+    pub constant: f64,
+    pub terms: Vec<(usize, f64)>,
+}
+
+/// A physical-bound entry of a robust row: its value is v̂_sol,lead / s_lead.
+#[derive(Debug, Clone, Copy)]
+pub struct ForecastEntry {
+    pub handle: EntryHandle,
+    pub lead: usize,
+}
+
+/// Paper form: λ_i, μ_i, η (and π with B). `b` has length d.
+pub fn svc_plain(
+    lp: &mut LpBuilder,
+    row: Row,
+    set: &SvcPolytope,
+    b: &[Affine],
+    bound: bool,
+    forecast: &mut Vec<ForecastEntry>,
+) {
+    let (d, n_sv) = (set.d, set.n_sv());
+    let eta = lp.vars(1);
+    let lam = lp.vars(n_sv * d);
+    let mu = lp.vars(n_sv * d);
+    let pi = bound.then(|| lp.vars(d));
+    lp.nonneg(eta);
+    for v in 0..n_sv * d {
+        lp.nonneg(lam + v);
+        lp.nonneg(mu + v);
+    }
+    for i in 0..n_sv {
+        for j in 0..d {
+            let r = lp.eq_row(0.0);
+            lp.push(r, lam + i * d + j, 1.0);
+            lp.push(r, mu + i * d + j, 1.0);
+            lp.push(r, eta, -set.alpha[i]);
+        }
+    }
+    for (j, bj) in b.iter().enumerate() {
+        let r = lp.eq_row(bj.constant);
+        for i in 0..n_sv {
+            for l in 0..d {
+                let q = set.q_at(l, j);
+                lp.push(r, lam + i * d + l, q);
+                lp.push(r, mu + i * d + l, -q);
+            }
+        }
+        if let Some(pi) = pi {
+            lp.push(r, pi + j, -1.0);
+        }
+        for &(var, coef) in &bj.terms {
+            lp.push(r, var, -coef);
+        }
+    }
+    lp.push(row, eta, set.theta);
+    for i in 0..n_sv {
+        for l in 0..d {
+            let c = set.center(i, l);
+            lp.push(row, lam + i * d + l, c);
+            lp.push(row, mu + i * d + l, -c);
+        }
+    }
+    if let Some(pi) = pi {
+        for j in 0..d {
+            lp.nonneg(pi + j);
+            forecast.push(ForecastEntry {
+                handle: lp.push_tracked(row, pi + j, 0.0),
+                lead: j,
+            });
+        }
+    }
+}
+
+/// Substituted form λ_i = η α_i 1 − μ_i with the aggregate ν = Σ_i μ_i.
+pub fn svc_substituted(
+    lp: &mut LpBuilder,
+    row: Row,
+    set: &SvcPolytope,
+    b: &[Affine],
+    bound: bool,
+    forecast: &mut Vec<ForecastEntry>,
+) {
+    let (d, n_sv) = (set.d, set.n_sv());
+    let eta = lp.vars(1);
+    let mu = lp.vars(n_sv * d);
+    let nu = lp.vars(d);
+    let pi = bound.then(|| lp.vars(d));
+    lp.nonneg(eta);
+    for i in 0..n_sv {
+        for j in 0..d {
+            lp.nonneg(mu + i * d + j);
+            let r = lp.le_row(0.0);
+            lp.push(r, mu + i * d + j, 1.0);
+            lp.push(r, eta, -set.alpha[i]);
+        }
+    }
+    for j in 0..d {
+        let r = lp.eq_row(0.0);
+        lp.push(r, nu + j, 1.0);
+        for i in 0..n_sv {
+            lp.push(r, mu + i * d + j, -1.0);
+        }
+    }
+    let sum_alpha: f64 = set.alpha.iter().sum();
+    for (j, bj) in b.iter().enumerate() {
+        let r = lp.eq_row(bj.constant);
+        let col_sum: f64 = (0..d).map(|l| set.q_at(l, j)).sum();
+        lp.push(r, eta, sum_alpha * col_sum);
+        for l in 0..d {
+            lp.push(r, nu + l, -2.0 * set.q_at(l, j));
+        }
+        if let Some(pi) = pi {
+            lp.push(r, pi + j, -1.0);
+        }
+        for &(var, coef) in &bj.terms {
+            lp.push(r, var, -coef);
+        }
+    }
+    let centre_sum: f64 = (0..n_sv)
+        .map(|i| set.alpha[i] * (0..d).map(|l| set.center(i, l)).sum::<f64>())
+        .sum();
+    lp.push(row, eta, set.theta + centre_sum);
+    for i in 0..n_sv {
+        for l in 0..d {
+            lp.push(row, mu + i * d + l, -2.0 * set.center(i, l));
+        }
+    }
+    if let Some(pi) = pi {
+        for j in 0..d {
+            lp.nonneg(pi + j);
+            forecast.push(ForecastEntry {
+                handle: lp.push_tracked(row, pi + j, 0.0),
+                lead: j,
+            });
+        }
+    }
+}
+
+/// Budget set over all 2H components; `b` has length 2H (ambient then solar),
+/// `bound` adds π for the solar half.
+pub fn budget(
+    lp: &mut LpBuilder,
+    row: Row,
+    set: &BudgetSet,
+    b: &[Affine],
+    bound: bool,
+    forecast: &mut Vec<ForecastEntry>,
+) {
+    let h = b.len() / 2;
+    let tau = lp.vars(1);
+    let pi = bound.then(|| lp.vars(h));
+    lp.nonneg(tau);
+    for (m, bm) in b.iter().enumerate() {
+        let sigma = set.sigma[m];
+        for sign in [1.0, -1.0] {
+            let r = lp.le_row(-sign * sigma * bm.constant);
+            lp.push(r, tau, -1.0);
+            for &(var, coef) in &bm.terms {
+                lp.push(r, var, sign * sigma * coef);
+            }
+            if let (Some(pi), true) = (pi, m >= h) {
+                lp.push(r, pi + (m - h), sign * sigma);
+            }
+        }
+    }
+    lp.push(row, tau, set.omega);
+    if let Some(pi) = pi {
+        for j in 0..h {
+            lp.nonneg(pi + j);
+            forecast.push(ForecastEntry {
+                handle: lp.push_tracked(row, pi + j, 0.0),
+                lead: j,
+            });
+        }
+    }
+}
