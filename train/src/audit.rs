@@ -1,1 +1,413 @@
-//! (in progress)
+//! The calibration audit (DESIGN §0 job 3): what a user runs to trust an
+//! artifact. From the artifact and the site's data it
+//! 1. re-derives the training season's error samples, recomputes f at the
+//!    recorded calibration decision hours and checks the scores equal the
+//!    stored ones;
+//! 2. checks the order-statistic index k* and θ follow the rule of
+//!    [`crate::calibrate`], that N_calib ≥ log β / log(1 − ε), that the
+//!    calibration hours are 24 h apart and that no training window overlaps a
+//!    calibration window (|t − t_c| < H);
+//! 3. measures the coverage of each set and of D_amb × D_sol on a season
+//!    (the fraction of its error samples with f(u) ≤ θ) with a Clopper–Pearson
+//!    interval, and states the guarantee P_D{ P{w ∈ D} ≥ 1 − ε } ≥ 1 − β.
+//!
+//! The interval treats the season's samples as independent; neighbouring
+//! hourly windows overlap, so it is narrower than the truth (nominal).
+//!
+//! ## Reference
+//! C. J. Clopper, E. S. Pearson, "The use of confidence or fiducial limits
+//! illustrated in the case of the binomial", Biometrika 26 (1934) 404–413.
+
+use ddrmpc_online::artifact::{Artifact, SvcSet};
+use ddrmpc_online::time::format_utc;
+use serde::Serialize;
+
+use crate::calibrate::{self, log_binomial_upper_tail, CALIB_SPACING_S};
+use crate::samples::{error_samples, ErrorSamples, SamplesError};
+use crate::site::Site;
+
+/// Relative tolerance of the score recomputation (the fit and the audit run
+/// the same f on the same numbers; this only allows for another platform's libm).
+pub const SCORE_REL_TOL: f64 = 1e-9;
+/// Confidence level of the coverage intervals.
+pub const COVERAGE_CONFIDENCE: f64 = 0.95;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AuditSeason {
+    Train,
+    Eval,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum AuditError {
+    #[error("error samples of the {season} season: {source}")]
+    Samples {
+        season: &'static str,
+        #[source]
+        source: SamplesError,
+    },
+}
+
+/// One named check and what it found.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Check {
+    pub name: String,
+    pub ok: bool,
+    pub detail: String,
+}
+
+/// Empirical coverage with a Clopper–Pearson interval.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Coverage {
+    pub samples: usize,
+    pub inside: usize,
+    pub fraction: f64,
+    pub ci_low: f64,
+    pub ci_high: f64,
+    pub confidence: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SetAudit {
+    pub name: &'static str,
+    pub n_train: usize,
+    pub n_sv: usize,
+    pub n_bsv: usize,
+    pub n_calib: usize,
+    pub epsilon: f64,
+    pub beta: f64,
+    pub theta: f64,
+    pub order_statistic_k: usize,
+    /// log β / log(1 − ε).
+    pub n_calib_needed: f64,
+    pub max_score_rel_diff: f64,
+    pub coverage: Coverage,
+    pub guarantee: String,
+    pub checks: Vec<Check>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AuditReport {
+    pub site: String,
+    pub season: AuditSeason,
+    pub season_utc: [String; 2],
+    pub ambient: SetAudit,
+    pub solar: SetAudit,
+    pub joint: Coverage,
+    pub joint_guarantee: String,
+    pub checks: Vec<Check>,
+    pub passed: bool,
+}
+
+/// Smallest and largest p with the binomial tails at (1 − confidence)/2.
+pub fn clopper_pearson(inside: usize, n: usize, confidence: f64) -> (f64, f64) {
+    let a = 0.5 * (1.0 - confidence);
+    let log_a = a.ln();
+    let bisect = |f: &dyn Fn(f64) -> bool| {
+        // f is false at 0 and true at 1, monotone in p.
+        let (mut lo, mut hi) = (0.0_f64, 1.0_f64);
+        for _ in 0..100 {
+            let mid = 0.5 * (lo + hi);
+            if f(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    };
+    // Lower: P(X ≥ inside; p) = a; upper: P(X ≤ inside; p) = a ⇔ P(X ≥ inside+1; p) = 1 − a.
+    let low = if inside == 0 {
+        0.0
+    } else {
+        bisect(&|p| log_binomial_upper_tail(n, p, inside) >= log_a)
+    };
+    let high = if inside == n {
+        1.0
+    } else {
+        bisect(&|p| log_binomial_upper_tail(n, p, inside + 1) >= (1.0 - a).ln())
+    };
+    (low, high)
+}
+
+fn coverage(flags: &[bool]) -> Coverage {
+    let n = flags.len();
+    let inside = flags.iter().filter(|&&b| b).count();
+    let (ci_low, ci_high) = if n == 0 {
+        (0.0, 1.0)
+    } else {
+        clopper_pearson(inside, n, COVERAGE_CONFIDENCE)
+    };
+    Coverage {
+        samples: n,
+        inside,
+        fraction: if n == 0 { f64::NAN } else { inside as f64 / n as f64 },
+        ci_low,
+        ci_high,
+        confidence: COVERAGE_CONFIDENCE,
+    }
+}
+
+fn check(name: &str, ok: bool, detail: String) -> Check {
+    Check {
+        name: name.to_string(),
+        ok,
+        detail,
+    }
+}
+
+fn audit_set(
+    name: &'static str,
+    set: &SvcSet,
+    horizon: usize,
+    train: &ErrorSamples,
+    w_train: &[Vec<f64>],
+    w_season: &[Vec<f64>],
+) -> (SetAudit, Vec<bool>) {
+    let mut checks = Vec::new();
+    let mut missing = Vec::new();
+    let mut recomputed = Vec::new();
+    for &t in &set.calib_hours_utc {
+        match train.decision_hours_utc.binary_search(&t) {
+            Ok(i) => recomputed.push(set.score(&w_train[i])),
+            Err(_) => missing.push(format_utc(t)),
+        }
+    }
+    checks.push(check(
+        "calibration hours found in the re-derived training season",
+        missing.is_empty(),
+        if missing.is_empty() {
+            format!("all {} hours have an error sample", set.calib_hours_utc.len())
+        } else {
+            format!("{} missing, first {}", missing.len(), missing[0])
+        },
+    ));
+    recomputed.sort_by(f64::total_cmp);
+    let mut max_rel = 0.0_f64;
+    let same_len = recomputed.len() == set.calibration_scores.len();
+    for (a, b) in recomputed.iter().zip(&set.calibration_scores) {
+        max_rel = max_rel.max((a - b).abs() / b.abs().max(1.0));
+    }
+    if !same_len {
+        max_rel = f64::INFINITY;
+    }
+    checks.push(check(
+        "recomputed calibration scores equal the stored ones",
+        max_rel <= SCORE_REL_TOL,
+        format!(
+            "{} recomputed, {} stored, max relative difference {max_rel:.3e} (tolerance {SCORE_REL_TOL:e})",
+            recomputed.len(),
+            set.calibration_scores.len()
+        ),
+    ));
+    let needed = set.beta.ln() / (1.0 - set.epsilon).ln();
+    checks.push(check(
+        "N_calib >= log(beta)/log(1-epsilon)",
+        set.n_calib as f64 >= needed && set.n_calib == set.calibration_scores.len(),
+        format!("N_calib = {}, needed {needed:.3}", set.n_calib),
+    ));
+    match calibrate::order_statistic_k(set.n_calib, set.epsilon, set.beta) {
+        Ok(k) => checks.push(check(
+            "order-statistic index follows the rule",
+            k == set.order_statistic_k,
+            format!("rule gives k* = {k}, stored {}", set.order_statistic_k),
+        )),
+        Err(e) => checks.push(check("order-statistic index follows the rule", false, e.to_string())),
+    }
+    let k = set.order_statistic_k;
+    let theta_ok = k >= 1
+        && k <= recomputed.len()
+        && (recomputed[k - 1] - set.theta).abs() <= SCORE_REL_TOL * set.theta.abs().max(1.0);
+    checks.push(check(
+        "theta is the k*-th smallest recomputed score",
+        theta_ok,
+        match recomputed.get(k.wrapping_sub(1)) {
+            Some(v) => format!("theta = {}, recomputed k*-th score = {v}", set.theta),
+            None => format!("theta = {}, no {k}-th recomputed score", set.theta),
+        },
+    ));
+    let mut hours = set.calib_hours_utc.clone();
+    hours.sort_unstable();
+    let closest = hours.windows(2).map(|w| w[1] - w[0]).min();
+    checks.push(check(
+        "calibration hours at least 24 h apart",
+        closest.is_none_or(|d| d >= CALIB_SPACING_S),
+        match closest {
+            Some(d) => format!("closest pair {:.1} h apart", d as f64 / 3600.0),
+            None => "fewer than two calibration hours".into(),
+        },
+    ));
+    let h_s = horizon as i64 * 3600;
+    let overlaps = set
+        .train_hours_utc
+        .iter()
+        .filter(|&&t| {
+            let p = hours.partition_point(|&c| c < t);
+            (p < hours.len() && (hours[p] - t).abs() < h_s) || (p > 0 && (hours[p - 1] - t).abs() < h_s)
+        })
+        .count();
+    checks.push(check(
+        "no training window overlaps a calibration window",
+        overlaps == 0,
+        format!(
+            "{overlaps} of {} training hours within H = {horizon} h of a calibration hour",
+            set.n_train
+        ),
+    ));
+    let inside: Vec<bool> = w_season.iter().map(|u| set.score(u) <= set.theta).collect();
+    let audit = SetAudit {
+        name,
+        n_train: set.n_train,
+        n_sv: set.support_vectors.len(),
+        n_bsv: set.n_bsv,
+        n_calib: set.n_calib,
+        epsilon: set.epsilon,
+        beta: set.beta,
+        theta: set.theta,
+        order_statistic_k: set.order_statistic_k,
+        n_calib_needed: needed,
+        max_score_rel_diff: max_rel,
+        coverage: coverage(&inside),
+        guarantee: calibrate::guarantee_statement(name, set.n_calib, set.order_statistic_k, set.epsilon, set.beta),
+        checks,
+    };
+    (audit, inside)
+}
+
+/// Audit `artifact` against `site`'s data (observation and forecast files).
+pub fn audit(
+    artifact: &Artifact,
+    site: &Site,
+    observations: &std::path::Path,
+    forecasts: &std::path::Path,
+    season: AuditSeason,
+) -> Result<AuditReport, AuditError> {
+    let h = artifact.horizon;
+    let train = error_samples(observations, forecasts, site, &site.train, h).map_err(|source| AuditError::Samples {
+        season: "train",
+        source,
+    })?;
+    let (season_range, measured) = match season {
+        AuditSeason::Train => (site.train, None),
+        AuditSeason::Eval => (
+            site.eval,
+            Some(
+                error_samples(observations, forecasts, site, &site.eval, h)
+                    .map_err(|source| AuditError::Samples { season: "eval", source })?,
+            ),
+        ),
+    };
+    let measured = measured.as_ref().unwrap_or(&train);
+    let (ambient, amb_in) = audit_set(
+        "ambient",
+        &artifact.sets.ambient,
+        h,
+        &train,
+        &train.ambient,
+        &measured.ambient,
+    );
+    let (solar, sol_in) = audit_set("solar", &artifact.sets.solar, h, &train, &train.solar, &measured.solar);
+    let joint_flags: Vec<bool> = amb_in.iter().zip(&sol_in).map(|(a, b)| *a && *b).collect();
+    let mut checks = vec![check(
+        "artifact site matches the site file",
+        artifact.site.name == site.name && artifact.schedule.utc_offset_h == site.utc_offset_h,
+        format!("artifact {:?}, site file {:?}", artifact.site.name, site.name),
+    )];
+    let same_calib = artifact.sets.ambient.calib_hours_utc == artifact.sets.solar.calib_hours_utc;
+    checks.push(check(
+        "both sets calibrated on the same decision hours",
+        same_calib,
+        format!(
+            "{} and {} hours",
+            artifact.sets.ambient.n_calib, artifact.sets.solar.n_calib
+        ),
+    ));
+    let passed = checks.iter().chain(&ambient.checks).chain(&solar.checks).all(|c| c.ok);
+    let (a, s) = (&artifact.sets.ambient, &artifact.sets.solar);
+    Ok(AuditReport {
+        site: site.name.clone(),
+        season,
+        season_utc: [format_utc(season_range.start_utc), format_utc(season_range.end_utc)],
+        joint: coverage(&joint_flags),
+        joint_guarantee: calibrate::joint_guarantee_statement(a.epsilon, s.epsilon, a.beta, s.beta),
+        ambient,
+        solar,
+        checks,
+        passed,
+    })
+}
+
+impl std::fmt::Display for AuditReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "audit of site {} on the {:?} season {} .. {}",
+            self.site, self.season, self.season_utc[0], self.season_utc[1]
+        )?;
+        let mark = |ok: bool| if ok { "ok  " } else { "FAIL" };
+        for c in &self.checks {
+            writeln!(f, "  [{}] {}: {}", mark(c.ok), c.name, c.detail)?;
+        }
+        for s in [&self.ambient, &self.solar] {
+            writeln!(
+                f,
+                "\n{}: N_train {}, SV {}, BSV {}, N_calib {}, k* {}, theta {:.6}",
+                s.name, s.n_train, s.n_sv, s.n_bsv, s.n_calib, s.order_statistic_k, s.theta
+            )?;
+            for c in &s.checks {
+                writeln!(f, "  [{}] {}: {}", mark(c.ok), c.name, c.detail)?;
+            }
+            let c = &s.coverage;
+            writeln!(
+                f,
+                "  coverage {}/{} = {:.4} ({:.0} % CI {:.4} .. {:.4}; target >= {:.4})",
+                c.inside,
+                c.samples,
+                c.fraction,
+                100.0 * c.confidence,
+                c.ci_low,
+                c.ci_high,
+                1.0 - s.epsilon
+            )?;
+            writeln!(f, "  guarantee: {}", s.guarantee)?;
+        }
+        let c = &self.joint;
+        writeln!(
+            f,
+            "\njoint D_ambient x D_solar: coverage {}/{} = {:.4} ({:.0} % CI {:.4} .. {:.4})",
+            c.inside,
+            c.samples,
+            c.fraction,
+            100.0 * c.confidence,
+            c.ci_low,
+            c.ci_high
+        )?;
+        writeln!(f, "  {}", self.joint_guarantee)?;
+        writeln!(
+            f,
+            "  (intervals treat the hourly samples as independent; overlapping windows make them nominal)"
+        )?;
+        writeln!(f, "\naudit {}", if self.passed { "passed" } else { "FAILED" })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clopper_pearson_matches_closed_forms() {
+        // x = 0: upper = 1 − (a)^{1/n}; x = n: lower = a^{1/n}, a = 0.025.
+        let n = 45;
+        let (lo, hi) = clopper_pearson(0, n, 0.95);
+        assert_eq!(lo, 0.0);
+        assert!((hi - (1.0 - 0.025f64.powf(1.0 / n as f64))).abs() < 1e-12);
+        let (lo, hi) = clopper_pearson(n, n, 0.95);
+        assert_eq!(hi, 1.0);
+        assert!((lo - 0.025f64.powf(1.0 / n as f64)).abs() < 1e-12);
+        // A textbook value: x = 5 of n = 20, 95 %: (0.0866, 0.4910).
+        let (lo, hi) = clopper_pearson(5, 20, 0.95);
+        assert!((lo - 0.08657).abs() < 1e-4 && (hi - 0.49105).abs() < 1e-4, "{lo} {hi}");
+    }
+}

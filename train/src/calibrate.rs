@@ -1,1 +1,407 @@
-//! (in progress)
+//! Training–calibration split and the order-statistic rule for θ
+//! (DESIGN §4.2): θ = the k*-th smallest of N_calib calibration scores
+//! f(w_c), k* = min { k : P(Binomial(N_calib, 1 − ε) ≤ k − 1) ≥ 1 − β }.
+//!
+//! Then P_D{ P{w ∈ D} ≥ 1 − ε } ≥ 1 − β, D = {u : f(u) ≤ θ}, for any f
+//! fitted on other data, provided the calibration errors are independent
+//! draws from the distribution of the errors the set will face. Samples
+//! are drawn at least 24 h apart because neighbouring hourly windows
+//! overlap, and every training window that overlaps a calibration window
+//! (|t − t_c| < H) is dropped, so f never saw the calibration data.
+//!
+//! Requirements on the problem: 0 < ε < 1, 0 < β < 1 and
+//! N_calib ≥ log β / log(1 − ε) (otherwise even the maximum score is not
+//! enough and the rule refuses); the binomial is evaluated exactly in log
+//! space, so any N_calib works.
+//!
+//! ## Reference
+//! L. J. Hong, Z. Huang, H. Lam, "Learning-based robust optimization:
+//! procedures and statistical guarantees", Management Science 67 (2021)
+//! 3447–3467 (Theorem 1, the order-statistic rule).
+//! W.-H. Chen, F. You, "Efficient greenhouse temperature control with
+//! data-driven robust model predictive control", Eq. (9) (θ = max score).
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Minimum spacing of calibration decision hours [s].
+pub const CALIB_SPACING_S: i64 = 24 * 3600;
+/// Stride of the `daily` calibration design [s]: 25 h, so samples are more
+/// than 24 h apart and the hour of day advances by one each time (every
+/// hour of day equally often; one sample on 24 of every 25 days).
+pub const DAILY_STRIDE_S: i64 = 25 * 3600;
+
+/// Why calibration cannot proceed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibrationError {
+    #[error("epsilon = {epsilon} and beta = {beta} must both lie in (0, 1)")]
+    BadLevels { epsilon: f64, beta: f64 },
+    #[error(
+        "N_calib = {n_calib} calibration samples cannot give P(P(w in D) >= 1 - {epsilon}) >= 1 - {beta}: \
+         it needs N_calib >= log(beta)/log(1-epsilon) = {needed:.2}"
+    )]
+    TooFewCalibration {
+        n_calib: usize,
+        epsilon: f64,
+        beta: f64,
+        needed: f64,
+    },
+    #[error(
+        "only {found} decision hours at least 24 h apart could be drawn from {available} samples, {wanted} wanted"
+    )]
+    NotEnoughSpacedSamples {
+        wanted: usize,
+        found: usize,
+        available: usize,
+    },
+    #[error("no training samples are left after removing the calibration windows")]
+    NoTrainingSamples,
+}
+
+/// How the calibration samples are chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CalibrationDesign {
+    /// `n` hours drawn at random (seeded), pairwise at least 24 h apart.
+    Fixed(usize),
+    /// A 25-hour systematic sample from a seeded start (see [`DAILY_STRIDE_S`]).
+    Daily,
+}
+
+/// Indices (into the season's decision hours) of the two parts, each ascending.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Split {
+    pub train: Vec<usize>,
+    pub calib: Vec<usize>,
+}
+
+/// log(e^a + e^b) without overflow.
+fn log_add(a: f64, b: f64) -> f64 {
+    if a == f64::NEG_INFINITY {
+        return b;
+    }
+    let (hi, lo) = if a > b { (a, b) } else { (b, a) };
+    hi + (lo - hi).exp().ln_1p()
+}
+
+/// log P(X ≥ k) for X ~ Binomial(n, p), summed in log space from the top.
+pub fn log_binomial_upper_tail(n: usize, p: f64, k: usize) -> f64 {
+    if k == 0 {
+        return 0.0;
+    }
+    if k > n {
+        return f64::NEG_INFINITY;
+    }
+    // log pmf(n) = n log p; pmf(i−1)/pmf(i) = i/(n−i+1) · (1−p)/p.
+    let ratio = (1.0 - p).ln() - p.ln();
+    let mut log_pmf = n as f64 * p.ln();
+    let mut tail = log_pmf;
+    for i in (k + 1..=n).rev() {
+        log_pmf += (i as f64).ln() - ((n - i + 1) as f64).ln() + ratio;
+        tail = log_add(tail, log_pmf);
+    }
+    tail
+}
+
+/// k* (1-based) for `n_calib` scores, or the refusal when no k works.
+pub fn order_statistic_k(n_calib: usize, epsilon: f64, beta: f64) -> Result<usize, CalibrationError> {
+    if !(epsilon > 0.0 && epsilon < 1.0 && beta > 0.0 && beta < 1.0) {
+        return Err(CalibrationError::BadLevels { epsilon, beta });
+    }
+    let needed = beta.ln() / (1.0 - epsilon).ln();
+    let p = 1.0 - epsilon;
+    let log_beta = beta.ln();
+    // P(X ≤ k−1) ≥ 1−β ⇔ P(X ≥ k) ≤ β; the tail falls with k, so bisect.
+    if n_calib == 0 || log_binomial_upper_tail(n_calib, p, n_calib) > log_beta {
+        return Err(CalibrationError::TooFewCalibration {
+            n_calib,
+            epsilon,
+            beta,
+            needed,
+        });
+    }
+    let (mut lo, mut hi) = (1usize, n_calib);
+    while lo < hi {
+        let mid = (lo + hi) / 2;
+        if log_binomial_upper_tail(n_calib, p, mid) <= log_beta {
+            hi = mid;
+        } else {
+            lo = mid + 1;
+        }
+    }
+    Ok(lo)
+}
+
+/// θ and k* for another (ε, β) from the kept, ascending calibration scores.
+pub fn theta_for(sorted_scores: &[f64], epsilon: f64, beta: f64) -> Result<(f64, usize), CalibrationError> {
+    let k = order_statistic_k(sorted_scores.len(), epsilon, beta)?;
+    Ok((sorted_scores[k - 1], k))
+}
+
+/// The guarantee of one set, as a sentence for reports.
+pub fn guarantee_statement(set: &str, n_calib: usize, k: usize, epsilon: f64, beta: f64) -> String {
+    format!(
+        "{set}: theta is the {k}-th smallest of {n_calib} calibration scores, so \
+         P_D{{ P{{w_{set} in D_{set}}} >= {:.4} }} >= {:.4}",
+        1.0 - epsilon,
+        1.0 - beta
+    )
+}
+
+/// The joint statement for D_amb × D_sol by the union bound.
+pub fn joint_guarantee_statement(epsilon_amb: f64, epsilon_sol: f64, beta_amb: f64, beta_sol: f64) -> String {
+    format!(
+        "joint: by the union bound, P{{w in D_ambient x D_solar}} >= {:.4} holds with probability >= {:.4} \
+         (each set's guarantee holds separately; nothing is claimed about their dependence)",
+        1.0 - epsilon_amb - epsilon_sol,
+        (1.0 - beta_amb - beta_sol).max(0.0)
+    )
+}
+
+/// Uniform integer in [0, n) by rejection (no modulo bias).
+fn below(rng: &mut ChaCha8Rng, n: usize) -> usize {
+    let n = n as u64;
+    let zone = u64::MAX - u64::MAX % n;
+    loop {
+        let v = rng.next_u64();
+        if v < zone {
+            return (v % n) as usize;
+        }
+    }
+}
+
+/// Fisher–Yates with [`below`]: fixed by the seed, independent of `rand`'s
+/// own shuffle algorithm.
+fn shuffle(rng: &mut ChaCha8Rng, v: &mut [usize]) {
+    for i in (1..v.len()).rev() {
+        let j = below(rng, i + 1);
+        v.swap(i, j);
+    }
+}
+
+/// Split the season's decision hours (ascending Unix s) into training and
+/// calibration (DESIGN §4.2). The same seed gives the same split.
+pub fn split(
+    hours_utc: &[i64],
+    design: CalibrationDesign,
+    horizon: usize,
+    max_train: usize,
+    seed: u64,
+) -> Result<Split, CalibrationError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut calib: Vec<usize> = match design {
+        CalibrationDesign::Fixed(n) => {
+            let mut order: Vec<usize> = (0..hours_utc.len()).collect();
+            shuffle(&mut rng, &mut order);
+            let mut chosen: Vec<usize> = Vec::with_capacity(n);
+            for &i in &order {
+                if chosen.len() == n {
+                    break;
+                }
+                if chosen
+                    .iter()
+                    .all(|&c| (hours_utc[c] - hours_utc[i]).abs() >= CALIB_SPACING_S)
+                {
+                    chosen.push(i);
+                }
+            }
+            if chosen.len() < n {
+                return Err(CalibrationError::NotEnoughSpacedSamples {
+                    wanted: n,
+                    found: chosen.len(),
+                    available: hours_utc.len(),
+                });
+            }
+            chosen
+        }
+        CalibrationDesign::Daily => {
+            let (Some(&first), Some(&last)) = (hours_utc.first(), hours_utc.last()) else {
+                return Err(CalibrationError::NotEnoughSpacedSamples {
+                    wanted: 1,
+                    found: 0,
+                    available: 0,
+                });
+            };
+            let mut t = first + 3600 * below(&mut rng, (DAILY_STRIDE_S / 3600) as usize) as i64;
+            let mut chosen = Vec::new();
+            while t <= last {
+                // A missing hour (no forecast or observation) is skipped, not moved.
+                if let Ok(i) = hours_utc.binary_search(&t) {
+                    chosen.push(i);
+                }
+                t += DAILY_STRIDE_S;
+            }
+            chosen
+        }
+    };
+    calib.sort_unstable();
+    let h = horizon as i64 * 3600;
+    let mut train: Vec<usize> = (0..hours_utc.len())
+        .filter(|&i| {
+            let t = hours_utc[i];
+            // Calibration hours are sorted: only the nearest two can be within H.
+            let p = calib.partition_point(|&c| hours_utc[c] < t);
+            let near = |c: usize| (hours_utc[c] - t).abs() < h;
+            !(p < calib.len() && near(calib[p]) || p > 0 && near(calib[p - 1]))
+        })
+        .collect();
+    if train.is_empty() {
+        return Err(CalibrationError::NoTrainingSamples);
+    }
+    if train.len() > max_train {
+        shuffle(&mut rng, &mut train);
+        train.truncate(max_train);
+        train.sort_unstable();
+    }
+    Ok(Split { train, calib })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// P(X ≥ k) by direct summation with exact binomial coefficients (small n).
+    fn upper_tail_direct(n: usize, p: f64, k: usize) -> f64 {
+        let mut total = 0.0;
+        for i in k..=n {
+            let mut c = 1.0_f64;
+            for j in 0..i {
+                c = c * (n - j) as f64 / (j + 1) as f64;
+            }
+            total += c * p.powi(i as i32) * (1.0 - p).powi((n - i) as i32);
+        }
+        total
+    }
+
+    #[test]
+    fn log_tail_matches_direct_sum_for_small_n() {
+        for &n in &[1usize, 5, 20, 45, 60] {
+            for &p in &[0.5, 0.9, 0.95] {
+                for k in 0..=n + 1 {
+                    let direct = upper_tail_direct(n, p, k);
+                    let ours = log_binomial_upper_tail(n, p, k).exp();
+                    assert!(
+                        (direct - ours).abs() <= 1e-12 * direct.max(1e-300) + 1e-300,
+                        "n {n} p {p} k {k}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn paper_setting_uses_the_maximum() {
+        // 45 ≥ log 0.1 / log 0.95 = 44.89: P(X ≥ 45) = 0.95^45 = 0.0994 ≤ 0.1.
+        assert_eq!(order_statistic_k(45, 0.05, 0.10), Ok(45));
+        let err = order_statistic_k(44, 0.05, 0.10).unwrap_err();
+        assert!(
+            matches!(err, CalibrationError::TooFewCalibration { n_calib: 44, .. }),
+            "{err}"
+        );
+        assert!(err.to_string().contains("44.89"), "{err}");
+    }
+
+    #[test]
+    fn k_is_the_smallest_satisfying_the_rule_small_n() {
+        for &n in &[45usize, 50, 60, 100, 150] {
+            for &(eps, beta) in &[(0.05, 0.1), (0.1, 0.1), (0.2, 0.05), (0.3, 0.1)] {
+                let k = order_statistic_k(n, eps, beta).unwrap();
+                let p = 1.0 - eps;
+                // P(X ≤ k−1) = 1 − P(X ≥ k), by direct summation.
+                assert!(
+                    1.0 - upper_tail_direct(n, p, k) >= 1.0 - beta - 1e-12,
+                    "n {n} eps {eps}"
+                );
+                if k > 1 {
+                    assert!(
+                        1.0 - upper_tail_direct(n, p, k - 1) < 1.0 - beta,
+                        "n {n} eps {eps}: k-1 also works"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn large_n_has_no_overflow_and_agrees_with_the_normal_quantile() {
+        // n = 5000: the direct binomial coefficients overflow f64 (C(5000, 2500) ~ 1e1503).
+        let (n, eps, beta) = (5000usize, 0.05, 0.10);
+        let k = order_statistic_k(n, eps, beta).unwrap();
+        let p = 1.0 - eps;
+        assert!(log_binomial_upper_tail(n, p, k) <= beta.ln());
+        assert!(log_binomial_upper_tail(n, p, k - 1) > beta.ln());
+        // Normal approximation with continuity correction: k−1 ≈ np + z σ − 0.5, z_{0.9} = 1.2816.
+        let sigma = (n as f64 * p * eps).sqrt();
+        let approx = n as f64 * p + 1.2816 * sigma + 0.5;
+        assert!((k as f64 - approx).abs() <= 3.0, "k {k} vs normal {approx}");
+        // Independent formulation: the tail from the lower side in log space.
+        let mut log_pmf = n as f64 * eps.ln();
+        let mut lower = log_pmf; // log P(X ≤ 0)
+        for i in 1..k {
+            log_pmf += ((n - i + 1) as f64).ln() - (i as f64).ln() + p.ln() - eps.ln();
+            lower = log_add(lower, log_pmf);
+        }
+        let cdf = lower.exp();
+        assert!(cdf >= 1.0 - beta && cdf - (1.0 - beta) < 0.02, "P(X <= k-1) = {cdf}");
+    }
+
+    #[test]
+    fn theta_for_reads_the_order_statistic() {
+        let scores: Vec<f64> = (1..=100).map(|v| v as f64).collect();
+        let (theta, k) = theta_for(&scores, 0.05, 0.10).unwrap();
+        assert_eq!(theta, k as f64);
+        let (theta_30, _) = theta_for(&scores, 0.30, 0.10).unwrap();
+        assert!(theta_30 < theta);
+    }
+
+    fn season(hours: i64) -> Vec<i64> {
+        let t0 = 1_483_228_800; // 2017-01-01T00:00Z
+        (0..hours).map(|i| t0 + 3600 * i).collect()
+    }
+
+    #[test]
+    fn fixed_split_is_spaced_disjoint_and_seeded() {
+        let hours = season(181 * 24);
+        let s = split(&hours, CalibrationDesign::Fixed(45), 5, 1000, 42).unwrap();
+        assert_eq!(s.calib.len(), 45);
+        assert_eq!(s.train.len(), 1000);
+        for w in s.calib.windows(2) {
+            assert!(hours[w[1]] - hours[w[0]] >= CALIB_SPACING_S);
+        }
+        for &t in &s.train {
+            for &c in &s.calib {
+                assert!((hours[t] - hours[c]).abs() >= 5 * 3600, "train {t} overlaps calib {c}");
+            }
+        }
+        assert_eq!(s, split(&hours, CalibrationDesign::Fixed(45), 5, 1000, 42).unwrap());
+        assert_ne!(s, split(&hours, CalibrationDesign::Fixed(45), 5, 1000, 43).unwrap());
+        // Without subsampling: everything except 45 windows of 2H−1 = 9 hours.
+        let full = split(&hours, CalibrationDesign::Fixed(45), 5, usize::MAX, 42).unwrap();
+        assert_eq!(full.train.len(), hours.len() - 45 * 9);
+    }
+
+    #[test]
+    fn daily_split_visits_every_hour_of_day() {
+        let mut hours = season(181 * 24);
+        hours.retain(|t| (t / 3600) % 97 != 0); // some missing hours
+        let s = split(&hours, CalibrationDesign::Daily, 5, usize::MAX, 1).unwrap();
+        assert!(s.calib.len() > 160, "{}", s.calib.len());
+        let mut seen = [0usize; 24];
+        for w in s.calib.windows(2) {
+            assert!(hours[w[1]] - hours[w[0]] >= CALIB_SPACING_S);
+        }
+        for &c in &s.calib {
+            seen[((hours[c] / 3600) % 24) as usize] += 1;
+        }
+        assert!(seen.iter().all(|&v| v >= 5), "{seen:?}");
+    }
+
+    #[test]
+    fn too_dense_request_is_refused() {
+        let hours = season(10 * 24);
+        let err = split(&hours, CalibrationDesign::Fixed(45), 5, 1000, 0).unwrap_err();
+        assert!(matches!(
+            err,
+            CalibrationError::NotEnoughSpacedSamples { wanted: 45, .. }
+        ));
+    }
+}

@@ -1,1 +1,399 @@
-//! (in progress)
+//! The nightly retraining job as a library call: error samples of the
+//! training season → seeded training–calibration split → SVC-WGIK per
+//! disturbance → θ by the order-statistic rule → model, Kalman gain and RMPC
+//! σ → one [`Artifact`] (DESIGN §4, §6).
+//!
+//! Deterministic: the same input files, options and seed give the same
+//! artifact, bit for bit (no wall clock, no thread-dependent sums, no hash
+//! maps in anything that reaches the payload).
+//!
+//! Requirements on the problem: the training season yields enough decision
+//! hours for N_calib samples 24 h apart plus at least two training samples,
+//! and N_calib ≥ log β / log(1 − ε).
+
+use std::path::{Path, PathBuf};
+
+use ddrmpc_online::artifact::{Artifact, Cost, InputFile, Provenance, Sets, SiteInfo, SvcSet, FORMAT_VERSION};
+use ddrmpc_online::encoding::{hex, sha256};
+use ddrmpc_online::schedule::Schedule;
+use ddrmpc_online::time::{civil_from_unix, format_utc};
+
+use crate::calibrate::{self, CalibrationDesign, CalibrationError, Split};
+use crate::discretize::{greenhouse_model, ModelError};
+use crate::kalman::{steady_state_estimator, KalmanError, NoiseAssumptions};
+use crate::observations::{read_observations_csv, ObservationsError};
+use crate::rc::NodeResolution;
+use crate::samples::{error_samples, ErrorSamples, SamplesError};
+use crate::site::{Season, Site};
+use crate::svc::{self, fit_svc, SmoSettings, SvcError};
+
+/// Options of a fit, validated by [`FitOptions::check`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitOptions {
+    /// SVC outlier fraction bound ν (default 0.05).
+    pub nu: f64,
+    /// Training samples kept after the split (seeded subsample; default 1000).
+    pub max_train: usize,
+    pub calibration: CalibrationDesign,
+    /// 1 − ε is the coverage each set is calibrated for (default 0.05).
+    pub epsilon: f64,
+    /// Confidence 1 − β of the coverage statement (default 0.10).
+    pub beta: f64,
+    pub seed: u64,
+    /// Prediction horizon H [h] (default 5).
+    pub horizon: usize,
+    /// Creation time to record; `None` takes the last observation hour.
+    pub created_at_utc: Option<i64>,
+    pub smo: SmoSettings,
+    pub noise: NoiseAssumptions,
+    /// Also solve each training QP with clarabel and report the objective
+    /// difference (slow for large N: P is dense).
+    pub check_solver: bool,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        FitOptions {
+            nu: 0.05,
+            max_train: 1000,
+            calibration: CalibrationDesign::Fixed(45),
+            epsilon: 0.05,
+            beta: 0.10,
+            seed: 1,
+            horizon: 5,
+            created_at_utc: None,
+            smo: SmoSettings::default(),
+            noise: NoiseAssumptions::default(),
+            check_solver: false,
+        }
+    }
+}
+
+/// The files a fit reads.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitInputs {
+    pub observations: PathBuf,
+    pub forecasts: PathBuf,
+    pub spec: PathBuf,
+}
+
+/// Why a fit failed.
+#[derive(Debug, thiserror::Error)]
+pub enum FitError {
+    #[error("option {name} = {value}: {why}")]
+    BadOption {
+        name: &'static str,
+        value: String,
+        why: &'static str,
+    },
+    #[error("cannot read {path} to record its SHA-256: {source}")]
+    Hash {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("error samples of the training season: {0}")]
+    Samples(#[from] SamplesError),
+    #[error("observations: {0}")]
+    Observations(#[from] ObservationsError),
+    #[error("training-calibration split: {0}")]
+    Calibration(#[from] CalibrationError),
+    #[error("{set} set: {source}")]
+    Svc {
+        set: &'static str,
+        #[source]
+        source: SvcError,
+    },
+    #[error("greenhouse model: {0}")]
+    Model(#[from] ModelError),
+    #[error("Kalman gain: {0}")]
+    Kalman(#[from] KalmanError),
+    #[error("{set} set: the clarabel check of the SMO solution failed: {message}")]
+    SolverCheck { set: &'static str, message: String },
+    #[error("the training samples of {what} have zero spread: the RMPC σ would be 0")]
+    ZeroSigma { what: String },
+}
+
+impl FitOptions {
+    pub fn check(&self) -> Result<(), FitError> {
+        let bad = |name, value: String, why| Err(FitError::BadOption { name, value, why });
+        if !(self.nu > 0.0 && self.nu <= 1.0) {
+            return bad("nu", self.nu.to_string(), "must lie in (0, 1]");
+        }
+        if self.max_train < 2 {
+            return bad("max_train", self.max_train.to_string(), "must be at least 2");
+        }
+        if !(self.epsilon > 0.0 && self.epsilon < 1.0) {
+            return bad("epsilon", self.epsilon.to_string(), "must lie in (0, 1)");
+        }
+        if !(self.beta > 0.0 && self.beta < 1.0) {
+            return bad("beta", self.beta.to_string(), "must lie in (0, 1)");
+        }
+        if self.horizon == 0 || self.horizon > 24 {
+            return bad("horizon", self.horizon.to_string(), "must lie in [1, 24]");
+        }
+        if let CalibrationDesign::Fixed(n) = self.calibration {
+            // Refuse before any work when the rule cannot hold.
+            calibrate::order_statistic_k(n, self.epsilon, self.beta)?;
+        }
+        Ok(())
+    }
+}
+
+/// A fit's figures for the summary (not part of the artifact).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SetSummary {
+    pub name: &'static str,
+    pub n_train: usize,
+    pub n_sv: usize,
+    pub n_bsv: usize,
+    pub n_outliers: usize,
+    pub theta: f64,
+    pub theta_train: f64,
+    pub order_statistic_k: usize,
+    pub n_calib: usize,
+    pub smo_iterations: usize,
+    pub kkt_gap: f64,
+    /// |SMO − clarabel| / |clarabel| of the dual objective, when checked.
+    pub clarabel_rel_diff: Option<f64>,
+}
+
+/// The artifact and the figures of the fit.
+#[derive(Debug, Clone)]
+pub struct Fitted {
+    pub artifact: Artifact,
+    pub samples: usize,
+    pub ambient: SetSummary,
+    pub solar: SetSummary,
+}
+
+/// Fit one set on the training rows of `w` and calibrate it on the calibration rows.
+pub fn fit_set(
+    name: &'static str,
+    w: &[Vec<f64>],
+    hours_utc: &[i64],
+    split: &Split,
+    options: &FitOptions,
+) -> Result<(SvcSet, SetSummary), FitError> {
+    let train: Vec<Vec<f64>> = split.train.iter().map(|&i| w[i].clone()).collect();
+    let model = fit_svc(&train, options.nu, options.smo).map_err(|source| FitError::Svc { set: name, source })?;
+    let mut set = SvcSet {
+        q: model.q.clone(),
+        support_vectors: model.support_vectors.clone(),
+        alpha: model.alpha.clone(),
+        theta: 0.0,
+        nu: options.nu,
+        l: model.l.clone(),
+        n_train: model.n_train,
+        n_bsv: model.n_bsv,
+        n_calib: split.calib.len(),
+        epsilon: options.epsilon,
+        beta: options.beta,
+        calibration_scores: Vec::new(),
+        order_statistic_k: 0,
+        train_hours_utc: split.train.iter().map(|&i| hours_utc[i]).collect(),
+        calib_hours_utc: split.calib.iter().map(|&i| hours_utc[i]).collect(),
+    };
+    // Scores with the artifact's own f, so an audit recomputes them exactly.
+    let mut scores: Vec<f64> = split.calib.iter().map(|&i| set.score(&w[i])).collect();
+    scores.sort_by(f64::total_cmp);
+    let (theta, k) = calibrate::theta_for(&scores, options.epsilon, options.beta)?;
+    set.theta = theta;
+    set.order_statistic_k = k;
+    set.calibration_scores = scores;
+    let summary = SetSummary {
+        name,
+        n_train: model.n_train,
+        n_sv: model.n_sv(),
+        n_bsv: model.n_bsv,
+        n_outliers: model.n_outliers,
+        theta,
+        theta_train: model.theta_train,
+        order_statistic_k: k,
+        n_calib: split.calib.len(),
+        smo_iterations: model.iterations,
+        kkt_gap: model.kkt_gap,
+        clarabel_rel_diff: if options.check_solver {
+            Some(clarabel_check(name, &train, &model)?)
+        } else {
+            None
+        },
+    };
+    Ok((set, summary))
+}
+
+/// Relative difference of the SMO dual objective from clarabel's on the same QP.
+fn clarabel_check(set: &'static str, train: &[Vec<f64>], model: &svc::SvcModel) -> Result<f64, FitError> {
+    let z: Vec<Vec<f64>> = train.iter().map(|u| svc::wgik::apply(&model.q, u)).collect();
+    let dist = svc::wgik::distance_matrix(&z);
+    let n = train.len();
+    let c_box = 1.0 / (n as f64 * model.nu);
+    let qp = svc::reference::solve_with_clarabel(&dist, n, c_box, model.l.iter().sum())
+        .map_err(|message| FitError::SolverCheck { set, message })?;
+    Ok((model.objective - qp.objective).abs() / qp.objective.abs().max(f64::MIN_POSITIVE))
+}
+
+/// Sample standard deviation of each column of the selected rows.
+fn column_std(w: &[Vec<f64>], rows: &[usize], what: &str) -> Result<Vec<f64>, FitError> {
+    let n = rows.len() as f64;
+    let d = w[rows[0]].len();
+    (0..d)
+        .map(|k| {
+            let mean = rows.iter().map(|&i| w[i][k]).sum::<f64>() / n;
+            let var = rows.iter().map(|&i| (w[i][k] - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+            let s = var.sqrt();
+            if s > 0.0 {
+                Ok(s)
+            } else {
+                Err(FitError::ZeroSigma {
+                    what: format!("{what} lead {k}"),
+                })
+            }
+        })
+        .collect()
+}
+
+fn input_file(path: &Path) -> Result<InputFile, FitError> {
+    let bytes = std::fs::read(path).map_err(|source| FitError::Hash {
+        path: path.display().to_string(),
+        source,
+    })?;
+    Ok(InputFile {
+        path: path.display().to_string(),
+        sha256: hex(&sha256(&bytes)),
+        bytes: bytes.len() as u64,
+    })
+}
+
+/// `YYYY-MM-DD` of an instant in local standard time (UTC + `offset_h`).
+fn date_local(t_utc: i64, offset_h: i32) -> String {
+    let c = civil_from_unix(t_utc + offset_h as i64 * 3600);
+    format!("{:04}-{:02}-{:02}", c.year, c.month, c.day)
+}
+
+fn season_text(s: &Season) -> String {
+    format!("{} .. {}", format_utc(s.start_utc), format_utc(s.end_utc))
+}
+
+/// The training season's error samples (the same call the audit makes).
+pub fn training_samples(site: &Site, inputs: &FitInputs, horizon: usize) -> Result<ErrorSamples, FitError> {
+    Ok(error_samples(
+        &inputs.observations,
+        &inputs.forecasts,
+        site,
+        &site.train,
+        horizon,
+    )?)
+}
+
+/// Run the whole fit. See the module docs.
+pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitted, FitError> {
+    options.check()?;
+    let h = options.horizon;
+    let samples = training_samples(site, inputs, h)?;
+    let hours = &samples.decision_hours_utc;
+    let split = calibrate::split(hours, options.calibration, h, options.max_train, options.seed)?;
+    let (ambient, ambient_summary) = fit_set("ambient", &samples.ambient, hours, &split, options)?;
+    let (solar, solar_summary) = fit_set("solar", &samples.solar, hours, &split, options)?;
+
+    let gm = greenhouse_model(&inputs.spec, NodeResolution::PerElement)?;
+    let model = gm.discrete;
+    let u_max_w = gm.spec.heater.max_power_w;
+    let estimator = steady_state_estimator(&model, &options.noise)?;
+    let mut rmpc_sigma = column_std(&samples.ambient, &split.train, "ambient")?;
+    rmpc_sigma.extend(column_std(&samples.solar, &split.train, "solar")?);
+
+    let created_at_utc = match options.created_at_utc {
+        Some(t) => t,
+        None => read_observations_csv(&inputs.observations)?
+            .last()
+            .map_or(site.train.end_utc, |r| r.time_utc),
+    };
+    let mut files: Vec<PathBuf> = vec![site.path.clone(), inputs.spec.clone()];
+    files.extend(site.weather.files.iter().cloned());
+    if let Some(irr) = &site.irradiance {
+        files.extend(irr.files.iter().cloned());
+    }
+    files.push(inputs.observations.clone());
+    files.push(inputs.forecasts.clone());
+    let inputs_recorded = files
+        .iter()
+        .map(|p| input_file(p.as_path()))
+        .collect::<Result<Vec<_>, _>>()?;
+    let design = match options.calibration {
+        CalibrationDesign::Fixed(n) => format!("fixed {n}"),
+        CalibrationDesign::Daily => "daily (25 h stride)".to_string(),
+    };
+    let settings: Vec<(String, String)> = vec![
+        ("nu".into(), options.nu.to_string()),
+        ("max_train".into(), options.max_train.to_string()),
+        ("calibration".into(), design),
+        ("epsilon".into(), options.epsilon.to_string()),
+        ("beta".into(), options.beta.to_string()),
+        ("horizon_h".into(), h.to_string()),
+        ("train_season_utc".into(), season_text(&site.train)),
+        ("eval_season_utc".into(), season_text(&site.eval)),
+        ("season_samples".into(), samples.len().to_string()),
+        ("smo_tol".into(), options.smo.tol.to_string()),
+        ("eigenvalue_floor".into(), svc::wgik::EIGENVALUE_FLOOR.to_string()),
+        ("wgik_offset_margin".into(), svc::wgik::OFFSET_MARGIN.to_string()),
+        ("alpha_tol".into(), svc::ALPHA_TOL.to_string()),
+        ("node_resolution".into(), "per-element".into()),
+        (
+            "kalman_process_std_air_k".into(),
+            options.noise.process_std_air_k.to_string(),
+        ),
+        (
+            "kalman_process_std_other_k".into(),
+            options.noise.process_std_other_k.to_string(),
+        ),
+        (
+            "kalman_measurement_std_k".into(),
+            options.noise.measurement_std_k.to_string(),
+        ),
+    ];
+    let dt_s = model.dt_s;
+    let artifact = Artifact {
+        format_version: FORMAT_VERSION,
+        horizon: h,
+        dt_s,
+        u_max_w,
+        model,
+        schedule: Schedule {
+            utc_offset_h: site.utc_offset_h,
+            ..Schedule::default()
+        },
+        site: SiteInfo {
+            name: site.name.clone(),
+            latitude_deg: site.latitude_deg,
+            longitude_deg: site.longitude_deg,
+            ground_c: site.ground_c,
+        },
+        // ρ = 1e3 · u_max · Δt per K (DESIGN §5), in kWh per K.
+        cost: Cost {
+            penalty_kwh_per_k: 1e3 * (u_max_w / 1e3) * (dt_s / 3600.0),
+        },
+        sets: Sets { ambient, solar },
+        rmpc_sigma,
+        estimator,
+        provenance: Provenance {
+            tool: "ddrmpc-train fit".into(),
+            tool_version: env!("CARGO_PKG_VERSION").into(),
+            created_at_utc: format_utc(created_at_utc),
+            site_file: site.path.display().to_string(),
+            inputs: inputs_recorded,
+            train_season: [
+                date_local(site.train.start_utc, site.utc_offset_h),
+                date_local(site.train.end_utc - 1, site.utc_offset_h),
+            ],
+            seed: options.seed,
+            settings,
+        },
+    };
+    Ok(Fitted {
+        artifact,
+        samples: samples.len(),
+        ambient: ambient_summary,
+        solar: solar_summary,
+    })
+}

@@ -1,10 +1,183 @@
-//! `ddrmpc-train fit` (in progress).
+//! `ddrmpc-train fit`: the nightly retraining job. Imports the site (unless
+//! observation and forecast files are given), fits and calibrates both
+//! uncertainty sets, and writes the artifact atomically.
 
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context;
+use ddrmpc_online::encoding::{encode, validate, write_atomic};
+use ddrmpc_online::time::parse_utc;
+
+use crate::calibrate::{self, CalibrationDesign};
+use crate::cli::data::prepare_site;
+use crate::fit::{fit, FitInputs, FitOptions, SetSummary};
+use crate::site::Site;
+use crate::spec::default_spec_path;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Calibration {
+    /// `--n-calib` hours drawn with the seed, at least 24 h apart.
+    Fixed,
+    /// One hour every 25 h over the whole season (all hours of day alike).
+    Daily,
+}
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Site file (`data/sites/*.toml`).
+    #[arg(long)]
+    pub site: PathBuf,
+    /// SVC outlier fraction bound ν.
+    #[arg(long, default_value_t = 0.05)]
+    pub nu: f64,
+    /// Training samples kept (seeded subsample of the non-calibration hours).
+    #[arg(long, default_value_t = 1000)]
+    pub max_train: usize,
+    /// Calibration samples for `--calibration fixed`.
+    #[arg(long, default_value_t = 45)]
+    pub n_calib: usize,
+    #[arg(long, value_enum, default_value_t = Calibration::Fixed)]
+    pub calibration: Calibration,
+    /// Each set holds the next error with probability at least 1 − ε ...
+    #[arg(long, default_value_t = 0.05)]
+    pub epsilon: f64,
+    /// ... with confidence at least 1 − β over the calibration draw.
+    #[arg(long, default_value_t = 0.10)]
+    pub beta: f64,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Prediction horizon H [h].
+    #[arg(long, default_value_t = 5)]
+    pub horizon: usize,
+    /// Creation time to record (`YYYY-MM-DDTHH:MM:SSZ`) [default: the last observation hour].
+    #[arg(long)]
+    pub created_at: Option<String>,
+    /// Observation CSV (skips the import; needs --forecasts too).
+    #[arg(long, requires = "forecasts")]
+    pub observations: Option<PathBuf>,
+    /// Forecast archive CSV (skips the baseline forecaster; needs --observations too).
+    #[arg(long, requires = "observations")]
+    pub forecasts: Option<PathBuf>,
+    /// Directory for the imported observations and forecasts
+    /// [default: <system temp dir>/ddrmpc-train-data/<site file stem>].
+    #[arg(long)]
+    pub work: Option<PathBuf>,
+    /// Greenhouse spec [default: data/greenhouse.toml].
+    #[arg(long)]
+    pub spec: Option<PathBuf>,
+    /// Also solve each training QP with clarabel and print how far SMO is from it.
+    #[arg(long)]
+    pub check_solver: bool,
+    /// Artifact to write.
+    #[arg(short = 'o', long = "output")]
+    pub output: PathBuf,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("`fit` is not available yet")
+/// Observation and forecast files for `site`: the given ones, or imported and
+/// forecast into the work directory.
+pub fn site_inputs(
+    site: &Site,
+    observations: Option<&Path>,
+    forecasts: Option<&Path>,
+    work: Option<&Path>,
+    horizon: usize,
+) -> anyhow::Result<(PathBuf, PathBuf)> {
+    if let (Some(o), Some(f)) = (observations, forecasts) {
+        return Ok((o.to_path_buf(), f.to_path_buf()));
+    }
+    let work = work.map(Path::to_path_buf).unwrap_or_else(|| {
+        let stem = site
+            .path
+            .file_stem()
+            .map_or_else(|| "site".to_string(), |s| s.to_string_lossy().into_owned());
+        std::env::temp_dir().join("ddrmpc-train-data").join(stem)
+    });
+    let prepared = prepare_site(site, &work, horizon)?;
+    Ok((prepared.observations_path, prepared.forecasts_path))
+}
+
+fn summary_line(s: &SetSummary) -> String {
+    format!(
+        "{:<8} N_train {:>5}  SV {:>4}  BSV {:>4}  outliers {:>4}  theta {:>12.6}  (k* = {} of {} calibration scores; theta_train {:.6}; SMO {} iterations, KKT gap {:.1e})",
+        s.name,
+        s.n_train,
+        s.n_sv,
+        s.n_bsv,
+        s.n_outliers,
+        s.theta,
+        s.order_statistic_k,
+        s.n_calib,
+        s.theta_train,
+        s.smo_iterations,
+        s.kkt_gap
+    ) + &s.clarabel_rel_diff.map_or(String::new(), |d| format!("; SMO vs clarabel objective rel. diff {d:.1e}"))
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    let site = Site::load(&args.site)?;
+    let created_at_utc = match &args.created_at {
+        Some(text) => Some(parse_utc(text).with_context(|| format!("--created-at {text:?}"))?),
+        None => None,
+    };
+    let options = FitOptions {
+        nu: args.nu,
+        max_train: args.max_train,
+        calibration: match args.calibration {
+            Calibration::Fixed => CalibrationDesign::Fixed(args.n_calib),
+            Calibration::Daily => CalibrationDesign::Daily,
+        },
+        epsilon: args.epsilon,
+        beta: args.beta,
+        seed: args.seed,
+        horizon: args.horizon,
+        created_at_utc,
+        check_solver: args.check_solver,
+        ..FitOptions::default()
+    };
+    options.check()?;
+    let (observations, forecasts) = site_inputs(
+        &site,
+        args.observations.as_deref(),
+        args.forecasts.as_deref(),
+        args.work.as_deref(),
+        args.horizon,
+    )?;
+    let inputs = FitInputs {
+        observations,
+        forecasts,
+        spec: args.spec.clone().unwrap_or_else(default_spec_path),
+    };
+    let fitted = fit(&site, &inputs, &options).with_context(|| format!("fitting site {}", args.site.display()))?;
+    validate(&fitted.artifact).context("the fitted artifact does not validate")?;
+    let bytes = encode(&fitted.artifact);
+    write_atomic(&args.output, &bytes).with_context(|| format!("writing {}", args.output.display()))?;
+
+    let a = &fitted.artifact;
+    println!(
+        "site {}: {} training-season samples, seed {}",
+        site.name, fitted.samples, options.seed
+    );
+    println!("{}", summary_line(&fitted.ambient));
+    println!("{}", summary_line(&fitted.solar));
+    for (name, s) in [("ambient", &a.sets.ambient), ("solar", &a.sets.solar)] {
+        println!(
+            "{}",
+            calibrate::guarantee_statement(name, s.n_calib, s.order_statistic_k, s.epsilon, s.beta)
+        );
+    }
+    println!(
+        "{}",
+        calibrate::joint_guarantee_statement(
+            a.sets.ambient.epsilon,
+            a.sets.solar.epsilon,
+            a.sets.ambient.beta,
+            a.sets.solar.beta
+        )
+    );
+    println!("wrote {} ({} bytes)", args.output.display(), bytes.len());
+    eprintln!("fit took {:.2} s", started.elapsed().as_secs_f64());
+    Ok(ExitCode::SUCCESS)
 }

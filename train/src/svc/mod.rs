@@ -125,7 +125,12 @@ pub fn fit_svc(samples: &[Vec<f64>], nu: f64, settings: SmoSettings) -> Result<S
     }
     // f at the support vectors only (the dropped α ≤ tol change f by < tol·max D).
     let theta_train = if bsv_scores.is_empty() {
-        0.5 * (inside_max.max(0.0) + if outlier_min.is_finite() { outlier_min } else { inside_max })
+        0.5 * (inside_max.max(0.0)
+            + if outlier_min.is_finite() {
+                outlier_min
+            } else {
+                inside_max
+            })
     } else {
         bsv_scores.iter().sum::<f64>() / bsv_scores.len() as f64
     };

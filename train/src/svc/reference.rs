@@ -56,13 +56,16 @@ pub fn solve_with_clarabel(dist: &[f64], n: usize, c_box: f64, kernel_offset: f6
         .tol_feas(1e-10)
         .build()
         .map_err(|e| format!("clarabel settings: {e}"))?;
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| format!("clarabel setup: {e}"))?;
+    let mut solver =
+        DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| format!("clarabel setup: {e}"))?;
     solver.solve();
     let status = solver.solution.status;
     if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
         return Err(format!("clarabel status {status:?}"));
     }
     let alpha = solver.solution.x.clone();
-    let objective = (0..n).map(|i| alpha[i] * (0..n).map(|j| dist[i * n + j] * alpha[j]).sum::<f64>()).sum();
+    let objective = (0..n)
+        .map(|i| alpha[i] * (0..n).map(|j| dist[i * n + j] * alpha[j]).sum::<f64>())
+        .sum();
     Ok(QpSolution { alpha, objective })
 }

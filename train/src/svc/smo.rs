@@ -44,7 +44,10 @@ pub struct SmoSettings {
 
 impl Default for SmoSettings {
     fn default() -> Self {
-        SmoSettings { tol: DEFAULT_TOL, max_iter: 10_000_000 }
+        SmoSettings {
+            tol: DEFAULT_TOL,
+            max_iter: 10_000_000,
+        }
     }
 }
 
@@ -74,7 +77,10 @@ pub struct SmoNotConverged {
 #[track_caller]
 pub fn solve(dist: &[f64], n: usize, c_box: f64, settings: SmoSettings) -> Result<SmoSolution, SmoNotConverged> {
     assert_eq!(dist.len(), n * n, "distance matrix is not N × N");
-    assert!(n >= 1 && c_box * n as f64 >= 1.0 - 1e-12, "infeasible box: C = {c_box}, N = {n}");
+    assert!(
+        n >= 1 && c_box * n as f64 >= 1.0 - 1e-12,
+        "infeasible box: C = {c_box}, N = {n}"
+    );
     let scale = dist.iter().fold(1.0_f64, |m, &v| m.max(v));
     let tol_abs = settings.tol * scale;
 
@@ -135,11 +141,14 @@ pub fn solve(dist: &[f64], n: usize, c_box: f64, settings: SmoSettings) -> Resul
         }
         let gap = g_max - g_min;
         if i_sel == usize::MAX || j_sel == usize::MAX || gap <= tol_abs {
-            let objective = alpha.iter().zip(&s).map(|(a, v)| a * v).sum();
-            return Ok(SmoSolution { alpha, objective, scores: s, kkt_gap: gap.max(0.0), iterations });
+            return Ok(finish(dist, n, alpha, gap.max(0.0), iterations));
         }
         if iterations >= settings.max_iter {
-            return Err(SmoNotConverged { iterations, gap, tol: tol_abs });
+            return Err(SmoNotConverged {
+                iterations,
+                gap,
+                tol: tol_abs,
+            });
         }
         iterations += 1;
         let (i, j) = (i_sel, j_sel);
@@ -155,8 +164,7 @@ pub fn solve(dist: &[f64], n: usize, c_box: f64, settings: SmoSettings) -> Resul
         let delta = (b_ij / a_ij).min(c_box - alpha[i]).min(alpha[j]);
         if delta <= 0.0 {
             // Round-off left nothing to move; the pair is optimal to machine precision.
-            let objective = alpha.iter().zip(&s).map(|(a, v)| a * v).sum();
-            return Ok(SmoSolution { alpha, objective, scores: s, kkt_gap: gap, iterations });
+            return Ok(finish(dist, n, alpha, gap, iterations));
         }
         alpha[i] += delta;
         alpha[j] -= delta;
@@ -171,5 +179,20 @@ pub fn solve(dist: &[f64], n: usize, c_box: f64, settings: SmoSettings) -> Resul
         for t in 0..n {
             s[t] += delta * (row_i[t] - row_j[t]);
         }
+    }
+}
+
+/// The solution with Dα recomputed from scratch (no drift from the updates).
+fn finish(dist: &[f64], n: usize, alpha: Vec<f64>, kkt_gap: f64, iterations: usize) -> SmoSolution {
+    let scores: Vec<f64> = (0..n)
+        .map(|i| (0..n).map(|j| dist[i * n + j] * alpha[j]).sum())
+        .collect();
+    let objective = alpha.iter().zip(&scores).map(|(a, v)| a * v).sum();
+    SmoSolution {
+        alpha,
+        objective,
+        scores,
+        kkt_gap,
+        iterations,
     }
 }

@@ -33,13 +33,23 @@ fn solar_like(rng: &mut ChaCha8Rng, n: usize) -> Vec<Vec<f64>> {
         .map(|_| {
             let night = uniform(rng) < 0.35;
             let dark_from = if night { 0 } else { 2 + (rng.next_u64() % 4) as usize };
-            (0..5).map(|k| if k >= dark_from { 0.0 } else { 120.0 * normal(rng) * (1.0 + uniform(rng)) }).collect()
+            (0..5)
+                .map(|k| {
+                    if k >= dark_from {
+                        0.0
+                    } else {
+                        120.0 * normal(rng) * (1.0 + uniform(rng))
+                    }
+                })
+                .collect()
         })
         .collect()
 }
 
 fn random_cloud(rng: &mut ChaCha8Rng, n: usize, d: usize) -> Vec<Vec<f64>> {
-    (0..n).map(|_| (0..d).map(|_| 3.0 * uniform(rng) - 1.0).collect()).collect()
+    (0..n)
+        .map(|_| (0..d).map(|_| 3.0 * uniform(rng) - 1.0).collect())
+        .collect()
 }
 
 fn compare_with_clarabel(samples: &[Vec<f64>], nu: f64) {
@@ -52,7 +62,12 @@ fn compare_with_clarabel(samples: &[Vec<f64>], nu: f64) {
     let smo = smo::solve(&dist, n, c_box, SmoSettings::default()).unwrap();
     let qp = reference::solve_with_clarabel(&dist, n, c_box, l.iter().sum()).unwrap();
     let rel = (smo.objective - qp.objective).abs() / qp.objective.abs().max(1.0);
-    assert!(rel <= 1e-6, "N = {n}: SMO {} vs clarabel {} (rel {rel:e})", smo.objective, qp.objective);
+    assert!(
+        rel <= 1e-6,
+        "N = {n}: SMO {} vs clarabel {} (rel {rel:e})",
+        smo.objective,
+        qp.objective
+    );
     // SMO is feasible exactly (clarabel only to its tolerance).
     let sum: f64 = smo.alpha.iter().sum();
     assert!((sum - 1.0).abs() < 1e-12, "Σα = {sum}");
@@ -87,7 +102,11 @@ fn support_vector_classes_follow_the_nu_property() {
         let n_nu = m.n_train as f64 * nu;
         // Σα = 1 with α ≤ 1/(Nν): at least Nν SVs, at most Nν at the bound.
         assert!(m.n_sv() as f64 >= n_nu - 1e-9, "n_sv {} < Nν {n_nu}", m.n_sv());
-        assert!(m.n_outliers as f64 <= n_nu + 1e-9, "outliers {} > Nν {n_nu}", m.n_outliers);
+        assert!(
+            m.n_outliers as f64 <= n_nu + 1e-9,
+            "outliers {} > Nν {n_nu}",
+            m.n_outliers
+        );
         assert_eq!(m.n_sv(), m.n_bsv + m.n_outliers);
         let sum: f64 = m.alpha.iter().sum();
         assert!((sum - 1.0).abs() < 1e-9);
@@ -97,9 +116,17 @@ fn support_vector_classes_follow_the_nu_property() {
         for (i, u) in samples.iter().enumerate() {
             let f = m.score(u);
             match m.sv_index.binary_search(&i) {
-                Err(_) => assert!(f <= m.theta_train + slack, "inside sample {i}: f {f} > θ {}", m.theta_train),
+                Err(_) => assert!(
+                    f <= m.theta_train + slack,
+                    "inside sample {i}: f {f} > θ {}",
+                    m.theta_train
+                ),
                 Ok(k) if m.alpha[k] < c_box * (1.0 - ALPHA_TOL) => {
-                    assert!((f - m.theta_train).abs() <= slack, "boundary SV {i}: f {f} vs θ {}", m.theta_train)
+                    assert!(
+                        (f - m.theta_train).abs() <= slack,
+                        "boundary SV {i}: f {f} vs θ {}",
+                        m.theta_train
+                    )
                 }
                 Ok(_) => assert!(f >= m.theta_train - slack, "outlier {i}: f {f} < θ {}", m.theta_train),
             }
@@ -113,7 +140,12 @@ fn score_is_the_sum_over_support_vectors_by_hand() {
     let samples: Vec<Vec<f64>> = [0.0, 0.1, -0.1, 0.05, 0.0, 10.0].iter().map(|&v| vec![v]).collect();
     let m = fit_svc(&samples, 0.5, SmoSettings::default()).unwrap();
     let u = [1.0];
-    let by_hand: f64 = m.support_vectors.iter().zip(&m.alpha).map(|(sv, a)| a * (m.q[0][0] * (u[0] - sv[0])).abs()).sum();
+    let by_hand: f64 = m
+        .support_vectors
+        .iter()
+        .zip(&m.alpha)
+        .map(|(sv, a)| a * (m.q[0][0] * (u[0] - sv[0])).abs())
+        .sum();
     assert!((m.score(&u) - by_hand).abs() < 1e-12);
     // The far sample is the most outlying and sits at the bound C = 1/3.
     let far = m.sv_index.iter().position(|&i| i == 5).expect("far sample is an SV");
@@ -123,6 +155,12 @@ fn score_is_the_sum_over_support_vectors_by_hand() {
 #[test]
 fn bad_nu_is_refused() {
     let samples = vec![vec![0.0], vec![1.0]];
-    assert!(matches!(fit_svc(&samples, 0.0, SmoSettings::default()), Err(SvcError::BadNu { .. })));
-    assert!(matches!(fit_svc(&samples, 1.5, SmoSettings::default()), Err(SvcError::BadNu { .. })));
+    assert!(matches!(
+        fit_svc(&samples, 0.0, SmoSettings::default()),
+        Err(SvcError::BadNu { .. })
+    ));
+    assert!(matches!(
+        fit_svc(&samples, 1.5, SmoSettings::default()),
+        Err(SvcError::BadNu { .. })
+    ));
 }

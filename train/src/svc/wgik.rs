@@ -42,13 +42,19 @@ pub fn whitening(samples: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, SvcError> {
     }
     for (i, s) in samples.iter().enumerate() {
         if s.len() != d {
-            return Err(SvcError::DimensionMismatch { index: i, len: s.len(), expected: d });
+            return Err(SvcError::DimensionMismatch {
+                index: i,
+                len: s.len(),
+                expected: d,
+            });
         }
         if let Some(k) = s.iter().position(|v| !v.is_finite()) {
             return Err(SvcError::NonFinite { index: i, component: k });
         }
     }
-    let mean: Vec<f64> = (0..d).map(|k| samples.iter().map(|s| s[k]).sum::<f64>() / n as f64).collect();
+    let mean: Vec<f64> = (0..d)
+        .map(|k| samples.iter().map(|s| s[k]).sum::<f64>() / n as f64)
+        .collect();
     let mut cov = Mat::<f64>::zeros(d, d);
     for s in samples {
         for a in 0..d {
@@ -64,7 +70,9 @@ pub fn whitening(samples: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, SvcError> {
             cov[(b, a)] = v;
         }
     }
-    let evd = cov.self_adjoint_eigen(Side::Lower).map_err(|e| SvcError::Eigen(format!("{e:?}")))?;
+    let evd = cov
+        .self_adjoint_eigen(Side::Lower)
+        .map_err(|e| SvcError::Eigen(format!("{e:?}")))?;
     let u = evd.U();
     let s = evd.S().column_vector();
     let largest = (0..d).map(|k| s[k]).fold(0.0_f64, f64::max);
@@ -74,14 +82,20 @@ pub fn whitening(samples: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, SvcError> {
     let floor = EIGENVALUE_FLOOR * largest;
     let inv_sqrt: Vec<f64> = (0..d).map(|k| 1.0 / s[k].max(floor).sqrt()).collect();
     let q = (0..d)
-        .map(|a| (0..d).map(|b| (0..d).map(|k| u[(a, k)] * inv_sqrt[k] * u[(b, k)]).sum()).collect())
+        .map(|a| {
+            (0..d)
+                .map(|b| (0..d).map(|k| u[(a, k)] * inv_sqrt[k] * u[(b, k)]).sum())
+                .collect()
+        })
         .collect();
     Ok(q)
 }
 
 /// Q u.
 pub fn apply(q: &[Vec<f64>], u: &[f64]) -> Vec<f64> {
-    q.iter().map(|row| row.iter().zip(u).map(|(a, b)| a * b).sum()).collect()
+    q.iter()
+        .map(|row| row.iter().zip(u).map(|(a, b)| a * b).sum())
+        .collect()
 }
 
 /// WGIK offsets l_k from the whitened samples (see the module docs).
@@ -120,7 +134,10 @@ mod tests {
 
     fn gaussianish(rng: &mut ChaCha8Rng) -> f64 {
         // Sum of 12 uniforms − 6: mean 0, variance 1.
-        (0..12).map(|_| (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64).sum::<f64>() - 6.0
+        (0..12)
+            .map(|_| (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
+            .sum::<f64>()
+            - 6.0
     }
 
     #[test]
@@ -161,7 +178,11 @@ mod tests {
             samples.iter().map(|s| (s[0] - m).powi(2)).sum::<f64>() / 49.0
         };
         let expected = 1.0 / (EIGENVALUE_FLOOR * var0).sqrt();
-        assert!((q[1][1] - expected).abs() < 1e-6 * expected, "{} vs {expected}", q[1][1]);
+        assert!(
+            (q[1][1] - expected).abs() < 1e-6 * expected,
+            "{} vs {expected}",
+            q[1][1]
+        );
         assert!((q[0][0] - 1.0 / var0.sqrt()).abs() < 1e-12);
         assert!(q.iter().flatten().all(|v| v.is_finite()));
     }
@@ -170,13 +191,18 @@ mod tests {
     fn all_identical_samples_are_refused() {
         let samples = vec![vec![0.0; 5]; 10];
         assert!(matches!(whitening(&samples), Err(SvcError::ZeroCovariance)));
-        assert!(matches!(whitening(&samples[..1]), Err(SvcError::TooFewSamples { n: 1 })));
+        assert!(matches!(
+            whitening(&samples[..1]),
+            Err(SvcError::TooFewSamples { n: 1 })
+        ));
     }
 
     #[test]
     fn wgik_gram_matrix_is_positive_semidefinite() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let samples: Vec<Vec<f64>> = (0..40).map(|_| (0..4).map(|_| gaussianish(&mut rng)).collect()).collect();
+        let samples: Vec<Vec<f64>> = (0..40)
+            .map(|_| (0..4).map(|_| gaussianish(&mut rng)).collect())
+            .collect();
         let q = whitening(&samples).unwrap();
         let z: Vec<Vec<f64>> = samples.iter().map(|s| apply(&q, s)).collect();
         let l = offsets(&z);
