@@ -12,6 +12,7 @@
 //!
 //! [weather]
 //! format = "lcd"                # "isd-lite" | "lcd" (legacy or current LCD column names)
+//! # temperature_unit = "fahrenheit"  # "celsius" | "fahrenheit": only for current LCD names
 //! files = ["../shared/data/nyc/jfk-lcd-2017-2018-jan-jun.csv"]
 //!
 //! [irradiance]                  # optional: measured solar from irradiance data
@@ -78,11 +79,23 @@ pub enum IrradianceFormat {
     Nsrdb,
 }
 
+/// Unit of a temperature column whose file does not say it (current LCD
+/// names: NCEI delivers °F in "standard" and °C in "metric" downloads).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TemperatureUnit {
+    Celsius,
+    Fahrenheit,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct WeatherSource {
     pub format: WeatherFormat,
     /// Resolved paths, in the order given.
     pub files: Vec<PathBuf>,
+    /// Required for LCD files with the current column names; the legacy
+    /// names carry their own °C column.
+    pub temperature_unit: Option<TemperatureUnit>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -146,6 +159,7 @@ struct RawSeason {
 struct RawWeather {
     format: WeatherFormat,
     files: Vec<PathBuf>,
+    temperature_unit: Option<TemperatureUnit>,
 }
 
 #[derive(Deserialize)]
@@ -345,6 +359,7 @@ impl Site {
         let weather = WeatherSource {
             format: raw.weather.format,
             files: resolve("weather.files", &raw.weather.files)?,
+            temperature_unit: raw.weather.temperature_unit,
         };
         let irradiance = match raw.irradiance {
             None => None,

@@ -1,0 +1,318 @@
+//! NOAA Local Climatological Data (LCD) CSV, in the legacy column names
+//! (`DATE` as `YYYY-MM-DD HH:MM`, `REPORTTPYE`, `HOURLYSKYCONDITIONS`,
+//! `HOURLYDRYBULBTEMPC` in °C) or the current ones (`DATE` as ISO
+//! `YYYY-MM-DDTHH:MM:SS`, `REPORT_TYPE`, `HourlySkyConditions`,
+//! `HourlyDryBulbTemperature` in °F or °C depending on the download).
+//!
+//! Times are local standard time. Only routine hourly reports (`FM-15`) are
+//! used: one observed at :51 (some at :45–:59) stands for the next full
+//! hour, i.e. a report is assigned to the nearest full hour. Total sky
+//! cover is the largest okta among the reported layers (`FEW:02 7 SCT:04 13`
+//! = 4 oktas; `CLR`/`SKC` = 0, `VV` vertical visibility = 8); `X` partial
+//! obscuration layers say nothing about the cloud above and are skipped.
+//! Flag suffixes (`25.6s`, `FEW:02s`, lone `*`) are stripped.
+
+use std::path::Path;
+
+use ddrmpc_online::time::{days_in_month, unix_from_civil, HOUR_S};
+
+use super::text::{split_csv_line, strip_flag};
+use super::{read_text, FileReadings, ImportError, Reading, RefusedValue};
+use crate::site::TemperatureUnit;
+
+/// Which column names the file uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LcdNames {
+    Legacy,
+    Current,
+}
+
+struct Columns {
+    names: LcdNames,
+    count: usize,
+    date: usize,
+    report_type: usize,
+    sky: usize,
+    temp: usize,
+}
+
+fn columns(path: &Path, header: &[String]) -> Result<Columns, ImportError> {
+    let find = |name: &str| header.iter().position(|h| h.trim() == name);
+    let (names, report_type, sky, temp) = if find("REPORTTPYE").is_some() {
+        (
+            LcdNames::Legacy,
+            "REPORTTPYE",
+            "HOURLYSKYCONDITIONS",
+            "HOURLYDRYBULBTEMPC",
+        )
+    } else if find("REPORT_TYPE").is_some() {
+        (
+            LcdNames::Current,
+            "REPORT_TYPE",
+            "HourlySkyConditions",
+            "HourlyDryBulbTemperature",
+        )
+    } else {
+        return Err(ImportError::Line {
+            path: path.to_path_buf(),
+            line: 1,
+            reason: "header has neither `REPORTTPYE` (legacy LCD) nor `REPORT_TYPE` (current LCD)".into(),
+        });
+    };
+    let need = |name: &str| {
+        find(name).ok_or_else(|| ImportError::Field {
+            path: path.to_path_buf(),
+            line: 1,
+            field: name.to_string(),
+            reason: "column missing from the header".into(),
+        })
+    };
+    Ok(Columns {
+        names,
+        count: header.len(),
+        date: need("DATE")?,
+        report_type: need(report_type)?,
+        sky: need(sky)?,
+        temp: need(temp)?,
+    })
+}
+
+/// Local civil time of an LCD `DATE` as (Unix seconds as if UTC, minute).
+fn parse_local(text: &str) -> Result<(i64, u32), String> {
+    let b = text.as_bytes();
+    let shape = (b.len() == 16 || (b.len() == 19 && b[16] == b':'))
+        && b[4] == b'-'
+        && b[7] == b'-'
+        && (b[10] == b' ' || b[10] == b'T')
+        && b[13] == b':';
+    let bad = || format!("{text:?} is not a date `YYYY-MM-DD HH:MM` or `YYYY-MM-DDTHH:MM:SS`");
+    if !shape {
+        return Err(bad());
+    }
+    let num = |r: std::ops::Range<usize>| -> Result<u32, String> {
+        let s = &text[r];
+        if s.bytes().all(|c| c.is_ascii_digit()) {
+            s.parse().map_err(|_| bad())
+        } else {
+            Err(bad())
+        }
+    };
+    let (year, month, day, hour, minute) = (num(0..4)?, num(5..7)?, num(8..10)?, num(11..13)?, num(14..16)?);
+    let second = if b.len() == 19 { num(17..19)? } else { 0 };
+    if !(1..=12).contains(&month) || day == 0 || day > days_in_month(year as i64, month) {
+        return Err(format!("{text:?} is not a calendar date"));
+    }
+    if hour > 23 || minute > 59 || second > 59 {
+        return Err(format!("{text:?} has a time of day out of range"));
+    }
+    Ok((unix_from_civil(year as i64, month, day, hour, minute, second), minute))
+}
+
+/// A sky-condition value as read.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SkyCover {
+    /// Largest okta among the layers; `flagged`: a flag suffix was stripped.
+    Okta { okta: f64, flagged: bool },
+    /// Empty or a lone flag.
+    Missing,
+    /// Only heights, no layer with a cover (an incomplete report).
+    NoLayer,
+}
+
+/// Parse an LCD sky-condition string such as `FEW:02 7 SCT:04 13 BKN:07 29`.
+pub fn parse_sky(raw: &str) -> Result<SkyCover, String> {
+    let mut best: Option<f64> = None;
+    let mut flagged = false;
+    let mut any = false;
+    for token in raw.split_whitespace() {
+        let t = strip_flag(token);
+        flagged |= t.had_flag;
+        if t.value.is_empty() {
+            continue;
+        }
+        any = true;
+        match t.value.split_once(':') {
+            None => {
+                t.value
+                    .parse::<f64>()
+                    .map_err(|_| format!("token {token:?} is neither a layer `CCC:NN` nor a height"))?;
+            }
+            Some((code, okta_text)) => {
+                let okta: u32 = okta_text
+                    .parse()
+                    .map_err(|_| format!("layer {token:?}: {okta_text:?} is not an okta number"))?;
+                let cover = match code {
+                    "CLR" | "SKC" => 0.0,
+                    "VV" => 8.0,
+                    "X" => continue,
+                    "FEW" | "SCT" | "BKN" | "OVC" => match okta {
+                        0..=8 => okta as f64,
+                        // 9/10: obscured, as in ISD.
+                        9 | 10 => 8.0,
+                        _ => return Err(format!("layer {token:?}: okta {okta} out of range 0..=10")),
+                    },
+                    _ => return Err(format!("layer {token:?}: unknown cover code {code:?}")),
+                };
+                best = Some(best.map_or(cover, |b: f64| b.max(cover)));
+            }
+        }
+    }
+    Ok(match best {
+        Some(okta) => SkyCover::Okta { okta, flagged },
+        None if any => SkyCover::NoLayer,
+        None => SkyCover::Missing,
+    })
+}
+
+/// Read an LCD file whose local standard time is UTC + `utc_offset_h`.
+/// `temperature_unit` is required for the current column names.
+pub fn read_lcd(
+    path: &Path,
+    utc_offset_h: i32,
+    temperature_unit: Option<TemperatureUnit>,
+) -> Result<FileReadings, ImportError> {
+    parse_lcd(path, &read_text(path)?, utc_offset_h, temperature_unit)
+}
+
+/// Parse LCD text; `path` only names the file in errors and the report.
+pub fn parse_lcd(
+    path: &Path,
+    text: &str,
+    utc_offset_h: i32,
+    temperature_unit: Option<TemperatureUnit>,
+) -> Result<FileReadings, ImportError> {
+    let mut lines = text.lines().enumerate();
+    let header_text = lines.next().map(|(_, l)| l).unwrap_or("");
+    let header = split_csv_line(header_text.trim_start_matches('\u{feff}')).unwrap_or_default();
+    let cols = columns(path, &header)?;
+    let to_c: fn(f64) -> f64 = match (cols.names, temperature_unit) {
+        (LcdNames::Legacy, _) | (LcdNames::Current, Some(TemperatureUnit::Celsius)) => |c| c,
+        (LcdNames::Current, Some(TemperatureUnit::Fahrenheit)) => |f| (f - 32.0) * 5.0 / 9.0,
+        (LcdNames::Current, None) => {
+            return Err(ImportError::Option {
+                site: path.to_path_buf(),
+                key: "weather.temperature_unit".into(),
+                reason: format!(
+                    "{} uses the current LCD names, whose `HourlyDryBulbTemperature` is °F or °C \
+                     depending on the download; say which (\"fahrenheit\" or \"celsius\")",
+                    path.display()
+                ),
+            })
+        }
+    };
+    let temp_name = &header[cols.temp];
+    let sky_name = &header[cols.sky];
+    let mut out = FileReadings::default();
+    for (i, raw) in lines {
+        let line = i + 1;
+        if raw.trim().is_empty() {
+            continue;
+        }
+        out.lines += 1;
+        let field_err = |field: &str, reason: String| ImportError::Field {
+            path: path.to_path_buf(),
+            line,
+            field: field.to_string(),
+            reason,
+        };
+        let f = split_csv_line(raw).ok_or_else(|| ImportError::Line {
+            path: path.to_path_buf(),
+            line,
+            reason: "unterminated quoted field".into(),
+        })?;
+        if f.len() != cols.count {
+            return Err(ImportError::Line {
+                path: path.to_path_buf(),
+                line,
+                reason: format!("{} fields, the header has {}", f.len(), cols.count),
+            });
+        }
+        let (local, minute) = parse_local(f[cols.date].trim()).map_err(|r| field_err("DATE", r))?;
+        if f[cols.report_type].trim() != "FM-15" {
+            continue;
+        }
+        // Nearest full hour: :51 → next hour, :05 → this hour.
+        let hour_local = local - local.rem_euclid(HOUR_S) + if minute >= 30 { HOUR_S } else { 0 };
+        let time_utc = hour_local - utc_offset_h as i64 * HOUR_S;
+
+        let t = strip_flag(&f[cols.temp]);
+        let temp_c = if t.value.is_empty() {
+            None
+        } else {
+            let v: f64 = t
+                .value
+                .parse()
+                .map_err(|_| field_err(temp_name, format!("{:?} is not a temperature", f[cols.temp])))?;
+            let c = to_c(v);
+            if !(-90.0..=60.0).contains(&c) {
+                return Err(field_err(temp_name, format!("{c:.1} °C is outside −90..60 °C")));
+            }
+            if t.had_flag {
+                out.repaired += 1;
+            }
+            Some(c)
+        };
+        let cloud_okta = match parse_sky(&f[cols.sky]).map_err(|r| field_err(sky_name, r))? {
+            SkyCover::Okta { okta, flagged } => {
+                out.repaired += flagged as usize;
+                Some(okta)
+            }
+            SkyCover::Missing => None,
+            SkyCover::NoLayer => {
+                out.refused.push(RefusedValue {
+                    file: path.to_path_buf(),
+                    line,
+                    field: sky_name.clone(),
+                    value: f[cols.sky].clone(),
+                    reason: "heights without a cover layer: cover unknown, treated as missing".into(),
+                });
+                None
+            }
+        };
+        out.readings.push(Reading {
+            time_utc,
+            temp_c,
+            cloud_okta,
+            line,
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sky_layers_take_the_largest_okta() {
+        let ok = |s: &str| match parse_sky(s).unwrap() {
+            SkyCover::Okta { okta, .. } => okta,
+            other => panic!("{s}: {other:?}"),
+        };
+        assert_eq!(ok("FEW:02 7 SCT:04 13 BKN:07 29"), 7.0);
+        assert_eq!(ok("CLR:00"), 0.0);
+        assert_eq!(ok("VV:09 1"), 8.0);
+        assert_eq!(ok("X:10 0 SCT:04 12 BKN:07 21"), 7.0);
+        assert_eq!(ok("SCT:04 33.53"), 4.0);
+        assert_eq!(
+            parse_sky("FEW:02s 7s BKN:07s 37s").unwrap(),
+            SkyCover::Okta {
+                okta: 7.0,
+                flagged: true
+            }
+        );
+        assert_eq!(parse_sky("2").unwrap(), SkyCover::NoLayer);
+        assert_eq!(parse_sky("").unwrap(), SkyCover::Missing);
+        assert!(parse_sky("FEW:xx 7").is_err());
+        assert!(parse_sky("ABC:02 7").is_err());
+    }
+
+    #[test]
+    fn dates_of_both_generations() {
+        // 2017-01-01 00:51 as if UTC = 1483231860.
+        assert_eq!(parse_local("2017-01-01 00:51").unwrap(), (1_483_231_860, 51));
+        assert_eq!(parse_local("2017-01-01T00:51:00").unwrap(), (1_483_231_860, 51));
+        assert!(parse_local("2017-02-30 00:51").is_err());
+        assert!(parse_local("01/02/2017 00:51").is_err());
+    }
+}
