@@ -58,7 +58,9 @@ pub enum ModelError {
 
 /// Operator 1-norm: largest absolute column sum.
 pub fn norm_1(a: MatRef<'_, f64>) -> f64 {
-    (0..a.ncols()).map(|j| (0..a.nrows()).map(|i| a[(i, j)].abs()).sum::<f64>()).fold(0.0, f64::max)
+    (0..a.ncols())
+        .map(|j| (0..a.nrows()).map(|i| a[(i, j)].abs()).sum::<f64>())
+        .fold(0.0, f64::max)
 }
 
 fn combine(terms: &[(f64, &Mat<f64>)]) -> Mat<f64> {
@@ -74,7 +76,11 @@ pub fn expm(a: MatRef<'_, f64>) -> Mat<f64> {
     assert_eq!(n, a.ncols(), "expm needs a square matrix");
     let norm = norm_1(a);
     assert!(norm.is_finite(), "expm of a matrix with non-finite entries");
-    let s = if norm > THETA_13 { (norm / THETA_13).log2().ceil() as i32 } else { 0 };
+    let s = if norm > THETA_13 {
+        (norm / THETA_13).log2().ceil() as i32
+    } else {
+        0
+    };
     let a = Scale(0.5f64.powi(s)) * a;
     let id = Mat::<f64>::identity(n, n);
     let a2 = &a * &a;
@@ -102,7 +108,9 @@ pub fn to_mat(rows: &[Vec<f64>]) -> Mat<f64> {
 }
 
 pub fn to_rows(m: MatRef<'_, f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows()).map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect()).collect()
+    (0..m.nrows())
+        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+        .collect()
 }
 
 /// ZOH over `dt_s`: returns (A, B) with B's columns in the order of the
@@ -127,7 +135,9 @@ pub fn zoh(a_c: MatRef<'_, f64>, b_c: MatRef<'_, f64>, dt_s: f64) -> (Mat<f64>, 
 pub fn discretize(model: &ContinuousModel, dt_s: f64) -> DiscreteModel {
     let (a, b) = zoh(to_mat(&model.a_c).as_ref(), to_mat(&model.b_c).as_ref(), dt_s);
     let n = a.nrows();
-    let b_v: Vec<Vec<f64>> = (0..n).map(|i| vec![b[(i, IN_SOLAR)], b[(i, IN_AMBIENT)], b[(i, IN_GROUND)]]).collect();
+    let b_v: Vec<Vec<f64>> = (0..n)
+        .map(|i| vec![b[(i, IN_SOLAR)], b[(i, IN_AMBIENT)], b[(i, IN_GROUND)]])
+        .collect();
     DiscreteModel {
         states: model.states.clone(),
         disturbances: DISTURBANCES.iter().map(|s| s.to_string()).collect(),
@@ -160,7 +170,12 @@ impl GreenhouseModel {
         let continuous = network.continuous();
         let discrete = discretize(&continuous, DT_S);
         discrete.check().map_err(ModelError::Invalid)?;
-        Ok(GreenhouseModel { spec, network, continuous, discrete })
+        Ok(GreenhouseModel {
+            spec,
+            network,
+            continuous,
+            discrete,
+        })
     }
 }
 
@@ -193,7 +208,11 @@ mod tests {
     fn zoh_of_scalar_matches_closed_form() {
         // ẋ = a x + b u: A = e^{aΔt}, B = (e^{aΔt} − 1) b / a.
         let (a, b, dt) = (-1.0 / 900.0, 2.5e-4, 3600.0);
-        let (ad, bd) = zoh(Mat::from_fn(1, 1, |_, _| a).as_ref(), Mat::from_fn(1, 1, |_, _| b).as_ref(), dt);
+        let (ad, bd) = zoh(
+            Mat::from_fn(1, 1, |_, _| a).as_ref(),
+            Mat::from_fn(1, 1, |_, _| b).as_ref(),
+            dt,
+        );
         let ea = f64::exp(a * dt);
         assert!((ad[(0, 0)] - ea).abs() < 1e-14);
         assert!((bd[(0, 0)] - (ea - 1.0) * b / a).abs() < 1e-13 * ((ea - 1.0) * b / a).abs());

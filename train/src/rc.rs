@@ -94,8 +94,15 @@ fn slices(layers: &[Layer], resolution: NodeResolution) -> Vec<Slice> {
     match resolution {
         NodeResolution::PerElement => {
             let r: f64 = layers.iter().map(|l| l.thickness_m / l.conductivity_w_per_mk).sum();
-            let c: f64 = layers.iter().map(|l| l.density_kg_per_m3 * l.specific_heat_j_per_kgk * l.thickness_m).sum();
-            vec![Slice { capacity_j_per_m2k: c, r_inner_m2k_per_w: r / 2.0, r_outer_m2k_per_w: r / 2.0 }]
+            let c: f64 = layers
+                .iter()
+                .map(|l| l.density_kg_per_m3 * l.specific_heat_j_per_kgk * l.thickness_m)
+                .sum();
+            vec![Slice {
+                capacity_j_per_m2k: c,
+                r_inner_m2k_per_w: r / 2.0,
+                r_outer_m2k_per_w: r / 2.0,
+            }]
         }
         NodeResolution::PerLayer(n) => {
             let n = n.get();
@@ -135,20 +142,32 @@ impl Builder {
         let first = self.net.states.len();
         for (i, s) in slices.iter().enumerate() {
             let idx = first + i;
-            self.net.states.push(if slices.len() == 1 { name.to_string() } else { format!("{name}_{}", i + 1) });
+            self.net.states.push(if slices.len() == 1 {
+                name.to_string()
+            } else {
+                format!("{name}_{}", i + 1)
+            });
             self.net.capacities_j_per_k.push(s.capacity_j_per_m2k * area_m2);
             self.net.heater_share.push(0.0);
             self.net.solar_gain_m2.push(0.0);
             let (from, r) = if i == 0 {
-                (crate::rc::AIR, r_in + s.r_inner_m2k_per_w)
+                (AIR, r_in + s.r_inner_m2k_per_w)
             } else {
                 (idx - 1, slices[i - 1].r_outer_m2k_per_w + s.r_inner_m2k_per_w)
             };
-            self.net.links.push(Link { from, to: Endpoint::Node(idx), conductance_w_per_k: area_m2 / r });
+            self.net.links.push(Link {
+                from,
+                to: Endpoint::Node(idx),
+                conductance_w_per_k: area_m2 / r,
+            });
         }
         let last = first + slices.len() - 1;
         let r = slices[slices.len() - 1].r_outer_m2k_per_w + r_out;
-        self.net.links.push(Link { from: last, to: outside, conductance_w_per_k: area_m2 / r });
+        self.net.links.push(Link {
+            from: last,
+            to: outside,
+            conductance_w_per_k: area_m2 / r,
+        });
         first..last + 1
     }
 }
@@ -280,7 +299,10 @@ impl RcNetwork {
         let m = self.continuous();
         // Air fixed at 1 K, ambient 0 K, ground 1 K: solve K_oo x_o = −(K_oa + E_o,ground).
         let others: Vec<usize> = (1..n).collect();
-        let k_oo: Vec<Vec<f64>> = others.iter().map(|&i| others.iter().map(|&j| m.k[i][j]).collect()).collect();
+        let k_oo: Vec<Vec<f64>> = others
+            .iter()
+            .map(|&i| others.iter().map(|&j| m.k[i][j]).collect())
+            .collect();
         let rhs: Vec<f64> = others.iter().map(|&i| -(m.k[i][AIR] + m.e[i][IN_GROUND])).collect();
         let x_o = solve_dense(k_oo, rhs);
         let into_air: f64 =
@@ -289,12 +311,39 @@ impl RcNetwork {
     }
 }
 
+impl ContinuousModel {
+    pub fn n_states(&self) -> usize {
+        self.states.len()
+    }
+
+    /// Steady state of C ẋ = K x + E w for constant inputs w = (heating, solar, ambient, ground):
+    /// x = −K⁻¹ E w.
+    pub fn steady_state(&self, inputs: &[f64; 4]) -> Vec<f64> {
+        let rhs = self
+            .e
+            .iter()
+            .map(|row| -row.iter().zip(inputs).map(|(e, w)| e * w).sum::<f64>())
+            .collect();
+        solve_dense(self.k.clone(), rhs)
+    }
+
+    /// The constant heating power [W] that holds the air at `air_c` in steady state.
+    pub fn steady_heating_w(&self, air_c: f64, solar_w_m2: f64, ambient_c: f64, ground_c: f64) -> f64 {
+        // The air temperature is affine in u: air(u) = air(0) + u · ∂air/∂u.
+        let free = self.steady_state(&[0.0, solar_w_m2, ambient_c, ground_c])[AIR];
+        let per_w = self.steady_state(&[1.0, 0.0, 0.0, 0.0])[AIR];
+        (air_c - free) / per_w
+    }
+}
+
 /// Gaussian elimination with partial pivoting for the small, well-conditioned
 /// (diagonally dominant) conductance blocks of the network.
 fn solve_dense(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
     let n = b.len();
     for col in 0..n {
-        let p = (col..n).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs())).unwrap_or(col);
+        let p = (col..n)
+            .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
+            .unwrap_or(col);
         a.swap(col, p);
         b.swap(col, p);
         for r in col + 1..n {
@@ -329,15 +378,19 @@ mod tests {
         let net = RcNetwork::build(&spec(), NodeResolution::PerElement);
         assert_eq!(net.states, ["air", "floor", "roof", "wall"]);
         let one = RcNetwork::build(&spec(), NodeResolution::PerLayer(NonZeroUsize::new(1).unwrap()));
-        assert_eq!(one, net, "one node per layer of single-layer elements is the per-element model");
+        assert_eq!(
+            one, net,
+            "one node per layer of single-layer elements is the per-element model"
+        );
     }
 
     #[test]
     fn finer_model_names_nodes_from_inside() {
         let net = RcNetwork::build(&spec(), NodeResolution::PerLayer(NonZeroUsize::new(3).unwrap()));
-        assert_eq!(net.states, [
-            "air", "floor_1", "floor_2", "floor_3", "roof_1", "roof_2", "roof_3", "wall_1", "wall_2", "wall_3"
-        ]);
+        assert_eq!(
+            net.states,
+            ["air", "floor_1", "floor_2", "floor_3", "roof_1", "roof_2", "roof_3", "wall_1", "wall_2", "wall_3"]
+        );
         assert_eq!(net.cover_nodes, 4..10);
         // Capacities do not depend on the resolution.
         let coarse = RcNetwork::build(&spec(), NodeResolution::PerElement);
@@ -383,7 +436,10 @@ mod tests {
 
     #[test]
     fn time_constants_are_minus_inverse_diagonal() {
-        for res in [NodeResolution::PerElement, NodeResolution::PerLayer(NonZeroUsize::new(3).unwrap())] {
+        for res in [
+            NodeResolution::PerElement,
+            NodeResolution::PerLayer(NonZeroUsize::new(3).unwrap()),
+        ] {
             let net = RcNetwork::build(&spec(), res);
             let m = net.continuous();
             for (i, tau) in net.node_time_constants_s().iter().enumerate() {

@@ -24,9 +24,18 @@ pub enum SpecError {
     #[error("{origin}: {message}")]
     Parse { origin: String, message: String },
     #[error("{origin}: `{key}` is missing: {why}")]
-    Missing { origin: String, key: String, why: &'static str },
+    Missing {
+        origin: String,
+        key: String,
+        why: &'static str,
+    },
     #[error("{origin}: `{key}` = {value}: {why}")]
-    Invalid { origin: String, key: String, value: f64, why: String },
+    Invalid {
+        origin: String,
+        key: String,
+        value: f64,
+        why: String,
+    },
 }
 
 impl SpecError {
@@ -176,15 +185,19 @@ struct RawSpec {
 impl GreenhouseSpec {
     /// Read and validate a spec file; errors name the file and the key.
     pub fn load(path: &Path) -> Result<GreenhouseSpec, SpecError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| SpecError::Read { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| SpecError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
         GreenhouseSpec::parse(&text, &path.display().to_string())
     }
 
     /// Parse and validate TOML text; `origin` names the source in errors.
     pub fn parse(text: &str, origin: &str) -> Result<GreenhouseSpec, SpecError> {
-        let raw: RawSpec = toml::from_str(text)
-            .map_err(|e| SpecError::Parse { origin: origin.to_string(), message: e.to_string().trim_end().to_string() })?;
+        let raw: RawSpec = toml::from_str(text).map_err(|e| SpecError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
         validate(raw, origin)
     }
 }
@@ -196,7 +209,9 @@ pub fn default_spec_path() -> PathBuf {
     if local.is_file() {
         return local;
     }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(DEFAULT_SPEC_RELATIVE)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(DEFAULT_SPEC_RELATIVE)
 }
 
 struct Checker<'a> {
@@ -205,7 +220,12 @@ struct Checker<'a> {
 
 impl Checker<'_> {
     fn invalid(&self, key: impl fmt::Display, value: f64, why: impl Into<String>) -> SpecError {
-        SpecError::Invalid { origin: self.origin.to_string(), key: key.to_string(), value, why: why.into() }
+        SpecError::Invalid {
+            origin: self.origin.to_string(),
+            key: key.to_string(),
+            value,
+            why: why.into(),
+        }
     }
 
     fn finite(&self, key: &str, value: f64) -> Result<f64, SpecError> {
@@ -263,8 +283,14 @@ impl Checker<'_> {
 
     fn cover(&self, element: &str, e: &CoverElement) -> Result<(), SpecError> {
         self.positive(&format!("elements.{element}.area_m2"), e.area_m2)?;
-        self.positive(&format!("elements.{element}.inside_surface_w_per_m2k"), e.inside_surface_w_per_m2k)?;
-        self.positive(&format!("elements.{element}.outside_surface_w_per_m2k"), e.outside_surface_w_per_m2k)?;
+        self.positive(
+            &format!("elements.{element}.inside_surface_w_per_m2k"),
+            e.inside_surface_w_per_m2k,
+        )?;
+        self.positive(
+            &format!("elements.{element}.outside_surface_w_per_m2k"),
+            e.outside_surface_w_per_m2k,
+        )?;
         self.layers(element, &e.layers)
     }
 
@@ -275,7 +301,11 @@ impl Checker<'_> {
     }
 
     fn missing(&self, key: &str, why: &'static str) -> SpecError {
-        SpecError::Missing { origin: self.origin.to_string(), key: key.to_string(), why }
+        SpecError::Missing {
+            origin: self.origin.to_string(),
+            key: key.to_string(),
+            why,
+        }
     }
 }
 
@@ -320,17 +350,31 @@ fn validate(raw: RawSpec, origin: &str) -> Result<GreenhouseSpec, SpecError> {
         return Err(c.invalid(
             "solar.to_air_fraction",
             s.to_air_fraction,
-            format!("solar.to_floor_fraction + solar.to_air_fraction = {split}, must be 1 (transmitted solar is conserved)"),
+            format!(
+                "solar.to_floor_fraction + solar.to_air_fraction = {split}, must be 1 (transmitted solar is conserved)"
+            ),
         ));
     }
 
     c.positive("heater.max_power_w", raw.heater.max_power_w)?;
     c.finite("ground.temp_c", raw.ground.temp_c)?;
-    c.non_negative("ground.slab_to_ground_resistance_m2k_per_w", raw.ground.slab_to_ground_resistance_m2k_per_w)?;
+    c.non_negative(
+        "ground.slab_to_ground_resistance_m2k_per_w",
+        raw.ground.slab_to_ground_resistance_m2k_per_w,
+    )?;
 
-    let roof = raw.elements.roof.ok_or_else(|| c.missing("elements.roof", "the greenhouse needs a roof element"))?;
-    let walls = raw.elements.walls.ok_or_else(|| c.missing("elements.walls", "the greenhouse needs a walls element"))?;
-    let floor = raw.elements.floor.ok_or_else(|| c.missing("elements.floor", "the greenhouse needs a floor element"))?;
+    let roof = raw
+        .elements
+        .roof
+        .ok_or_else(|| c.missing("elements.roof", "the greenhouse needs a roof element"))?;
+    let walls = raw
+        .elements
+        .walls
+        .ok_or_else(|| c.missing("elements.walls", "the greenhouse needs a walls element"))?;
+    let floor = raw
+        .elements
+        .floor
+        .ok_or_else(|| c.missing("elements.floor", "the greenhouse needs a floor element"))?;
     c.cover("roof", &roof)?;
     c.cover("walls", &walls)?;
     c.floor(&floor)?;
@@ -488,9 +532,21 @@ mod tests {
             ("[elements.roof]", "area_m2", "elements.roof.area_m2"),
             ("[elements.walls]", "area_m2", "elements.walls.area_m2"),
             ("[elements.floor]", "area_m2", "elements.floor.area_m2"),
-            ("[elements.roof]", "inside_surface_w_per_m2k", "elements.roof.inside_surface_w_per_m2k"),
-            ("[elements.walls]", "outside_surface_w_per_m2k", "elements.walls.outside_surface_w_per_m2k"),
-            ("[elements.floor]", "inside_surface_w_per_m2k", "elements.floor.inside_surface_w_per_m2k"),
+            (
+                "[elements.roof]",
+                "inside_surface_w_per_m2k",
+                "elements.roof.inside_surface_w_per_m2k",
+            ),
+            (
+                "[elements.walls]",
+                "outside_surface_w_per_m2k",
+                "elements.walls.outside_surface_w_per_m2k",
+            ),
+            (
+                "[elements.floor]",
+                "inside_surface_w_per_m2k",
+                "elements.floor.inside_surface_w_per_m2k",
+            ),
             ("[air]", "density_kg_per_m3", "air.density_kg_per_m3"),
             ("[air]", "specific_heat_j_per_kgk", "air.specific_heat_j_per_kgk"),
         ] {
@@ -545,7 +601,11 @@ mod tests {
     fn refuses_solar_split_not_summing_to_one() {
         let e = refused(&with_value("[solar]", "to_air_fraction", "0.30"));
         assert_names(&e, "solar.to_air_fraction");
-        assert!(e.to_string().contains("solar.to_floor_fraction + solar.to_air_fraction"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("solar.to_floor_fraction + solar.to_air_fraction"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -553,9 +613,19 @@ mod tests {
         for (table, key, full, bad) in [
             ("[ground]", "temp_c", "ground.temp_c", "nan"),
             ("[geometry]", "length_m", "geometry.length_m", "inf"),
-            ("[[elements.floor.layers]]", "density_kg_per_m3", "elements.floor.layers[0].density_kg_per_m3", "nan"),
+            (
+                "[[elements.floor.layers]]",
+                "density_kg_per_m3",
+                "elements.floor.layers[0].density_kg_per_m3",
+                "nan",
+            ),
             ("[solar]", "transmittance", "solar.transmittance", "nan"),
-            ("[air]", "internal_mass_multiplier", "air.internal_mass_multiplier", "inf"),
+            (
+                "[air]",
+                "internal_mass_multiplier",
+                "air.internal_mass_multiplier",
+                "inf",
+            ),
         ] {
             let e = refused(&with_value(table, key, bad));
             assert_names(&e, full);
