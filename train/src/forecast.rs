@@ -85,7 +85,11 @@ pub enum ForecastError {
     #[error("observation {index} ({time}): time is not on the hour")]
     NotOnTheHour { index: usize, time: String },
     #[error("observation {index} ({time}): times must increase strictly (previous {previous})")]
-    NotIncreasing { index: usize, time: String, previous: String },
+    NotIncreasing {
+        index: usize,
+        time: String,
+        previous: String,
+    },
     #[error("observation {index} ({time}): {field} is not finite ({value})")]
     NotFinite {
         index: usize,
@@ -318,7 +322,11 @@ mod tests {
         let hours = series(&v);
         let rows = baseline_forecasts(&hours, 3).unwrap();
         let issue = T0 + 26 * HOUR_S;
-        let got: Vec<f64> = rows.iter().filter(|r| r.issue_time_utc == issue).map(|r| r.temp_c).collect();
+        let got: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.issue_time_utc == issue)
+            .map(|r| r.temp_c)
+            .collect();
         assert_eq!(got.len(), 3);
         for (g, want) in got.iter().zip([19.5, 16.75, 15.875]) {
             assert!((g - want).abs() < 1e-12, "{got:?}");
@@ -354,10 +362,14 @@ mod tests {
 
     #[test]
     fn phi_is_clipped() {
-        // Alternating anomalies (odd window lengths keep them off the climatology): φ < 0 → 0.
-        let alt: Vec<f64> = (0..30).map(|j| if j % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        // Day 1 alternates ±1 and day 2 is its negative: c ≡ 0, the anomalies
+        // are the values, Σ a_j a_{j+1} = −46 + 1 < 0, so φ is clipped to 0.
+        let alt: Vec<f64> = (0..48)
+            .map(|j: i32| if (j % 2 == 0) == (j < 24) { 1.0 } else { -1.0 })
+            .collect();
         let m = AnomalyModel::fit(T0, &alt);
-        assert!(m.phi >= 0.0 && m.phi <= MAX_PHI);
+        assert!(m.climatology.iter().all(|c| c.unwrap().abs() < 1e-15));
+        assert_eq!(m.phi, 0.0);
         // A slow trend over 14 days: anomalies strongly persistent, φ ≤ 0.99.
         let trend: Vec<f64> = (0..HISTORY_H).map(|j| j as f64).collect();
         let m = AnomalyModel::fit(T0, &trend);
@@ -367,15 +379,24 @@ mod tests {
     #[test]
     fn rejects_bad_input() {
         let mut hours = series(&[(1.0, 0.0), (2.0, 0.0)]);
-        assert!(matches!(baseline_forecasts(&hours, 0), Err(ForecastError::ZeroHorizon(0))));
+        assert!(matches!(
+            baseline_forecasts(&hours, 0),
+            Err(ForecastError::ZeroHorizon(0))
+        ));
         hours[1].time_utc = hours[0].time_utc;
         let e = baseline_forecasts(&hours, 1).unwrap_err();
         assert!(e.to_string().contains("observation 1 (2016-01-01T00:00:00Z)"), "{e}");
         hours[1].time_utc = T0 + 1800;
-        assert!(matches!(baseline_forecasts(&hours, 1), Err(ForecastError::NotOnTheHour { index: 1, .. })));
+        assert!(matches!(
+            baseline_forecasts(&hours, 1),
+            Err(ForecastError::NotOnTheHour { index: 1, .. })
+        ));
         hours[1].time_utc = T0 + HOUR_S;
         hours[1].temp_c = f64::NAN;
-        assert!(matches!(baseline_forecasts(&hours, 1), Err(ForecastError::NotFinite { field: "temp_c", .. })));
+        assert!(matches!(
+            baseline_forecasts(&hours, 1),
+            Err(ForecastError::NotFinite { field: "temp_c", .. })
+        ));
     }
 
     #[test]

@@ -1,10 +1,210 @@
-//! `ddrmpc-train data` (in progress).
+//! `ddrmpc-train data`: import a site, run the baseline forecaster, build the
+//! error samples of both seasons and summarise them: hours, filled hours,
+//! per-lead bias and RMSE of the ambient and solar forecasts, night fraction.
 
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-#[derive(Debug, clap::Args)]
-pub struct Args {}
+use anyhow::Context;
+use ddrmpc_online::time::format_utc;
+use serde::Serialize;
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("`data` is not available yet")
+use crate::forecast::{forecast_observations, write_forecast_csv, DEFAULT_HORIZON};
+use crate::import::{import_site, FilledHours, ImportOptions, ImportReport};
+use crate::observations::{write_observations_csv, ObservationRow};
+use crate::samples::{error_samples, lead_skill, ErrorSamples, LeadSkill};
+use crate::site::{Season, Site};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Site file (`data/sites/*.toml`).
+    #[arg(long)]
+    pub site: PathBuf,
+    /// Directory for `observations.csv` and `forecasts.csv`
+    /// [default: <system temp dir>/ddrmpc-train-data/<site file stem>].
+    #[arg(long)]
+    pub work: Option<PathBuf>,
+    /// Number of leads H.
+    #[arg(long, default_value_t = DEFAULT_HORIZON)]
+    pub horizon: usize,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A site's observation file and baseline archive, written to a work directory.
+#[derive(Debug, Clone)]
+pub struct PreparedSite {
+    pub observations_path: PathBuf,
+    pub forecasts_path: PathBuf,
+    pub observations: Vec<ObservationRow>,
+    pub import_report: ImportReport,
+}
+
+/// Import `site` into `work/observations.csv` and forecast it into `work/forecasts.csv`.
+pub fn prepare_site(site: &Site, work: &Path, horizon: usize) -> anyhow::Result<PreparedSite> {
+    std::fs::create_dir_all(work).with_context(|| format!("creating work directory {}", work.display()))?;
+    let (observations, import_report) = import_site(site, ImportOptions::default())
+        .with_context(|| format!("importing site {}", site.path.display()))?;
+    let observations_path = work.join("observations.csv");
+    write_observations_csv(&observations_path, &observations)?;
+    let forecasts = forecast_observations(&observations, horizon)
+        .with_context(|| format!("forecasting from {}", observations_path.display()))?;
+    let forecasts_path = work.join("forecasts.csv");
+    write_forecast_csv(&forecasts_path, &forecasts)?;
+    Ok(PreparedSite {
+        observations_path,
+        forecasts_path,
+        observations,
+        import_report,
+    })
+}
+
+fn ser_utc<S: serde::Serializer>(t: &i64, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(&format_utc(*t))
+}
+
+/// The summary of one season.
+#[derive(Debug, Clone, Serialize)]
+pub struct SeasonData {
+    pub name: &'static str,
+    #[serde(serialize_with = "ser_utc")]
+    pub start_utc: i64,
+    #[serde(serialize_with = "ser_utc")]
+    pub end_utc: i64,
+    /// Hours in the season.
+    pub hours: usize,
+    /// Observed (imported) hours in the season.
+    pub observed_hours: usize,
+    /// Hours whose value was filled, per variable.
+    pub filled_hours: FilledHours,
+    /// Decision hours with a full error sample.
+    pub samples: usize,
+    /// Fraction of samples whose solar error is zero at every lead.
+    pub night_fraction: f64,
+    /// Ambient temperature forecast [K]: bias = mean(forecast − observed).
+    pub ambient: LeadSkill,
+    /// Solar forecast [W/m²].
+    pub solar: LeadSkill,
+}
+
+/// Summarise `season` from its observations and error samples.
+pub fn season_data(name: &'static str, season: &Season, rows: &[ObservationRow], s: &ErrorSamples) -> SeasonData {
+    let inside: Vec<&ObservationRow> = rows.iter().filter(|r| season.contains(r.time_utc)).collect();
+    let count = |f: fn(&ObservationRow) -> bool| inside.iter().filter(|&&r| f(r)).count();
+    SeasonData {
+        name,
+        start_utc: season.start_utc,
+        end_utc: season.end_utc,
+        hours: season.hours(),
+        observed_hours: inside.len(),
+        filled_hours: FilledHours {
+            temp: count(|r| r.temp_filled),
+            cloud: count(|r| r.cloud_filled),
+            ghi: count(|r| r.ghi_filled),
+        },
+        samples: s.len(),
+        night_fraction: s.night_fraction(),
+        ambient: lead_skill(&s.ambient, s.horizon),
+        solar: lead_skill(&s.solar, s.horizon),
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct DataSummary {
+    site: String,
+    latitude_deg: f64,
+    longitude_deg: f64,
+    horizon: usize,
+    observations: PathBuf,
+    forecasts: PathBuf,
+    seasons: Vec<SeasonData>,
+}
+
+fn render(d: &DataSummary) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "site {} ({:.3}°, {:.3}°), horizon {} h\n  observations {}\n  forecasts    {}",
+        d.site,
+        d.latitude_deg,
+        d.longitude_deg,
+        d.horizon,
+        d.observations.display(),
+        d.forecasts.display()
+    );
+    for season in &d.seasons {
+        let f = season.filled_hours;
+        let _ = writeln!(
+            s,
+            "\n{} season {} .. {}: {} h ({} observed), filled: temperature {} h, cloud {} h, solar {} h",
+            season.name,
+            format_utc(season.start_utc),
+            format_utc(season.end_utc),
+            season.hours,
+            season.observed_hours,
+            f.temp,
+            f.cloud,
+            f.ghi
+        );
+        let _ = writeln!(
+            s,
+            "  {} error samples, night (solar error 0 at all leads): {:.1} %",
+            season.samples,
+            100.0 * season.night_fraction
+        );
+        let _ = writeln!(
+            s,
+            "  {:>4}  {:>13}  {:>13}  {:>17}  {:>17}",
+            "lead", "temp bias [K]", "temp RMSE [K]", "solar bias [W/m²]", "solar RMSE [W/m²]"
+        );
+        for k in 0..d.horizon {
+            let _ = writeln!(
+                s,
+                "  {:>4}  {:>13.3}  {:>13.3}  {:>17.2}  {:>17.2}",
+                k, season.ambient.bias[k], season.ambient.rmse[k], season.solar.bias[k], season.solar.rmse[k]
+            );
+        }
+    }
+    s.push_str("\nbias = mean(forecast − observed); RMSE of observed − forecast\n");
+    s
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let site = Site::load(&args.site)?;
+    let work = args.work.clone().unwrap_or_else(|| {
+        let stem = args.site.file_stem().map(|s| s.to_string_lossy().into_owned());
+        std::env::temp_dir()
+            .join("ddrmpc-train-data")
+            .join(stem.unwrap_or_else(|| "site".to_string()))
+    });
+    let prepared = prepare_site(&site, &work, args.horizon)?;
+    let mut seasons = Vec::new();
+    for (name, season) in [("train", site.train), ("eval", site.eval)] {
+        let samples = error_samples(
+            &prepared.observations_path,
+            &prepared.forecasts_path,
+            &site,
+            &season,
+            args.horizon,
+        )
+        .with_context(|| format!("error samples of the {name} season"))?;
+        seasons.push(season_data(name, &season, &prepared.observations, &samples));
+    }
+    let summary = DataSummary {
+        site: site.name.clone(),
+        latitude_deg: site.latitude_deg,
+        longitude_deg: site.longitude_deg,
+        horizon: args.horizon,
+        observations: prepared.observations_path,
+        forecasts: prepared.forecasts_path,
+        seasons,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print!("{}", render(&summary));
+    }
+    Ok(ExitCode::SUCCESS)
 }
