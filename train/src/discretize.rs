@@ -195,7 +195,8 @@ mod tests {
         let z = expm(Mat::<f64>::zeros(3, 3).as_ref());
         for i in 0..3 {
             for j in 0..3 {
-                assert_eq!(z[(i, j)], if i == j { 1.0 } else { 0.0 });
+                // The Padé solve leaves at most an ulp of rounding on the diagonal.
+                assert!((z[(i, j)] - if i == j { 1.0 } else { 0.0 }).abs() <= f64::EPSILON);
             }
         }
         for x in [-40.0, -3.0, 0.25, 7.0] {
