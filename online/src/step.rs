@@ -1,10 +1,17 @@
 //! The hourly robust MPC step (DESIGN §5): build the LP once per controller,
 //! update its data every hour, solve with clarabel, fall back to a safe rule.
 
+use std::time::Instant;
+
+use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
 use serde::Serialize;
 
 use crate::artifact::Artifact;
+use crate::lp::horizon::Horizon;
+use crate::lp::{Formulation, LpSet, LpSpec, MpcLp};
 use crate::model::AIR;
+use crate::sets::{BudgetSet, SetError, SvcPolytope, WScale};
+use crate::worst_case::{OracleSet, WorstCase, WorstCaseError, WorstCaseReport};
 
 /// Which uncertainty the step guards against.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,12 +87,21 @@ pub struct StepOutput {
     pub status: Status,
     /// Air temperature at t+1..t+H with w = 0 [°C].
     pub predicted_air_c: Vec<f64>,
-    /// Minimum air temperature at t+1..t+H over the mode's set [°C].
+    /// Minimum air temperature at t+1..t+H over the mode's set [°C]
+    /// (CEMPC: the set {0}, so the predicted values), computed by
+    /// [`crate::worst_case`] independently of the LP.
     pub worst_case_air_c: Vec<f64>,
+    /// False when the worst-case LP failed; `worst_case_air_c` then repeats
+    /// `predicted_air_c`.
+    pub worst_case_ok: bool,
+    /// Wall time of the LP data update and solve(s), fallback LP included [ms].
     pub solve_ms: f64,
+    /// Interior-point iterations of those solves.
     pub iterations: u32,
-    /// Largest floor slack of the plan [K].
+    /// Largest floor slack of the plan [K] (NaN on fallback).
     pub max_slack_k: f64,
+    /// LP optimum Σ h_j Δt + ρ Σ s_k [kWh] (NaN on fallback).
+    pub objective_kwh: f64,
     pub policy: Policy,
 }
 
@@ -105,29 +121,251 @@ pub enum StepError {
     InputNotFinite { field: &'static str, index: usize },
     #[error("clarabel refused the {what} LP: {reason}")]
     Solver { what: &'static str, reason: String },
+    #[error(transparent)]
+    WorstCase(#[from] WorstCaseError),
+}
+
+fn artifact_error(field: impl Into<String>, reason: impl Into<String>) -> StepError {
+    StepError::Artifact {
+        field: field.into(),
+        reason: reason.into(),
+    }
+}
+
+/// Margin above the next floor below which the fallback heats at full power [K].
+pub const FALLBACK_MARGIN_K: f64 = 1.0;
+/// Slack above which a solved step reports [`Status::Soft`] [K].
+pub const SLACK_TOL_K: f64 = 1e-6;
+/// Wall-clock limit of one clarabel solve [s]; beyond it the step falls back.
+pub const SOLVE_TIME_LIMIT_S: f64 = 10.0;
+
+fn solver_settings() -> DefaultSettings<f64> {
+    // Data updates need the problem as given: no presolve, explicit zeros kept.
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .max_iter(200)
+        .time_limit(SOLVE_TIME_LIMIT_S)
+        .build()
+        .expect("valid clarabel settings")
+}
+
+/// One LP with its solver and preallocated update buffers.
+struct SolvedLp {
+    lp: MpcLp,
+    solver: DefaultSolver<f64>,
+    b: Vec<f64>,
+    forecast_values: Vec<f64>,
+}
+
+/// What one solve left behind.
+struct SolveResult {
+    ok: bool,
+    iterations: u32,
+    objective: f64,
+}
+
+impl SolvedLp {
+    fn new(what: &'static str, lp: MpcLp) -> Result<SolvedLp, StepError> {
+        let p = lp.problem.p();
+        let solver = DefaultSolver::new(
+            &p,
+            &lp.problem.q,
+            &lp.problem.a,
+            &lp.problem.b,
+            &lp.problem.cones,
+            solver_settings(),
+        )
+        .map_err(|e| StepError::Solver {
+            what,
+            reason: e.to_string(),
+        })?;
+        let b = lp.problem.b.clone();
+        let forecast_values = vec![0.0; lp.forecast_nz.len()];
+        Ok(SolvedLp {
+            lp,
+            solver,
+            b,
+            forecast_values,
+        })
+    }
+
+    fn solve(&mut self, free_air_c: &[f64], floors_c: &[f64], solar_w_m2: &[f64]) -> SolveResult {
+        self.lp.fill_b(free_air_c, floors_c, &mut self.b);
+        let mut ok = self.solver.update_b(&self.b).is_ok();
+        if !self.forecast_values.is_empty() {
+            self.lp.fill_forecast(solar_w_m2, &mut self.forecast_values);
+            let update = std::iter::zip(self.lp.forecast_nz.iter(), self.forecast_values.iter());
+            ok &= self.solver.update_A(&update).is_ok();
+        }
+        if !ok {
+            return SolveResult {
+                ok: false,
+                iterations: 0,
+                objective: f64::NAN,
+            };
+        }
+        self.solver.solve();
+        let sol = &self.solver.solution;
+        let solved = matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
+        SolveResult {
+            ok: solved && sol.x.iter().all(|v| v.is_finite()),
+            iterations: sol.iterations,
+            objective: sol.obj_val,
+        }
+    }
+
+    fn x(&self) -> &[f64] {
+        &self.solver.solution.x
+    }
 }
 
 /// A frozen controller: one artifact, one mode, LPs built once.
 pub struct Controller {
     mode: Mode,
-    horizon: usize,
-    n_states: usize,
+    h: usize,
+    n: usize,
     u_max_w: f64,
+    horizon: Horizon,
+    scale: WScale,
+    main: SolvedLp,
+    /// The CEMPC LP the fallback of a robust mode uses.
+    cempc: Option<SolvedLp>,
+    worst: WorstCase,
+    free_air_c: Vec<f64>,
+    solar_w_m2: Vec<f64>,
+    report: WorstCaseReport,
 }
 
 impl Controller {
     pub fn new(artifact: &Artifact, mode: Mode, options: ControllerOptions) -> Result<Controller, StepError> {
-        let _ = options;
+        Controller::with_formulation(artifact, mode, options, Formulation::Substituted)
+    }
+
+    /// Like [`Controller::new`] with a chosen SVC formulation (the plain one is the reference).
+    pub fn with_formulation(
+        artifact: &Artifact,
+        mode: Mode,
+        options: ControllerOptions,
+        formulation: Formulation,
+    ) -> Result<Controller, StepError> {
+        let h = artifact.horizon;
+        if h == 0 {
+            return Err(artifact_error("horizon", "must be at least 1"));
+        }
+        artifact.model.check().map_err(|e| artifact_error("model", e))?;
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if !positive(artifact.u_max_w) {
+            return Err(artifact_error(
+                "u_max_w",
+                format!("{} is not a positive number", artifact.u_max_w),
+            ));
+        }
+        if !positive(artifact.model.dt_s) {
+            return Err(artifact_error("model.dt_s", "is not a positive number"));
+        }
+        if !positive(artifact.cost.penalty_kwh_per_k) {
+            return Err(artifact_error("cost.penalty_kwh_per_k", "is not a positive number"));
+        }
+        if !artifact.site.ground_c.is_finite() {
+            return Err(artifact_error("site.ground_c", "is not finite"));
+        }
         if let Mode::Rmpc { omega } = mode {
             if !(omega.is_finite() && omega >= 0.0) {
                 return Err(StepError::BadOmega(omega));
             }
         }
+        let sigma_ok = artifact.rmpc_sigma.len() == 2 * h;
+        let scale = if sigma_ok {
+            WScale::from_sigma(&artifact.rmpc_sigma)
+        } else {
+            WScale::unit(2 * h)
+        };
+        let horizon = Horizon::new(&artifact.model, h, artifact.site.ground_c);
+        let set_error = |e: SetError| artifact_error("sets", e.to_string());
+        let (svc, budget) = match mode {
+            Mode::Ddrmpc => {
+                let a = SvcPolytope::new("sets.ambient", &artifact.sets.ambient, &scale.s[..h]).map_err(set_error)?;
+                let s = SvcPolytope::new("sets.solar", &artifact.sets.solar, &scale.s[h..]).map_err(set_error)?;
+                (Some((a, s)), None)
+            }
+            Mode::Rmpc { omega } => {
+                if !sigma_ok {
+                    return Err(artifact_error(
+                        "rmpc_sigma",
+                        format!("has {} entries, expected {}", artifact.rmpc_sigma.len(), 2 * h),
+                    ));
+                }
+                (
+                    None,
+                    Some(BudgetSet::new(&artifact.rmpc_sigma, &scale, omega).map_err(set_error)?),
+                )
+            }
+            Mode::Cempc => (None, None),
+        };
+        let set = match (&svc, &budget) {
+            (Some((a, s)), _) => LpSet::Svc { ambient: a, solar: s },
+            (_, Some(b)) => LpSet::Budget(b),
+            _ => LpSet::Nominal,
+        };
+        let spec = LpSpec {
+            horizon: &horizon,
+            u_max_kw: artifact.u_max_w / 1e3,
+            dt_h: artifact.model.dt_s / 3600.0,
+            penalty_kwh_per_k: artifact.cost.penalty_kwh_per_k,
+            set,
+            physical_bounds: options.physical_bounds,
+            scale: &scale,
+            formulation,
+        };
+        let main = SolvedLp::new("MPC", MpcLp::build(&spec))?;
+        let cempc = match mode {
+            Mode::Cempc => None,
+            _ => Some(SolvedLp::new(
+                "CEMPC fallback",
+                MpcLp::build(&LpSpec {
+                    set: LpSet::Nominal,
+                    ..spec
+                }),
+            )?),
+        };
+        let oracle = match mode {
+            Mode::Ddrmpc => OracleSet::Svc {
+                ambient: &artifact.sets.ambient,
+                solar: &artifact.sets.solar,
+            },
+            Mode::Rmpc { omega } => OracleSet::Budget {
+                sigma: &artifact.rmpc_sigma,
+                omega,
+            },
+            Mode::Cempc => OracleSet::Nominal,
+        };
+        let worst = WorstCase::new(
+            &artifact.model,
+            h,
+            artifact.site.ground_c,
+            artifact.u_max_w,
+            oracle,
+            options.physical_bounds,
+        )?;
         Ok(Controller {
             mode,
-            horizon: artifact.horizon,
-            n_states: artifact.model.n_states(),
+            h,
+            n: artifact.model.n_states(),
             u_max_w: artifact.u_max_w,
+            horizon,
+            scale,
+            main,
+            cempc,
+            worst,
+            free_air_c: vec![0.0; h],
+            solar_w_m2: vec![0.0; h],
+            report: WorstCaseReport {
+                air_min_c: vec![0.0; h],
+                u_min_w: vec![0.0; h],
+                u_max_w: vec![0.0; h],
+            },
         })
     }
 
@@ -136,29 +374,204 @@ impl Controller {
     }
 
     pub fn horizon(&self) -> usize {
-        self.horizon
+        self.h
     }
 
-    /// Solve one step. Never panics and always returns a decision.
+    /// (variables, rows, nonzeros of A) of the mode's LP.
+    pub fn lp_dims(&self) -> (usize, usize, usize) {
+        self.main.lp.dims()
+    }
+
+    fn check_input(&self, input: &StepInput) -> Result<(), StepError> {
+        let fields: [(&'static str, &[f64], usize); 4] = [
+            ("x0_c", input.x0_c, self.n),
+            ("forecast_ambient_c", input.forecast_ambient_c, self.h),
+            ("forecast_solar_w_m2", input.forecast_solar_w_m2, self.h),
+            ("floors_c", input.floors_c, self.h),
+        ];
+        for (field, values, expected) in fields {
+            if values.len() != expected {
+                return Err(StepError::InputLength {
+                    field,
+                    got: values.len(),
+                    expected,
+                });
+            }
+            if let Some(index) = values.iter().position(|v| !v.is_finite()) {
+                return Err(StepError::InputNotFinite { field, index });
+            }
+        }
+        Ok(())
+    }
+
+    /// Solve one step. Never panics and always returns a decision:
+    ///
+    /// - solver succeeded: u₀ = h₀ clipped to [0, u_max], status `optimal`
+    ///   (max slack ≤ [`SLACK_TOL_K`]) or `soft`;
+    /// - solver failed (status other than Solved/AlmostSolved, non-finite
+    ///   numbers, time limit) or invalid input: status `fallback` with the
+    ///   safe rule of [`Controller::fallback`].
     pub fn step(&mut self, input: &StepInput) -> StepOutput {
-        let h = self.horizon;
-        let below = input
+        match self.try_step(input) {
+            Ok(out) => out,
+            Err(_) => self.invalid_input_output(input),
+        }
+    }
+
+    /// Like [`step`](Self::step) but reports invalid input as an error.
+    pub fn try_step(&mut self, input: &StepInput) -> Result<StepOutput, StepError> {
+        self.check_input(input)?;
+        let h = self.h;
+        for (o, &v) in self.solar_w_m2.iter_mut().zip(input.forecast_solar_w_m2) {
+            // Irradiance is never negative; a negative forecast is read as 0.
+            *o = v.max(0.0);
+        }
+        self.horizon.free_air(
+            input.x0_c,
+            input.forecast_ambient_c,
+            &self.solar_w_m2,
+            &mut self.free_air_c,
+        );
+        let start = Instant::now();
+        let res = self.main.solve(&self.free_air_c, input.floors_c, &self.solar_w_m2);
+        let (policy, status, iterations, max_slack_k, objective) = if res.ok {
+            let (policy, slack) = self.extract_policy(&self.main);
+            let status = if slack <= SLACK_TOL_K {
+                Status::Optimal
+            } else {
+                Status::Soft
+            };
+            (policy, status, res.iterations, slack, res.objective)
+        } else {
+            let (policy, extra_iterations) = self.fallback(input);
+            (
+                policy,
+                Status::Fallback,
+                res.iterations + extra_iterations,
+                f64::NAN,
+                f64::NAN,
+            )
+        };
+        let solve_ms = start.elapsed().as_secs_f64() * 1e3;
+        let predicted_air_c: Vec<f64> = (1..=h)
+            .map(|k| {
+                self.free_air_c[k - 1]
+                    + (0..k)
+                        .map(|j| self.horizon.gain(k, j) * policy.h_w[j] / 1e3)
+                        .sum::<f64>()
+            })
+            .collect();
+        let (worst_case_air_c, worst_case_ok) = match self.worst.evaluate(
+            input.x0_c,
+            input.forecast_ambient_c,
+            &self.solar_w_m2,
+            &policy,
+            false,
+            &mut self.report,
+        ) {
+            Ok(()) => (self.report.air_min_c.clone(), true),
+            Err(_) => (predicted_air_c.clone(), false),
+        };
+        Ok(StepOutput {
+            heating_w: policy.h_w[0].clamp(0.0, self.u_max_w),
+            status,
+            predicted_air_c,
+            worst_case_air_c,
+            worst_case_ok,
+            solve_ms,
+            iterations,
+            max_slack_k,
+            objective_kwh: objective,
+            policy,
+        })
+    }
+
+    /// Policy in physical units (h [W], M [W per unit of w]) and the largest slack [K].
+    fn extract_policy(&self, lp: &SolvedLp) -> (Policy, f64) {
+        let (h, layout, x) = (self.h, lp.lp.layout, lp.x());
+        let h_w: Vec<f64> = (0..h).map(|j| x[layout.h(j)] * 1e3).collect();
+        let mut m = vec![vec![0.0; 2 * h]; h];
+        for (j, row) in m.iter_mut().enumerate().skip(1) {
+            for i in 0..j {
+                for c in 0..2 {
+                    if let Some(var) = layout.m(j, i, c) {
+                        row[2 * i + c] = x[var] * 1e3 / self.scale.s[c * h + i];
+                    }
+                }
+            }
+        }
+        let slack = (1..=h).map(|k| x[layout.s(k)].max(0.0)).fold(0.0, f64::max);
+        (Policy { h_w, m }, slack)
+    }
+
+    /// The safe rule: full power over the whole plan if the air is below its
+    /// next floor plus [`FALLBACK_MARGIN_K`]; else the CEMPC plan (robust
+    /// modes); if that fails too (or in CEMPC mode), the constant power that
+    /// brings the nominal air at t+1 to floor + margin, clipped to [0, u_max].
+    /// Returns the plan (M = 0) and the iterations spent.
+    pub fn fallback(&mut self, input: &StepInput) -> (Policy, u32) {
+        let h = self.h;
+        let zero_m = vec![vec![0.0; 2 * h]; h];
+        let air = input.x0_c.get(AIR).copied().unwrap_or(f64::NAN);
+        let floor = input.floors_c.first().copied().unwrap_or(f64::NAN);
+        if !(air >= floor + FALLBACK_MARGIN_K) {
+            return (
+                Policy {
+                    h_w: vec![self.u_max_w; h],
+                    m: zero_m,
+                },
+                0,
+            );
+        }
+        let mut iterations = 0;
+        if let Some(cempc) = self.cempc.as_mut() {
+            let res = cempc.solve(&self.free_air_c, input.floors_c, &self.solar_w_m2);
+            iterations = res.iterations;
+            if res.ok {
+                let x = cempc.x();
+                let h_w = (0..h).map(|j| x[cempc.lp.layout.h(j)] * 1e3).collect();
+                return (Policy { h_w, m: zero_m }, iterations);
+            }
+        }
+        let g = self.horizon.gain(1, 0);
+        let need_kw = if g > 0.0 {
+            (floor + FALLBACK_MARGIN_K - self.free_air_c[0]) / g
+        } else {
+            f64::INFINITY
+        };
+        let u_w = (need_kw * 1e3).clamp(0.0, self.u_max_w);
+        let u_w = if u_w.is_finite() { u_w } else { self.u_max_w };
+        (
+            Policy {
+                h_w: vec![u_w; h],
+                m: zero_m,
+            },
+            iterations,
+        )
+    }
+
+    /// Output for input the step cannot use: full power (the floor is the
+    /// constraint that protects the crop), status `fallback`.
+    fn invalid_input_output(&self, input: &StepInput) -> StepOutput {
+        let h = self.h;
+        let air = input
             .x0_c
             .get(AIR)
-            .zip(input.floors_c.first())
-            .is_none_or(|(a, f)| a < &(f + 1.0));
-        let heating_w = if below { self.u_max_w } else { 0.0 };
-        let _ = self.n_states;
+            .copied()
+            .filter(|v| v.is_finite())
+            .unwrap_or(f64::NAN);
         StepOutput {
-            heating_w,
+            heating_w: self.u_max_w,
             status: Status::Fallback,
-            predicted_air_c: vec![0.0; h],
-            worst_case_air_c: vec![0.0; h],
+            predicted_air_c: vec![air; h],
+            worst_case_air_c: vec![air; h],
+            worst_case_ok: false,
             solve_ms: 0.0,
             iterations: 0,
-            max_slack_k: 0.0,
+            max_slack_k: f64::NAN,
+            objective_kwh: f64::NAN,
             policy: Policy {
-                h_w: vec![heating_w; h],
+                h_w: vec![self.u_max_w; h],
                 m: vec![vec![0.0; 2 * h]; h],
             },
         }

@@ -1,1 +1,405 @@
-//! (in progress)
+//! Worst case of a solved policy over the mode's set, computed independently
+//! of the MPC LP: the policy (h, M) is propagated through the model as an
+//! affine function of w, and each constrained quantity e₀ + eᵀw is minimised
+//! over the set by its own *primal* LP on clarabel, in physical units:
+//!
+//! - SVC block: min eᵀw over the lifted polytope
+//!   {(w, z) : z_i ≥ ±Q(w − u⁽ⁱ⁾), Σ_i α_i 1ᵀz_i ≤ θ} (∩ B for solar);
+//!   the product D_amb × D_sol splits the minimum into one LP per block;
+//! - budget: min eᵀw over {(w, t) : t ≥ ±w, Σ_m t_m/σ_m ≤ Ω} ∩ B;
+//! - nominal (CEMPC): the set {0}, so the minimum is e₀.
+//!
+//! B = {w_sol,k ≥ −v̂_sol,k} (DESIGN §4.4) when physical bounds are on.
+//! This is the test oracle for the dualised rows in [`crate::lp::robust`].
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+
+use crate::artifact::SvcSet;
+use crate::model::{DiscreteModel, AIR, V_AMBIENT, V_GROUND, V_SOLAR, W_AMBIENT, W_SOLAR};
+use crate::step::Policy;
+
+/// The set a worst case is taken over, in physical units.
+#[derive(Debug, Clone, Copy)]
+pub enum OracleSet<'a> {
+    Nominal,
+    Svc {
+        ambient: &'a SvcSet,
+        solar: &'a SvcSet,
+    },
+    /// σ has length 2H (ambient leads, then solar leads).
+    Budget {
+        sigma: &'a [f64],
+        omega: f64,
+    },
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum WorstCaseError {
+    #[error("worst-case LP ({what}) could not be built: {reason}")]
+    Build { what: &'static str, reason: String },
+    #[error("worst-case LP ({what}) ended with status {status}")]
+    Solve { what: &'static str, status: String },
+}
+
+/// Minimum and maximum of each constrained quantity over the set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorstCaseReport {
+    /// min over the set of air at k = 1..H [°C].
+    pub air_min_c: Vec<f64>,
+    /// min / max over the set of u_j, j = 0..H−1 [W].
+    pub u_min_w: Vec<f64>,
+    pub u_max_w: Vec<f64>,
+}
+
+fn settings() -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .max_iter(500)
+        .build()
+        .expect("valid clarabel settings")
+}
+
+/// min cᵀw over a polytope in (w, lifting) variables; w are the first `dim` variables.
+struct SupportLp {
+    what: &'static str,
+    dim: usize,
+    solver: DefaultSolver<f64>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+    /// Row of −w_j ≤ v̂_j for each bounded coordinate j = first..dim.
+    bound_rows: Vec<usize>,
+}
+
+impl SupportLp {
+    fn new(
+        what: &'static str,
+        dim: usize,
+        n_vars: usize,
+        triplets: (Vec<usize>, Vec<usize>, Vec<f64>),
+        mut b: Vec<f64>,
+        bound: Option<usize>,
+    ) -> Result<SupportLp, WorstCaseError> {
+        let (mut rows, mut cols, mut vals) = triplets;
+        let mut bound_rows = Vec::new();
+        if let Some(first) = bound {
+            for j in first..dim {
+                bound_rows.push(b.len());
+                rows.push(b.len());
+                cols.push(j);
+                vals.push(-1.0);
+                b.push(0.0);
+            }
+        }
+        let m = b.len();
+        let a = CscMatrix::new_from_triplets(m, n_vars, rows, cols, vals);
+        let p = CscMatrix::zeros((n_vars, n_vars));
+        let q = vec![0.0; n_vars];
+        let cones = [SupportedConeT::NonnegativeConeT(m)];
+        let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings()).map_err(|e| WorstCaseError::Build {
+            what,
+            reason: e.to_string(),
+        })?;
+        Ok(SupportLp {
+            what,
+            dim,
+            solver,
+            q,
+            b,
+            bound_rows,
+        })
+    }
+
+    /// Sets the bound −w_j ≤ v̂_j for the bounded coordinates.
+    fn set_bound(&mut self, solar_w_m2: &[f64]) -> Result<(), WorstCaseError> {
+        if self.bound_rows.is_empty() {
+            return Ok(());
+        }
+        for (t, &r) in self.bound_rows.iter().enumerate() {
+            self.b[r] = solar_w_m2[t].max(0.0);
+        }
+        self.solver.update_b(&self.b).map_err(|e| WorstCaseError::Build {
+            what: self.what,
+            reason: e.to_string(),
+        })
+    }
+
+    /// min cᵀw; an all-zero c gives 0 without a solve.
+    fn min(&mut self, c: &[f64]) -> Result<f64, WorstCaseError> {
+        if c.iter().all(|&v| v == 0.0) {
+            return Ok(0.0);
+        }
+        self.q[..self.dim].copy_from_slice(c);
+        self.solver.update_q(&self.q).map_err(|e| WorstCaseError::Build {
+            what: self.what,
+            reason: e.to_string(),
+        })?;
+        self.solver.solve();
+        let sol = &self.solver.solution;
+        match sol.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+            s => {
+                return Err(WorstCaseError::Solve {
+                    what: self.what,
+                    status: format!("{s:?}"),
+                })
+            }
+        }
+        let v: f64 = c.iter().zip(&sol.x).map(|(a, b)| a * b).sum();
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(WorstCaseError::Solve {
+                what: self.what,
+                status: "non-finite solution".into(),
+            })
+        }
+    }
+}
+
+/// Lifted SVC polytope: variables (w ∈ R^d, z ∈ R^{n_sv·d}).
+fn svc_lp(what: &'static str, set: &SvcSet, bound: bool) -> Result<SupportLp, WorstCaseError> {
+    let d = set.dim();
+    let n_sv = set.support_vectors.len();
+    let (mut rows, mut cols, mut vals, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (i, sv) in set.support_vectors.iter().enumerate() {
+        for r in 0..d {
+            let qu: f64 = (0..d).map(|c| set.q[r][c] * sv[c]).sum();
+            for sign in [1.0, -1.0] {
+                let row = b.len();
+                for c in 0..d {
+                    rows.push(row);
+                    cols.push(c);
+                    vals.push(sign * set.q[r][c]);
+                }
+                rows.push(row);
+                cols.push(d + i * d + r);
+                vals.push(-1.0);
+                b.push(sign * qu);
+            }
+        }
+    }
+    let row = b.len();
+    for i in 0..n_sv {
+        for r in 0..d {
+            rows.push(row);
+            cols.push(d + i * d + r);
+            vals.push(set.alpha[i]);
+        }
+    }
+    b.push(set.theta);
+    SupportLp::new(what, d, d + n_sv * d, (rows, cols, vals), b, bound.then_some(0))
+}
+
+/// Lifted budget set: variables (w ∈ R^{2H}, t ∈ R^{2H}).
+fn budget_lp(sigma: &[f64], omega: f64, bound: bool) -> Result<SupportLp, WorstCaseError> {
+    let dim = sigma.len();
+    let h = dim / 2;
+    let (mut rows, mut cols, mut vals, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for m in 0..dim {
+        for sign in [1.0, -1.0] {
+            let row = b.len();
+            rows.extend([row, row]);
+            cols.extend([m, dim + m]);
+            vals.extend([sign, -1.0]);
+            b.push(0.0);
+        }
+        if sigma[m] <= 0.0 {
+            // σ_m = 0 pins w_m = 0: t_m ≤ 0.
+            rows.push(b.len());
+            cols.push(dim + m);
+            vals.push(1.0);
+            b.push(0.0);
+        }
+    }
+    let row = b.len();
+    for (m, &s) in sigma.iter().enumerate() {
+        if s > 0.0 {
+            rows.push(row);
+            cols.push(dim + m);
+            vals.push(1.0 / s);
+        }
+    }
+    b.push(omega);
+    SupportLp::new("budget", dim, 2 * dim, (rows, cols, vals), b, bound.then_some(h))
+}
+
+enum Oracle {
+    Nominal,
+    Svc {
+        ambient: Box<SupportLp>,
+        solar: Box<SupportLp>,
+    },
+    Budget(Box<SupportLp>),
+}
+
+/// Worst-case evaluator for one model, horizon and set; LPs built once.
+pub struct WorstCase {
+    h: usize,
+    n: usize,
+    model: DiscreteModel,
+    ground_c: f64,
+    u_max_w: f64,
+    oracle: Oracle,
+    /// x̄ (n) and the linear part X (n × 2H, row-major) of x_k(w) = x̄ + X w.
+    xbar: Vec<f64>,
+    xlin: Vec<f64>,
+    xbar_next: Vec<f64>,
+    xlin_next: Vec<f64>,
+    ulin: Vec<f64>,
+    coef: Vec<f64>,
+}
+
+impl WorstCase {
+    pub fn new(
+        model: &DiscreteModel,
+        horizon: usize,
+        ground_c: f64,
+        u_max_w: f64,
+        set: OracleSet,
+        physical_bounds: bool,
+    ) -> Result<WorstCase, WorstCaseError> {
+        let oracle = match set {
+            OracleSet::Nominal => Oracle::Nominal,
+            OracleSet::Svc { ambient, solar } => Oracle::Svc {
+                ambient: Box::new(svc_lp("ambient set", ambient, false)?),
+                solar: Box::new(svc_lp("solar set", solar, physical_bounds)?),
+            },
+            OracleSet::Budget { sigma, omega } => Oracle::Budget(Box::new(budget_lp(sigma, omega, physical_bounds)?)),
+        };
+        let n = model.n_states();
+        let w = 2 * horizon;
+        Ok(WorstCase {
+            h: horizon,
+            n,
+            model: model.clone(),
+            ground_c,
+            u_max_w,
+            oracle,
+            xbar: vec![0.0; n],
+            xlin: vec![0.0; n * w],
+            xbar_next: vec![0.0; n],
+            xlin_next: vec![0.0; n * w],
+            ulin: vec![0.0; w],
+            coef: vec![0.0; w],
+        })
+    }
+
+    pub fn u_max_w(&self) -> f64 {
+        self.u_max_w
+    }
+
+    /// min over the set of e₀ + eᵀw, e = `self.coef`.
+    fn min_affine(&mut self, e0: f64) -> Result<f64, WorstCaseError> {
+        let h = self.h;
+        Ok(e0
+            + match &mut self.oracle {
+                Oracle::Nominal => 0.0,
+                Oracle::Svc { ambient, solar } => ambient.min(&self.coef[..h])? + solar.min(&self.coef[h..])?,
+                Oracle::Budget(lp) => lp.min(&self.coef)?,
+            })
+    }
+
+    /// Evaluate every constrained quantity. With `inputs = false` only the air
+    /// temperatures are computed (the others are left at their nominal value).
+    pub fn evaluate(
+        &mut self,
+        x0_c: &[f64],
+        forecast_ambient_c: &[f64],
+        forecast_solar_w_m2: &[f64],
+        policy: &Policy,
+        inputs: bool,
+        report: &mut WorstCaseReport,
+    ) -> Result<(), WorstCaseError> {
+        let (h, n, w) = (self.h, self.n, 2 * self.h);
+        match &mut self.oracle {
+            Oracle::Nominal => {}
+            Oracle::Svc { solar, .. } => solar.set_bound(forecast_solar_w_m2)?,
+            Oracle::Budget(lp) => lp.set_bound(forecast_solar_w_m2)?,
+        }
+        report.air_min_c.resize(h, 0.0);
+        report.u_min_w.resize(h, 0.0);
+        report.u_max_w.resize(h, 0.0);
+        self.xbar.copy_from_slice(&x0_c[..n]);
+        self.xlin.fill(0.0);
+        for k in 0..h {
+            self.ulin.fill(0.0);
+            for i in 0..k {
+                self.ulin[i] = policy.m[k][2 * i];
+                self.ulin[h + i] = policy.m[k][2 * i + 1];
+            }
+            let u_bar = policy.h_w[k];
+            if inputs {
+                self.coef.copy_from_slice(&self.ulin);
+                report.u_min_w[k] = self.min_affine(u_bar)?;
+                for v in self.coef.iter_mut() {
+                    *v = -*v;
+                }
+                report.u_max_w[k] = -self.min_affine(-u_bar)?;
+            } else {
+                report.u_min_w[k] = u_bar;
+                report.u_max_w[k] = u_bar;
+            }
+            let mut v = [0.0; 3];
+            v[V_SOLAR] = forecast_solar_w_m2[k];
+            v[V_AMBIENT] = forecast_ambient_c[k];
+            v[V_GROUND] = self.ground_c;
+            let m = &self.model;
+            for r in 0..n {
+                let ax: f64 = (0..n).map(|c| m.a[r][c] * self.xbar[c]).sum();
+                let bv: f64 = (0..3).map(|c| m.b_v[r][c] * v[c]).sum();
+                self.xbar_next[r] = ax + m.b_u[r] * u_bar + bv;
+                for col in 0..w {
+                    let ax: f64 = (0..n).map(|c| m.a[r][c] * self.xlin[c * w + col]).sum();
+                    self.xlin_next[r * w + col] = ax + m.b_u[r] * self.ulin[col];
+                }
+                self.xlin_next[r * w + k] += m.b_w[r][W_AMBIENT];
+                self.xlin_next[r * w + h + k] += m.b_w[r][W_SOLAR];
+            }
+            std::mem::swap(&mut self.xbar, &mut self.xbar_next);
+            std::mem::swap(&mut self.xlin, &mut self.xlin_next);
+            self.coef.copy_from_slice(&self.xlin[AIR * w..(AIR + 1) * w]);
+            report.air_min_c[k] = self.min_affine(self.xbar[AIR])?;
+        }
+        Ok(())
+    }
+}
+
+/// max cᵀw over {w : f(w) ≤ θ} ∩ {w ≥ lower} (primal LP; `lower` = −v̂ for B).
+/// A one-off helper for checks: it builds its LP on every call.
+pub fn svc_support(set: &SvcSet, c: &[f64], lower: Option<&[f64]>) -> Result<f64, WorstCaseError> {
+    let mut lp = svc_lp("svc support", set, lower.is_some())?;
+    if let Some(lower) = lower {
+        let v: Vec<f64> = lower.iter().map(|l| -l).collect();
+        set_bound_exact(&mut lp, &v)?;
+    }
+    let neg: Vec<f64> = c.iter().map(|v| -v).collect();
+    Ok(-lp.min(&neg)?)
+}
+
+/// max cᵀw over {w : Σ_m |w_m|/σ_m ≤ Ω} ∩ {w_sol ≥ lower} (`c` of length 2H,
+/// `lower` of length H for the solar half).
+pub fn budget_support(sigma: &[f64], omega: f64, c: &[f64], lower: Option<&[f64]>) -> Result<f64, WorstCaseError> {
+    let mut lp = budget_lp(sigma, omega, lower.is_some())?;
+    if let Some(lower) = lower {
+        let v: Vec<f64> = lower.iter().map(|l| -l).collect();
+        set_bound_exact(&mut lp, &v)?;
+    }
+    let neg: Vec<f64> = c.iter().map(|v| -v).collect();
+    Ok(-lp.min(&neg)?)
+}
+
+/// Bound rows −w_j ≤ v_j without clipping v at 0 (general lower bounds).
+fn set_bound_exact(lp: &mut SupportLp, v: &[f64]) -> Result<(), WorstCaseError> {
+    for (t, &r) in lp.bound_rows.iter().enumerate() {
+        lp.b[r] = v[t];
+    }
+    lp.solver.update_b(&lp.b).map_err(|e| WorstCaseError::Build {
+        what: lp.what,
+        reason: e.to_string(),
+    })
+}

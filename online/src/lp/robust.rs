@@ -242,3 +242,58 @@ pub fn budget(
         }
     }
 }
+
+/// Which robust counterpart [`dual_support`] evaluates.
+#[derive(Debug, Clone, Copy)]
+pub enum DualForm<'a> {
+    SvcPlain(&'a SvcPolytope),
+    SvcSubstituted(&'a SvcPolytope),
+    Budget(&'a BudgetSet),
+}
+
+/// σ(b) as the optimum of the dual written by this module: min y s.t. the
+/// robust row −y + (dual objective) ≤ 0, for a constant b. `v_hat` turns on
+/// B = {w_sol ≥ −v̂} (for the budget set it covers the solar half). Used to
+/// check the dualisation against primal and brute-force support functions.
+pub fn dual_support(form: DualForm, b: &[f64], v_hat: Option<&[f64]>) -> Option<f64> {
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
+    let mut lp = LpBuilder::new();
+    let y = lp.vars(1);
+    lp.set_cost(y, 1.0);
+    let row = lp.le_row(0.0);
+    lp.push(row, y, -1.0);
+    let affine: Vec<Affine> = b
+        .iter()
+        .map(|&constant| Affine {
+            constant,
+            terms: Vec::new(),
+        })
+        .collect();
+    let mut forecast = Vec::new();
+    let bound = v_hat.is_some();
+    match form {
+        DualForm::SvcPlain(s) => svc_plain(&mut lp, row, s, &affine, bound, &mut forecast),
+        DualForm::SvcSubstituted(s) => svc_substituted(&mut lp, row, s, &affine, bound, &mut forecast),
+        DualForm::Budget(s) => budget(&mut lp, row, s, &affine, bound, &mut forecast),
+    }
+    let mut problem = lp.finish();
+    if let Some(v) = v_hat {
+        for f in &forecast {
+            let idx = problem.nz_index(f.handle);
+            problem.a.nzval[idx] = v[f.lead];
+        }
+    }
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .build()
+        .expect("valid settings");
+    let p = problem.p();
+    let mut solver = DefaultSolver::new(&p, &problem.q, &problem.a, &problem.b, &problem.cones, settings).ok()?;
+    solver.solve();
+    matches!(
+        solver.solution.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    )
+    .then(|| solver.solution.x[y])
+}
