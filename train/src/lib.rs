@@ -15,6 +15,7 @@ pub mod kalman;
 pub mod observations;
 pub mod rc;
 pub mod samples;
+pub mod simulate;
 pub mod site;
 pub mod spec;
 pub mod svc;

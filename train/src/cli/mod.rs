@@ -12,6 +12,8 @@ pub mod forecast;
 pub mod import;
 pub mod inspect;
 pub mod model;
+pub mod run;
+pub mod simulate;
 
 /// Offline side of data-driven robust MPC for greenhouse heating.
 #[derive(Debug, Parser)]
@@ -37,6 +39,10 @@ pub enum Command {
     Inspect(inspect::Args),
     /// Recompute and check an artifact's calibration guarantee.
     Audit(audit::Args),
+    /// Closed-loop evaluation of every strategy over a season; Tables I–III.
+    Simulate(simulate::Args),
+    /// The main job: import → forecast → fit → audit → simulate → report.
+    Run(run::Args),
 }
 
 /// Error that carries its own process exit code (e.g. an unusable artifact).
@@ -54,6 +60,8 @@ pub fn main() -> ExitCode {
         Command::Fit(a) => fit::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Audit(a) => audit::run(a),
+        Command::Simulate(a) => simulate::run(a),
+        Command::Run(a) => run::run(a),
     };
     match result {
         Ok(code) => code,

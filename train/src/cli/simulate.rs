@@ -1,0 +1,232 @@
+//! `ddrmpc-train simulate`: the closed-loop evaluation (DESIGN §8) of every
+//! strategy over a season, and its reports.
+
+use std::io::{IsTerminal, Write as _};
+use std::num::NonZeroUsize;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::Context;
+use ddrmpc_online::artifact::Artifact;
+use ddrmpc_online::encoding::load;
+use ddrmpc_online::time::{format_utc, HOUR_S};
+
+use crate::cli::fit::site_inputs;
+use crate::observations::read_observations_csv;
+use crate::simulate::data::{eval_weather, read_forecast_archive, Location};
+use crate::simulate::report::{write_reports, ReportContext, Written};
+use crate::simulate::strategies::all_names;
+use crate::simulate::{simulate, SimulateConfig, Simulation};
+use crate::site::{Season, Site};
+use crate::spec::default_spec_path;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SeasonArg {
+    Eval,
+    Train,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Site file (`data/sites/*.toml`).
+    #[arg(long)]
+    pub site: PathBuf,
+    /// Artifact (`*.ddrmpc`) of the paper's setting (ε = 0.05, 45 calibration samples).
+    #[arg(long)]
+    pub artifact: PathBuf,
+    /// Artifact fitted with daily calibration (`fit --calibration daily`), for DDRMPC_wide.
+    #[arg(long)]
+    pub artifact_wide: Option<PathBuf>,
+    /// Observation CSV (skips the import; needs --forecasts too).
+    #[arg(long, requires = "forecasts")]
+    pub observations: Option<PathBuf>,
+    /// Forecast archive CSV (needs --observations too).
+    #[arg(long, requires = "observations")]
+    pub forecasts: Option<PathBuf>,
+    /// Directory for imported observations and forecasts when they are not given.
+    #[arg(long)]
+    pub work: Option<PathBuf>,
+    /// Season to run over.
+    #[arg(long, value_enum, default_value_t = SeasonArg::Eval)]
+    pub season: SeasonArg,
+    /// Only the first N decision hours of the season.
+    #[arg(long)]
+    pub hours: Option<usize>,
+    /// Comma-separated strategy names [default: all; DDRMPC_wide only with --artifact-wide].
+    #[arg(long, value_delimiter = ',')]
+    pub strategies: Vec<String>,
+    /// The paper's plant: no vents.
+    #[arg(long)]
+    pub no_ventilation: bool,
+    /// The paper's literal sets, without w_sol ≥ −v̂_sol (DESIGN §4.4).
+    #[arg(long)]
+    pub no_physical_bounds: bool,
+    /// Plant with n nodes per layer (the controllers keep the 4-node model).
+    #[arg(long)]
+    pub plant_nodes_per_layer: Option<NonZeroUsize>,
+    /// Greenhouse spec the artifact was fitted with [default: data/greenhouse.toml].
+    #[arg(long)]
+    pub spec: Option<PathBuf>,
+    /// Worker threads [default: available cores].
+    #[arg(long)]
+    pub threads: Option<NonZeroUsize>,
+    /// Report directory.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Everything a run of the evaluation needs besides the artifacts.
+#[derive(Debug, Clone)]
+pub struct EvalRequest<'a> {
+    pub site: &'a Site,
+    pub observations: &'a Path,
+    pub forecasts: &'a Path,
+    pub season: Season,
+    pub hours: Option<usize>,
+    pub config: SimulateConfig,
+    pub out: &'a Path,
+}
+
+/// Default worker count: the machine's cores.
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, NonZeroUsize::get)
+}
+
+/// The strategy list: the given names, or every strategy (DDRMPC_wide only with a wide artifact).
+pub fn strategy_names(given: &[String], have_wide: bool) -> Vec<String> {
+    if given.is_empty() || given.iter().any(|s| s == "all") {
+        all_names()
+            .into_iter()
+            .filter(|n| have_wide || n != "DDRMPC_wide")
+            .collect()
+    } else {
+        given
+            .iter()
+            .map(|s| s.trim().to_string())
+            .filter(|s| !s.is_empty())
+            .collect()
+    }
+}
+
+/// Simulate and write the reports; prints progress on a terminal.
+pub fn evaluate(
+    req: &EvalRequest,
+    artifact: &Arc<Artifact>,
+    wide: Option<&Arc<Artifact>>,
+) -> anyhow::Result<(Simulation, Written)> {
+    let site = req.site;
+    if artifact.schedule.utc_offset_h != site.utc_offset_h {
+        anyhow::bail!(
+            "the artifact's schedule is for UTC{:+} but site {} is at UTC{:+}",
+            artifact.schedule.utc_offset_h,
+            site.path.display(),
+            site.utc_offset_h
+        );
+    }
+    let observations = read_observations_csv(req.observations)?;
+    let archive = read_forecast_archive(req.forecasts)?;
+    let season_hours = req.season.hours();
+    let hours = match req.hours {
+        Some(n) if n > season_hours => {
+            anyhow::bail!("--hours {n} is longer than the season ({season_hours} hours)")
+        }
+        Some(n) => n,
+        None => season_hours,
+    };
+    let location = Location {
+        latitude_deg: site.latitude_deg,
+        longitude_deg: site.longitude_deg,
+    };
+    let weather = eval_weather(
+        &observations,
+        &archive,
+        location,
+        req.season.start_utc,
+        hours,
+        artifact.horizon,
+    )
+    .with_context(|| {
+        format!(
+            "weather of {} and {}",
+            req.observations.display(),
+            req.forecasts.display()
+        )
+    })?;
+    let terminal = std::io::stderr().is_terminal();
+    let started = Instant::now();
+    let mut last_pct = usize::MAX;
+    let sim = simulate(artifact, wide, weather, &req.config, |done, total| {
+        if terminal && total > 0 {
+            let pct = 100 * done / total;
+            if pct != last_pct {
+                last_pct = pct;
+                let bar = "#".repeat(pct / 4) + &" ".repeat(25 - pct / 4);
+                let mut e = std::io::stderr().lock();
+                let _ = write!(e, "\rsimulate [{bar}] {pct:3} % ({done}/{total} steps)");
+                let _ = e.flush();
+            }
+        }
+    })?;
+    if terminal {
+        eprintln!();
+    }
+    eprintln!(
+        "simulated {} strategies × {} hours in {:.1} s",
+        sim.trajectories.len(),
+        sim.weather.len(),
+        started.elapsed().as_secs_f64()
+    );
+    let end = req.season.start_utc + hours as i64 * HOUR_S;
+    let ctx = ReportContext {
+        site: site.name.clone(),
+        train_season: [format_utc(site.train.start_utc), format_utc(site.train.end_utc)],
+        eval_season: [format_utc(req.season.start_utc), format_utc(end)],
+    };
+    let written = write_reports(req.out, &sim, artifact, &ctx)
+        .with_context(|| format!("writing the reports into {}", req.out.display()))?;
+    Ok((sim, written))
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let site = Site::load(&args.site)?;
+    let artifact = Arc::new(load(&args.artifact)?);
+    let wide = match &args.artifact_wide {
+        Some(p) => Some(Arc::new(load(p)?)),
+        None => None,
+    };
+    let (observations, forecasts) = site_inputs(
+        &site,
+        args.observations.as_deref(),
+        args.forecasts.as_deref(),
+        args.work.as_deref(),
+        artifact.horizon,
+    )?;
+    let config = SimulateConfig {
+        strategies: strategy_names(&args.strategies, wide.is_some()),
+        ventilation: !args.no_ventilation,
+        physical_bounds: !args.no_physical_bounds,
+        plant_nodes_per_layer: args.plant_nodes_per_layer,
+        spec_path: args.spec.clone().unwrap_or_else(default_spec_path),
+        threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),
+    };
+    let req = EvalRequest {
+        site: &site,
+        observations: &observations,
+        forecasts: &forecasts,
+        season: match args.season {
+            SeasonArg::Eval => site.eval,
+            SeasonArg::Train => site.train,
+        },
+        hours: args.hours,
+        config,
+        out: &args.out,
+    };
+    let (_, written) = evaluate(&req, &artifact, wide.as_ref())?;
+    print!("{}", written.tables_markdown);
+    for f in &written.files {
+        eprintln!("wrote {}", f.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}

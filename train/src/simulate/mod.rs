@@ -1,0 +1,186 @@
+//! Closed-loop evaluation (DESIGN §8): every strategy drives the simulated
+//! greenhouse hour by hour over the evaluation season, the plant driven by
+//! the observed weather and the controllers by the forecast archive.
+//!
+//! - [`data`]: the observed weather and the forecasts each decision sees;
+//! - [`plant`]: the plant step and its ventilation;
+//! - [`strategies`]: PB, RBC and the online controller's modes, the closed loop;
+//! - [`metrics`]: energy, violations, vented heat, step times;
+//! - [`report`]: Tables I–III, trajectories, `summary.json`.
+
+use std::num::NonZeroUsize;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicUsize;
+use std::sync::Arc;
+
+use ddrmpc_online::artifact::Artifact;
+use ddrmpc_online::step::ControllerOptions;
+
+pub mod data;
+pub mod metrics;
+pub mod plant;
+pub mod report;
+pub mod strategies;
+
+use crate::discretize::{greenhouse_model, ModelError};
+use crate::rc::NodeResolution;
+use data::EvalWeather;
+use metrics::StrategyMetrics;
+use plant::{Plant, PlantError, Ventilation};
+use strategies::{Strategy, StrategyError, Trajectory};
+
+/// Largest relative difference tolerated between the artifact's model and
+/// the one rebuilt from the spec before the plant refuses to run.
+const MODEL_MATCH_REL_TOL: f64 = 1e-9;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimulateError {
+    #[error("greenhouse spec {path}: {source}")]
+    Model { path: PathBuf, source: ModelError },
+    #[error(
+        "the artifact's model differs from the one built from {path} (largest difference {diff:e} in {field}); \
+         pass the spec the artifact was fitted with"
+    )]
+    ModelMismatch {
+        path: PathBuf,
+        field: &'static str,
+        diff: f64,
+    },
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    #[error(transparent)]
+    Strategy(#[from] StrategyError),
+    #[error(transparent)]
+    Data(#[from] data::DataError),
+    #[error("no strategies to run")]
+    NoStrategies,
+}
+
+/// How to run the evaluation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulateConfig {
+    /// Strategy names, see [`strategies::all_names`].
+    pub strategies: Vec<String>,
+    /// DESIGN §8 vents at 35 °C (false: the paper's plant).
+    pub ventilation: bool,
+    /// DESIGN §4.4 physical bound on solar errors for every robust strategy.
+    pub physical_bounds: bool,
+    /// `Some(n)`: the plant has n nodes per layer, the controllers keep the 4-node model.
+    pub plant_nodes_per_layer: Option<NonZeroUsize>,
+    /// Greenhouse spec the artifact was fitted with.
+    pub spec_path: PathBuf,
+    /// Worker threads (strategies run in parallel).
+    pub threads: usize,
+}
+
+/// A finished evaluation.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    pub weather: EvalWeather,
+    pub trajectories: Vec<Trajectory>,
+    pub metrics: Vec<StrategyMetrics>,
+    pub config: SimulateConfig,
+    /// Plant state names (the finer model's when one is used).
+    pub plant_states: Vec<String>,
+}
+
+fn max_rel_diff(a: &[f64], b: &[f64]) -> f64 {
+    let scale = a
+        .iter()
+        .chain(b)
+        .fold(0.0f64, |m, v| m.max(v.abs()))
+        .max(f64::MIN_POSITIVE);
+    a.iter()
+        .zip(b)
+        .fold(if a.len() == b.len() { 0.0 } else { f64::INFINITY }, |m, (x, y)| {
+            m.max((x - y).abs() / scale)
+        })
+}
+
+/// The plant for `artifact`: its own model (or the spec's finer model) plus vents.
+pub fn build_plant(artifact: &Artifact, config: &SimulateConfig) -> Result<Plant, SimulateError> {
+    let path = &config.spec_path;
+    let model_err = |source| SimulateError::Model {
+        path: path.clone(),
+        source,
+    };
+    let coarse = greenhouse_model(path, NodeResolution::PerElement).map_err(model_err)?;
+    let m = &artifact.model;
+    let flat = |rows: &[Vec<f64>]| rows.concat();
+    for (field, diff) in [
+        ("a", max_rel_diff(&flat(&m.a), &flat(&coarse.discrete.a))),
+        ("b_u", max_rel_diff(&m.b_u, &coarse.discrete.b_u)),
+        ("b_v", max_rel_diff(&flat(&m.b_v), &flat(&coarse.discrete.b_v))),
+    ] {
+        if !(diff <= MODEL_MATCH_REL_TOL) {
+            return Err(SimulateError::ModelMismatch {
+                path: path.clone(),
+                field,
+                diff,
+            });
+        }
+    }
+    let ground_c = artifact.site.ground_c;
+    match config.plant_nodes_per_layer {
+        None => {
+            let vent = config.ventilation.then(|| Ventilation::for_model(&coarse));
+            Ok(Plant::new(
+                m.clone(),
+                &coarse.continuous.capacities_j_per_k,
+                &m.states,
+                m.dt_s,
+                vent,
+                ground_c,
+            )?)
+        }
+        Some(n) => {
+            let fine = greenhouse_model(path, NodeResolution::PerLayer(n)).map_err(model_err)?;
+            let vent = config.ventilation.then(|| Ventilation::for_model(&fine));
+            Ok(Plant::new(
+                fine.discrete.clone(),
+                &fine.continuous.capacities_j_per_k,
+                &m.states,
+                m.dt_s,
+                vent,
+                ground_c,
+            )?)
+        }
+    }
+}
+
+/// Run the configured strategies over `weather`. `on_tick(done_steps,
+/// total_steps)` is called from the calling thread while the workers run.
+pub fn simulate(
+    artifact: &Arc<Artifact>,
+    wide: Option<&Arc<Artifact>>,
+    weather: EvalWeather,
+    config: &SimulateConfig,
+    mut on_tick: impl FnMut(usize, usize),
+) -> Result<Simulation, SimulateError> {
+    if config.strategies.is_empty() {
+        return Err(SimulateError::NoStrategies);
+    }
+    let plant = build_plant(artifact, config)?;
+    let list: Vec<Strategy> = strategies::strategies(&config.strategies, artifact, wide)?;
+    let options = ControllerOptions {
+        physical_bounds: config.physical_bounds,
+    };
+    let done = AtomicUsize::new(0);
+    let total = list.len() * weather.len();
+    let trajectories = strategies::run_all(&list, &plant, &weather, options, config.threads, &done, || {
+        on_tick(done.load(std::sync::atomic::Ordering::Relaxed), total)
+    })?;
+    on_tick(total, total);
+    let dt_s = artifact.model.dt_s;
+    let metrics = trajectories
+        .iter()
+        .map(|t| metrics::metrics(t, &weather.hours_utc, &artifact.schedule, dt_s))
+        .collect();
+    Ok(Simulation {
+        weather,
+        trajectories,
+        metrics,
+        config: config.clone(),
+        plant_states: plant.model.states.clone(),
+    })
+}

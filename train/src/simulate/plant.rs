@@ -1,0 +1,415 @@
+//! The simulated greenhouse (DESIGN §8): x_{t+1} = A x_t + B_u u_t + B_v v_t
+//! driven by the observed weather, then ventilation.
+//!
+//! Ventilation. After each hour's linear update the vents remove heat from
+//! the air node so that it ends at most at `max_air_c` (35 °C), limited by a
+//! capacity of `air_changes_per_h` (30) air changes per hour at the current
+//! inside–outside difference. The exchange conductance is
+//! G_v = ρ c V · ACH / 3600 [W/K] (it moves air, not the internal mass lumped
+//! with it, exactly like infiltration in the RC builder), acting on the air
+//! node's capacity C_air = m · ρ c V (m the internal-mass multiplier, the RC
+//! builder's continuous C of the air node).
+//!
+//! How far can that capacity cool the air in one step of Δt? Holding the
+//! exchange at the post-update difference for the whole hour would remove
+//! G_v Δt (T − T_out) = (ACH / m) · C_air (T − T_out): with ACH = 30 and m = 3
+//! that is ten times the difference, i.e. it would cool the air far below
+//! the outside air, which no vent can do. The difference shrinks as the air
+//! cools: C_air dT/ds = −G_v (T − T_out) over s ∈ [0, Δt] (the removal is
+//! fast next to the other nodes, which are held, and ambient is the hour's
+//! observed value) gives T(Δt) = T_out + (T − T_out) e^{−G_v Δt / C_air}, so
+//! the capacity is the drop
+//!
+//!   ΔT_cap = (T − T_out) · (1 − e^{−G_v Δt / C_air})   (0 when T ≤ T_out),
+//!
+//! and the vents remove min(T − max_air_c, ΔT_cap) kelvin, i.e. C_air times
+//! that in joules (the vented energy). With the default spec the factor is
+//! 1 − e^{−10} ≈ 0.99995: the vents hold 35 °C whenever the outside is
+//! cooler; heat they cannot remove (outside near or above 35 °C) stays.
+//!
+//! Finer plant. With n nodes per layer the plant has more states than the
+//! controller's 4-node model. The controller is given, for each element, the
+//! capacity-weighted mean of that element's nodes (the temperature that
+//! holds the same heat; for the single-layer elements of the default spec,
+//! whose slices have equal capacity, this is the plain average). The air
+//! node is the same node in both.
+
+use ddrmpc_online::model::{DiscreteModel, AIR, V_AMBIENT, V_GROUND, V_SOLAR};
+
+use crate::discretize::GreenhouseModel;
+
+/// Air temperature the vents hold [°C] (DESIGN §8).
+pub const DEFAULT_MAX_AIR_C: f64 = 35.0;
+/// Ventilation capacity [air changes per hour] (DESIGN §8).
+pub const DEFAULT_VENT_AIR_CHANGES_PER_H: f64 = 30.0;
+
+/// The vents: how hot the air may get and how much heat they can carry out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ventilation {
+    /// Air temperature the vents hold [°C].
+    pub max_air_c: f64,
+    /// G_v = ρ c V · ACH / 3600 [W/K].
+    pub exchange_w_per_k: f64,
+    /// C_air, the air node's capacity including the internal mass [J/K].
+    pub air_capacity_j_per_k: f64,
+}
+
+/// What the vents did in one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Vented {
+    /// Air temperature after venting [°C].
+    pub air_c: f64,
+    /// Heat removed [J].
+    pub removed_j: f64,
+}
+
+impl Ventilation {
+    /// The DESIGN §8 vents (35 °C, 30 air changes per hour) for a model built
+    /// from a spec: ρ c V from the spec, C_air from the continuous model.
+    pub fn for_model(model: &GreenhouseModel) -> Ventilation {
+        let air = &model.spec.air;
+        let rho_c_v = air.density_kg_per_m3 * air.specific_heat_j_per_kgk * model.spec.geometry.volume_m3();
+        Ventilation {
+            max_air_c: DEFAULT_MAX_AIR_C,
+            exchange_w_per_k: rho_c_v * DEFAULT_VENT_AIR_CHANGES_PER_H / 3600.0,
+            air_capacity_j_per_k: model.continuous.capacities_j_per_k[AIR],
+        }
+    }
+
+    /// ΔT_cap [K]: the largest drop of the air node the vents can make in
+    /// `dt_s` at the difference `air_c − ambient_c` (module docs).
+    pub fn capacity_drop_k(&self, air_c: f64, ambient_c: f64, dt_s: f64) -> f64 {
+        let diff_k = air_c - ambient_c;
+        if diff_k <= 0.0 {
+            return 0.0;
+        }
+        diff_k * -(-self.exchange_w_per_k * dt_s / self.air_capacity_j_per_k).exp_m1()
+    }
+
+    /// Vent the air node after an update to `air_c`.
+    pub fn apply(&self, air_c: f64, ambient_c: f64, dt_s: f64) -> Vented {
+        let excess_k = air_c - self.max_air_c;
+        if excess_k <= 0.0 {
+            return Vented { air_c, removed_j: 0.0 };
+        }
+        let cap_k = self.capacity_drop_k(air_c, ambient_c, dt_s);
+        if cap_k >= excess_k {
+            Vented {
+                air_c: self.max_air_c,
+                removed_j: excess_k * self.air_capacity_j_per_k,
+            }
+        } else {
+            Vented {
+                air_c: air_c - cap_k,
+                removed_j: cap_k * self.air_capacity_j_per_k,
+            }
+        }
+    }
+}
+
+/// Averages plant nodes into the controller's states.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StateMap {
+    /// For each controller state, (plant node, weight) with weights summing to 1.
+    groups: Vec<Vec<(usize, f64)>>,
+    n_plant: usize,
+}
+
+/// Why a plant could not be put together with the controllers' model.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantError {
+    #[error("controller state `{0}` has no node in the plant model (plant states: {1})")]
+    NoNodes(String, String),
+    #[error("plant node `{0}` belongs to no controller state")]
+    Orphan(String),
+    #[error("plant state vector has {got} entries, expected {expected}")]
+    Length { got: usize, expected: usize },
+    #[error("plant and controller sample times differ: {plant_s} s vs {controller_s} s")]
+    SampleTime { plant_s: f64, controller_s: f64 },
+    #[error("the plant model is invalid: {0}")]
+    Invalid(String),
+}
+
+impl StateMap {
+    /// Node `name` or `name_<i>` of the plant belongs to controller state `name`.
+    pub fn new(
+        plant_states: &[String],
+        capacities_j_per_k: &[f64],
+        controller_states: &[String],
+    ) -> Result<Self, PlantError> {
+        let element_of = |plant: &str| -> Option<usize> {
+            controller_states.iter().position(|c| {
+                plant == c
+                    || plant
+                        .strip_prefix(c.as_str())
+                        .and_then(|rest| rest.strip_prefix('_'))
+                        .is_some_and(|i| !i.is_empty() && i.bytes().all(|b| b.is_ascii_digit()))
+            })
+        };
+        let mut groups: Vec<Vec<(usize, f64)>> = vec![Vec::new(); controller_states.len()];
+        for (i, name) in plant_states.iter().enumerate() {
+            let c = element_of(name).ok_or_else(|| PlantError::Orphan(name.clone()))?;
+            groups[c].push((i, capacities_j_per_k[i]));
+        }
+        for (c, g) in groups.iter_mut().enumerate() {
+            let total: f64 = g.iter().map(|(_, w)| w).sum();
+            if g.is_empty() || !(total > 0.0) {
+                return Err(PlantError::NoNodes(
+                    controller_states[c].clone(),
+                    plant_states.join(", "),
+                ));
+            }
+            for (_, w) in g.iter_mut() {
+                *w /= total;
+            }
+        }
+        Ok(StateMap {
+            groups,
+            n_plant: plant_states.len(),
+        })
+    }
+
+    /// The identity map of an n-state model.
+    pub fn identity(n: usize) -> StateMap {
+        StateMap {
+            groups: (0..n).map(|i| vec![(i, 1.0)]).collect(),
+            n_plant: n,
+        }
+    }
+
+    pub fn apply(&self, plant_x_c: &[f64], out_c: &mut [f64]) {
+        for (o, g) in out_c.iter_mut().zip(&self.groups) {
+            *o = g.iter().map(|&(i, w)| w * plant_x_c[i]).sum();
+        }
+    }
+
+    pub fn n_controller(&self) -> usize {
+        self.groups.len()
+    }
+}
+
+/// One hour of the plant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantStep {
+    /// Heat the vents removed this hour [J].
+    pub vented_j: f64,
+    /// Air temperature before venting [°C].
+    pub unvented_air_c: f64,
+}
+
+/// The simulated greenhouse.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    pub model: DiscreteModel,
+    pub ventilation: Option<Ventilation>,
+    pub ground_c: f64,
+    pub map: StateMap,
+}
+
+impl Plant {
+    pub fn new(
+        model: DiscreteModel,
+        capacities_j_per_k: &[f64],
+        controller_states: &[String],
+        controller_dt_s: f64,
+        ventilation: Option<Ventilation>,
+        ground_c: f64,
+    ) -> Result<Plant, PlantError> {
+        model.check().map_err(PlantError::Invalid)?;
+        if (model.dt_s - controller_dt_s).abs() > 1e-9 * controller_dt_s {
+            return Err(PlantError::SampleTime {
+                plant_s: model.dt_s,
+                controller_s: controller_dt_s,
+            });
+        }
+        let map = if model.states == controller_states {
+            StateMap::identity(model.n_states())
+        } else {
+            StateMap::new(&model.states, capacities_j_per_k, controller_states)?
+        };
+        Ok(Plant {
+            model,
+            ventilation,
+            ground_c,
+            map,
+        })
+    }
+
+    pub fn n_states(&self) -> usize {
+        self.model.n_states()
+    }
+
+    /// Advance `x_c` by one hour in place under heating `heating_w` and the
+    /// hour's observed solar and ambient, then vent.
+    pub fn step(
+        &self,
+        x_c: &mut [f64],
+        scratch: &mut Vec<f64>,
+        heating_w: f64,
+        ghi_w_m2: f64,
+        ambient_c: f64,
+    ) -> PlantStep {
+        let n = self.n_states();
+        let mut v = [0.0; 3];
+        v[V_SOLAR] = ghi_w_m2;
+        v[V_AMBIENT] = ambient_c;
+        v[V_GROUND] = self.ground_c;
+        scratch.clear();
+        for i in 0..n {
+            let ax: f64 = self.model.a[i].iter().zip(x_c.iter()).map(|(a, x)| a * x).sum();
+            let bv: f64 = self.model.b_v[i].iter().zip(&v).map(|(b, v)| b * v).sum();
+            scratch.push(ax + self.model.b_u[i] * heating_w + bv);
+        }
+        x_c.copy_from_slice(scratch);
+        let unvented_air_c = x_c[AIR];
+        let vented_j = match &self.ventilation {
+            Some(vent) => {
+                let out = vent.apply(x_c[AIR], ambient_c, self.model.dt_s);
+                x_c[AIR] = out.air_c;
+                out.removed_j
+            }
+            None => 0.0,
+        };
+        PlantStep {
+            vented_j,
+            unvented_air_c,
+        }
+    }
+
+    /// The controller's view of the plant state.
+    pub fn controller_state(&self, plant_x_c: &[f64], out_c: &mut [f64]) {
+        self.map.apply(plant_x_c, out_c);
+    }
+
+    pub fn check_state(&self, x_c: &[f64]) -> Result<(), PlantError> {
+        if x_c.len() != self.map.n_plant {
+            return Err(PlantError::Length {
+                got: x_c.len(),
+                expected: self.map.n_plant,
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::discretize::greenhouse_model;
+    use crate::rc::NodeResolution;
+    use crate::spec::default_spec_path;
+    use std::num::NonZeroUsize;
+
+    fn names(v: &[&str]) -> Vec<String> {
+        v.iter().map(|s| s.to_string()).collect()
+    }
+
+    fn toy_model() -> DiscreteModel {
+        DiscreteModel {
+            states: names(&["air", "floor"]),
+            disturbances: names(&["solar", "ambient", "ground"]),
+            dt_s: 3600.0,
+            a: vec![vec![0.5, 0.2], vec![0.1, 0.8]],
+            b_u: vec![1e-5, 2e-6],
+            b_v: vec![vec![1e-3, 0.25, 0.05], vec![4e-3, 0.02, 0.08]],
+            b_w: vec![vec![0.25, 1e-3], vec![0.02, 4e-3]],
+        }
+    }
+
+    #[test]
+    fn one_step_matches_hand_calculation() {
+        let m = toy_model();
+        let plant = Plant::new(m.clone(), &[1.0, 1.0], &m.states, 3600.0, None, 18.0).unwrap();
+        let mut x = vec![20.0, 16.0];
+        let mut scratch = Vec::new();
+        let s = plant.step(&mut x, &mut scratch, 100_000.0, 300.0, -5.0);
+        // air:   0.5·20 + 0.2·16 + 1e-5·1e5 + 1e-3·300 + 0.25·(−5) + 0.05·18
+        //      = 10 + 3.2 + 1 + 0.3 − 1.25 + 0.9 = 14.15
+        // floor: 0.1·20 + 0.8·16 + 2e-6·1e5 + 4e-3·300 + 0.02·(−5) + 0.08·18
+        //      = 2 + 12.8 + 0.2 + 1.2 − 0.1 + 1.44 = 17.54
+        assert!((x[0] - 14.15).abs() < 1e-12, "{}", x[0]);
+        assert!((x[1] - 17.54).abs() < 1e-12, "{}", x[1]);
+        assert_eq!(s.vented_j, 0.0);
+        // Same as the online model's own step.
+        let y = m.step(&[20.0, 16.0], 100_000.0, &[300.0, -5.0, 18.0]);
+        assert!((y[0] - x[0]).abs() < 1e-12 && (y[1] - x[1]).abs() < 1e-12);
+    }
+
+    /// Capacity 1000 J/K and conductance chosen so that e^{−G Δt / C} = 1/2.
+    fn half_vent() -> Ventilation {
+        Ventilation {
+            max_air_c: 35.0,
+            exchange_w_per_k: 1000.0 * std::f64::consts::LN_2 / 3600.0,
+            air_capacity_j_per_k: 1000.0,
+        }
+    }
+
+    #[test]
+    fn vents_cap_exactly_at_35_when_capacity_suffices() {
+        let v = half_vent();
+        // Air 36, outside 10: capacity (36 − 10)/2 = 13 K ≥ the 1 K excess.
+        let out = v.apply(36.0, 10.0, 3600.0);
+        assert_eq!(out.air_c, 35.0);
+        assert!((out.removed_j - 1000.0).abs() < 1e-9);
+        // Below the cap nothing happens.
+        let out = v.apply(34.0, 10.0, 3600.0);
+        assert_eq!((out.air_c, out.removed_j), (34.0, 0.0));
+    }
+
+    #[test]
+    fn vents_remove_exactly_the_capacity_when_it_does_not_suffice() {
+        let v = half_vent();
+        // Air 40, outside 34: capacity (40 − 34)/2 = 3 K < the 5 K excess → 37 °C.
+        assert!((v.capacity_drop_k(40.0, 34.0, 3600.0) - 3.0).abs() < 1e-12);
+        let out = v.apply(40.0, 34.0, 3600.0);
+        assert!((out.air_c - 37.0).abs() < 1e-12, "{}", out.air_c);
+        assert!((out.removed_j - 3000.0).abs() < 1e-9);
+        // Outside hotter than inside: the vents cannot cool at all.
+        let out = v.apply(40.0, 41.0, 3600.0);
+        assert_eq!((out.air_c, out.removed_j), (40.0, 0.0));
+    }
+
+    #[test]
+    fn default_vents_follow_the_spec() {
+        let gm = greenhouse_model(&default_spec_path(), NodeResolution::PerElement).unwrap();
+        let v = Ventilation::for_model(&gm);
+        // ρ c V = 1.2 · 1006 · 2080; G_v = ρcV · 30/3600; C_air = 3 ρcV; G_v Δt / C_air = 10.
+        let rho_c_v = 1.2 * 1006.0 * 2080.0;
+        assert!((v.exchange_w_per_k - rho_c_v * 30.0 / 3600.0).abs() < 1e-9 * rho_c_v);
+        assert!((v.air_capacity_j_per_k - 3.0 * rho_c_v).abs() < 1e-9 * rho_c_v);
+        let cap = v.capacity_drop_k(45.0, 35.0, 3600.0);
+        assert!((cap - 10.0 * (1.0 - (-10.0f64).exp())).abs() < 1e-12, "{cap}");
+        // 10 K above ambient 35 cannot quite be vented down to 35.
+        let out = v.apply(45.0, 35.0, 3600.0);
+        assert!(out.air_c > 35.0 && out.air_c < 35.001, "{}", out.air_c);
+    }
+
+    #[test]
+    fn fine_plant_maps_to_element_means() {
+        let coarse = greenhouse_model(&default_spec_path(), NodeResolution::PerElement).unwrap();
+        let fine = greenhouse_model(
+            &default_spec_path(),
+            NodeResolution::PerLayer(NonZeroUsize::new(3).unwrap()),
+        )
+        .unwrap();
+        let plant = Plant::new(
+            fine.discrete.clone(),
+            &fine.continuous.capacities_j_per_k,
+            &coarse.discrete.states,
+            3600.0,
+            None,
+            18.0,
+        )
+        .unwrap();
+        let x: Vec<f64> = (0..fine.discrete.n_states()).map(|i| i as f64).collect();
+        let mut out = vec![0.0; 4];
+        plant.controller_state(&x, &mut out);
+        // air = node 0; floor = mean(1, 2, 3); roof = mean(4, 5, 6); wall = mean(7, 8, 9).
+        let expect = [0.0, 2.0, 5.0, 8.0];
+        for (o, e) in out.iter().zip(expect) {
+            assert!((o - e).abs() < 1e-9, "{out:?}");
+        }
+        // A node that matches no controller state is refused.
+        assert!(StateMap::new(&names(&["air", "floorx"]), &[1.0, 1.0], &names(&["air", "floor"])).is_err());
+    }
+}

@@ -1,0 +1,373 @@
+//! The strategies of the evaluation (DESIGN §8) and the closed loop that runs
+//! one of them against the plant.
+//!
+//! Every MPC strategy is the online library's [`Controller`], the deployed
+//! code. PB is CEMPC fed the observed weather of t..t+H−1 as its forecast.
+//! RBC heats with a fixed C = 60 kW whenever the air at the start of hour t
+//! is at or below the floor of that same hour t plus δ = 7 °C (the floor the
+//! grower sees on the wall clock when the rule decides).
+//!
+//! Time convention (DESIGN §8): x_t is the state at the start of hour t; the
+//! decision at t sees x_t and forecasts for t..t+H−1, and the floors of
+//! t+1..t+H; u_t and the observed v_t act over [t, t+1).
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use ddrmpc_online::artifact::{Artifact, SvcSet};
+use ddrmpc_online::model::AIR;
+use ddrmpc_online::schedule::Schedule;
+use ddrmpc_online::step::{Controller, ControllerOptions, Mode, StepError, StepInput};
+use ddrmpc_online::time::HOUR_S;
+
+use super::data::EvalWeather;
+use super::plant::Plant;
+use crate::calibrate::theta_for;
+
+/// RBC heating power C [W] (the paper's 60 kW).
+pub const RBC_HEATING_W: f64 = 60_000.0;
+/// RBC switch-off margin δ above the floor [K].
+pub const RBC_DELTA_K: f64 = 7.0;
+/// Initial temperature of every node on Jan 1 00:00 local [°C] (DESIGN §8).
+pub const INITIAL_TEMP_C: f64 = 20.0;
+/// The DDRMPC frontier (DESIGN §8): ε besides the artifact's own.
+pub const FRONTIER_EPSILONS: [(f64, &str); 3] = [(0.10, "DDRMPC_e10"), (0.20, "DDRMPC_e20"), (0.30, "DDRMPC_e30")];
+/// RMPC budgets Ω (DESIGN §4.3).
+pub const RMPC_OMEGAS: std::ops::RangeInclusive<u32> = 0..=6;
+
+/// Every strategy name, in report order.
+pub fn all_names() -> Vec<String> {
+    let mut v: Vec<String> = vec!["PB".into(), "RBC".into(), "CEMPC".into()];
+    v.extend(RMPC_OMEGAS.map(|o| format!("RMPC_{o}")));
+    v.push("DDRMPC".into());
+    v.extend(FRONTIER_EPSILONS.iter().map(|(_, n)| n.to_string()));
+    v.push("DDRMPC_wide".into());
+    v
+}
+
+/// How a strategy decides.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Kind {
+    /// CEMPC with the observed weather as its forecast.
+    PerfectForecast,
+    /// Heat `heating_w` when air ≤ floor(t) + `delta_k`.
+    RuleBased { heating_w: f64, delta_k: f64 },
+    /// The online controller in `mode` on the forecast archive.
+    Mpc(Mode),
+}
+
+#[derive(Debug, Clone)]
+pub struct Strategy {
+    pub name: String,
+    pub kind: Kind,
+    /// The controller's artifact (for RBC: only its schedule is used).
+    pub artifact: Arc<Artifact>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum StrategyError {
+    #[error("unknown strategy `{0}` (known: {known})", known = all_names().join(", "))]
+    Unknown(String),
+    #[error("strategy DDRMPC_wide needs --artifact-wide (an artifact fitted with daily calibration)")]
+    NoWideArtifact,
+    #[error("{set} set: {reason}")]
+    Theta { set: &'static str, reason: String },
+    #[error("strategy {name}: cannot build the controller: {source}")]
+    Controller { name: String, source: StepError },
+}
+
+fn retheta(set: &mut SvcSet, name: &'static str, epsilon: f64) -> Result<(), StrategyError> {
+    if set.calibration_scores.windows(2).any(|w| w[0] > w[1]) {
+        return Err(StrategyError::Theta {
+            set: name,
+            reason: "calibration_scores are not ascending".into(),
+        });
+    }
+    let (theta, k) = theta_for(&set.calibration_scores, epsilon, set.beta).map_err(|e| StrategyError::Theta {
+        set: name,
+        reason: e.to_string(),
+    })?;
+    set.theta = theta;
+    set.epsilon = epsilon;
+    set.order_statistic_k = k;
+    Ok(())
+}
+
+/// The artifact with both sets recalibrated to `epsilon` from their stored
+/// calibration scores (same fit, same calibration samples, new order statistic).
+pub fn with_epsilon(artifact: &Artifact, epsilon: f64) -> Result<Artifact, StrategyError> {
+    let mut a = artifact.clone();
+    retheta(&mut a.sets.ambient, "ambient", epsilon)?;
+    retheta(&mut a.sets.solar, "solar", epsilon)?;
+    Ok(a)
+}
+
+/// The named strategies. `wide` is the daily-calibration artifact.
+pub fn strategies(
+    names: &[String],
+    artifact: &Arc<Artifact>,
+    wide: Option<&Arc<Artifact>>,
+) -> Result<Vec<Strategy>, StrategyError> {
+    let mut out = Vec::with_capacity(names.len());
+    for name in names {
+        let mk = |kind: Kind, artifact: &Arc<Artifact>| Strategy {
+            name: name.clone(),
+            kind,
+            artifact: artifact.clone(),
+        };
+        let s = match name.as_str() {
+            "PB" => mk(Kind::PerfectForecast, artifact),
+            "RBC" => mk(
+                Kind::RuleBased {
+                    heating_w: RBC_HEATING_W,
+                    delta_k: RBC_DELTA_K,
+                },
+                artifact,
+            ),
+            "CEMPC" => mk(Kind::Mpc(Mode::Cempc), artifact),
+            "DDRMPC" => mk(Kind::Mpc(Mode::Ddrmpc), artifact),
+            "DDRMPC_wide" => mk(Kind::Mpc(Mode::Ddrmpc), wide.ok_or(StrategyError::NoWideArtifact)?),
+            other => {
+                if let Some(omega) = other.strip_prefix("RMPC_").and_then(|o| o.parse::<u32>().ok()) {
+                    mk(Kind::Mpc(Mode::Rmpc { omega: omega as f64 }), artifact)
+                } else if let Some(&(eps, _)) = FRONTIER_EPSILONS.iter().find(|(_, n)| *n == other) {
+                    mk(Kind::Mpc(Mode::Ddrmpc), &Arc::new(with_epsilon(artifact, eps)?))
+                } else {
+                    return Err(StrategyError::Unknown(other.to_string()));
+                }
+            }
+        };
+        out.push(s);
+    }
+    Ok(out)
+}
+
+/// One strategy's closed-loop run, one entry per decision hour t.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    pub name: String,
+    /// u_t [W].
+    pub heating_w: Vec<f64>,
+    /// Air temperature x_{t+1}[air] after venting [°C].
+    pub air_c: Vec<f64>,
+    /// Heat vented during [t, t+1) [J].
+    pub vented_j: Vec<f64>,
+    /// `optimal` | `soft` | `fallback` (MPC), `rule` (RBC).
+    pub status: Vec<&'static str>,
+    /// Wall time of the decision [ms].
+    pub step_ms: Vec<f64>,
+    /// Final plant state [°C].
+    pub final_state_c: Vec<f64>,
+}
+
+/// Run `strategy` over every hour of `weather`; `done` counts finished steps.
+pub fn run_strategy(
+    strategy: &Strategy,
+    plant: &Plant,
+    weather: &EvalWeather,
+    options: ControllerOptions,
+    done: &AtomicUsize,
+) -> Result<Trajectory, StrategyError> {
+    let artifact = &*strategy.artifact;
+    let schedule: &Schedule = &artifact.schedule;
+    let h = weather.horizon;
+    let mut controller = match &strategy.kind {
+        Kind::PerfectForecast => Some(Controller::new(artifact, Mode::Cempc, options)),
+        Kind::Mpc(mode) => Some(Controller::new(artifact, *mode, options)),
+        Kind::RuleBased { .. } => None,
+    }
+    .transpose()
+    .map_err(|source| StrategyError::Controller {
+        name: strategy.name.clone(),
+        source,
+    })?;
+    if let Some(c) = &controller {
+        if c.horizon() != h {
+            return Err(StrategyError::Controller {
+                name: strategy.name.clone(),
+                source: StepError::InputLength {
+                    field: "forecast horizon",
+                    got: h,
+                    expected: c.horizon(),
+                },
+            });
+        }
+    }
+    let n = weather.len();
+    let mut traj = Trajectory {
+        name: strategy.name.clone(),
+        heating_w: Vec::with_capacity(n),
+        air_c: Vec::with_capacity(n),
+        vented_j: Vec::with_capacity(n),
+        status: Vec::with_capacity(n),
+        step_ms: Vec::with_capacity(n),
+        final_state_c: Vec::new(),
+    };
+    let mut x = vec![INITIAL_TEMP_C; plant.n_states()];
+    let mut xc = vec![0.0; plant.map.n_controller()];
+    let mut floors = vec![0.0; h];
+    let mut scratch = Vec::with_capacity(x.len());
+    for i in 0..n {
+        let t = weather.hours_utc[i];
+        plant.controller_state(&x, &mut xc);
+        for (k, f) in floors.iter_mut().enumerate() {
+            *f = schedule.floor_c(t + (k as i64 + 1) * HOUR_S);
+        }
+        let leads = weather.lead_range(i);
+        let start = Instant::now();
+        let (heating_w, status) = match (&strategy.kind, controller.as_mut()) {
+            (Kind::RuleBased { heating_w, delta_k }, _) => {
+                let on = xc[AIR] <= schedule.floor_c(t) + delta_k;
+                (if on { *heating_w } else { 0.0 }, "rule")
+            }
+            (kind, Some(c)) => {
+                let (amb, sol) = if matches!(kind, Kind::PerfectForecast) {
+                    (&weather.true_ambient_c[leads.clone()], &weather.true_solar_w_m2[leads])
+                } else {
+                    (
+                        &weather.forecast_ambient_c[leads.clone()],
+                        &weather.forecast_solar_w_m2[leads],
+                    )
+                };
+                let out = c.step(&StepInput {
+                    x0_c: &xc,
+                    forecast_ambient_c: amb,
+                    forecast_solar_w_m2: sol,
+                    floors_c: &floors,
+                });
+                (out.heating_w, out.status.as_str())
+            }
+            (_, None) => unreachable!("every non-rule strategy has a controller"),
+        };
+        let step_ms = start.elapsed().as_secs_f64() * 1e3;
+        let s = plant.step(
+            &mut x,
+            &mut scratch,
+            heating_w,
+            weather.ghi_w_m2[i],
+            weather.ambient_c[i],
+        );
+        traj.heating_w.push(heating_w);
+        traj.air_c.push(x[AIR]);
+        traj.vented_j.push(s.vented_j);
+        traj.status.push(status);
+        traj.step_ms.push(step_ms);
+        done.fetch_add(1, Ordering::Relaxed);
+    }
+    traj.final_state_c = x;
+    Ok(traj)
+}
+
+/// Run all strategies on up to `threads` worker threads; results in input order.
+pub fn run_all(
+    strategies: &[Strategy],
+    plant: &Plant,
+    weather: &EvalWeather,
+    options: ControllerOptions,
+    threads: usize,
+    done: &AtomicUsize,
+    mut on_tick: impl FnMut(),
+) -> Result<Vec<Trajectory>, StrategyError> {
+    let next = AtomicUsize::new(0);
+    let workers = threads.clamp(1, strategies.len().max(1));
+    let mut results: Vec<Option<Result<Trajectory, StrategyError>>> = (0..strategies.len()).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let j = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(s) = strategies.get(j) else { break };
+                        mine.push((j, run_strategy(s, plant, weather, options, done)));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        while !handles.iter().all(|h| h.is_finished()) {
+            on_tick();
+            std::thread::sleep(std::time::Duration::from_millis(200));
+        }
+        for h in handles {
+            match h.join() {
+                Ok(mine) => {
+                    for (j, r) in mine {
+                        results[j] = Some(r);
+                    }
+                }
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        }
+    });
+    results
+        .into_iter()
+        .map(|r| r.expect("every strategy index was taken by a worker"))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// P(Bin(n, p) ≤ m) by direct summation in f64 (small n only).
+    fn cdf(n: usize, p: f64, m: usize) -> f64 {
+        let mut c = 1.0f64;
+        let mut total = 0.0;
+        for j in 0..=m {
+            if j > 0 {
+                c = c * (n - j + 1) as f64 / j as f64;
+            }
+            total += c * p.powi(j as i32) * (1.0 - p).powi((n - j) as i32);
+        }
+        total
+    }
+
+    #[test]
+    fn frontier_theta_is_the_order_statistic_of_direct_binomial_sums() {
+        let scores: Vec<f64> = (1..=45).map(|i| i as f64 * 0.5).collect();
+        // The paper's setting: N = 45, ε = 0.05, β = 0.10 → the maximum (k* = 45),
+        // since 1 − 0.95^45 = 0.9006 ≥ 0.9.
+        assert_eq!(theta_for(&scores, 0.05, 0.10).unwrap(), (22.5, 45));
+        for eps in [0.10, 0.20, 0.30] {
+            let (theta, k) = theta_for(&scores, eps, 0.10).unwrap();
+            assert_eq!(theta, scores[k - 1]);
+            assert!(cdf(45, 1.0 - eps, k - 1) >= 0.9, "ε {eps}: k {k}");
+            assert!(
+                k == 1 || cdf(45, 1.0 - eps, k - 2) < 0.9,
+                "ε {eps}: k {k} not the smallest"
+            );
+        }
+        let mut set = SvcSet {
+            q: vec![vec![1.0]],
+            support_vectors: vec![vec![0.0]],
+            alpha: vec![1.0],
+            theta: 22.5,
+            nu: 0.05,
+            l: vec![1.0],
+            n_train: 100,
+            n_bsv: 1,
+            n_calib: 45,
+            epsilon: 0.05,
+            beta: 0.10,
+            calibration_scores: scores.clone(),
+            order_statistic_k: 45,
+            train_hours_utc: vec![],
+            calib_hours_utc: vec![],
+        };
+        retheta(&mut set, "ambient", 0.20).unwrap();
+        assert!(set.theta < 22.5 && set.epsilon == 0.20 && set.theta == scores[set.order_statistic_k - 1]);
+        set.calibration_scores.swap(0, 1);
+        assert!(retheta(&mut set, "ambient", 0.20).is_err());
+    }
+
+    #[test]
+    fn names_are_the_summary_keys() {
+        let n = all_names();
+        assert_eq!(n.len(), 15);
+        assert_eq!(n[3], "RMPC_0");
+        assert_eq!(n[9], "RMPC_6");
+        assert_eq!(n[14], "DDRMPC_wide");
+    }
+}

@@ -1,0 +1,285 @@
+//! The whole pipeline (`ddrmpc-train run`: import → forecast → fit → audit →
+//! simulate → report) on a short window of each site, checking the reports'
+//! structure and their internal consistency against the trajectories.
+//! The full-season runs are the main job, not a test.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde_json::Value;
+
+/// Decision hours simulated per site (two days: every strategy, both floors).
+const HOURS: usize = 48;
+
+const STRATEGIES: [&str; 15] = [
+    "PB",
+    "RBC",
+    "CEMPC",
+    "RMPC_0",
+    "RMPC_1",
+    "RMPC_2",
+    "RMPC_3",
+    "RMPC_4",
+    "RMPC_5",
+    "RMPC_6",
+    "DDRMPC",
+    "DDRMPC_e10",
+    "DDRMPC_e20",
+    "DDRMPC_e30",
+    "DDRMPC_wide",
+];
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn train_bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ddrmpc-train"));
+    c.current_dir(root());
+    c
+}
+
+fn run_ok(mut c: Command) -> String {
+    let out = c.output().expect("run ddrmpc-train");
+    assert!(
+        out.status.success(),
+        "{c:?} failed ({}):\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).expect("utf-8 stdout")
+}
+
+/// One row of trajectories.csv.
+struct Row {
+    floor_c: f64,
+    air_c: f64,
+    heating_w: f64,
+    vented_kwh: f64,
+}
+
+fn trajectories(dir: &Path) -> BTreeMap<String, Vec<Row>> {
+    let text = std::fs::read_to_string(dir.join("trajectories.csv")).expect("trajectories.csv");
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("strategy,time_utc,checked_time_utc,floor_c,air_c,heating_w,vented_kwh,ambient_c,ghi_w_m2,status")
+    );
+    let mut out: BTreeMap<String, Vec<Row>> = BTreeMap::new();
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), 10, "{line}");
+        let num = |i: usize| f[i].parse::<f64>().unwrap_or_else(|_| panic!("field {i} of {line}"));
+        assert!(["optimal", "soft", "fallback", "rule"].contains(&f[9]), "{line}");
+        out.entry(f[0].to_string()).or_default().push(Row {
+            floor_c: num(3),
+            air_c: num(4),
+            heating_w: num(5),
+            vented_kwh: num(6),
+        });
+    }
+    out
+}
+
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
+}
+
+fn f(v: &Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key} is not a number in {v}"))
+}
+
+/// Structure and internal consistency of one run's reports.
+fn check_reports(dir: &Path, hours: usize, strategies: &[&str]) -> Value {
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary.json")).unwrap();
+    for key in ["site", "train_season", "eval_season", "hours", "sets", "strategies"] {
+        assert!(summary.get(key).is_some(), "summary.json lacks {key}");
+    }
+    assert_eq!(summary["hours"].as_u64(), Some(hours as u64));
+    for set in ["ambient", "solar"] {
+        for key in ["n_train", "n_calib", "n_sv", "n_bsv", "nu", "theta", "coverage_eval"] {
+            assert!(summary["sets"][set].get(key).is_some(), "sets.{set} lacks {key}");
+        }
+        assert!(summary["sets"][set]["n_sv"].as_u64().unwrap() > 0);
+    }
+    let traj = trajectories(dir);
+    let got: Vec<&str> = summary["strategies"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
+    let mut want: Vec<&str> = strategies.to_vec();
+    want.sort();
+    assert_eq!(got, want);
+    let table3 = std::fs::read_to_string(dir.join("table3_totals.csv")).unwrap();
+    let tables_md = std::fs::read_to_string(dir.join("tables.md")).unwrap();
+    for name in strategies {
+        let s = &summary["strategies"][*name];
+        let rows = &traj[*name];
+        assert_eq!(rows.len(), hours, "{name}");
+        // Energy = Σ u·Δt; violations recomputed from air against the floor of the checked hour.
+        let energy_mwh: f64 = rows.iter().map(|r| r.heating_w * 3600.0 / 3.6e9).sum();
+        let deficits: Vec<f64> = rows.iter().map(|r| r.floor_c - r.air_c).filter(|d| *d > 1e-3).collect();
+        let vented_mwh: f64 = rows.iter().map(|r| r.vented_kwh / 1e3).sum();
+        assert!(
+            close(f(s, "energy_mwh"), energy_mwh, 1e-9),
+            "{name}: {} vs {energy_mwh}",
+            s["energy_mwh"]
+        );
+        assert!(close(f(s, "violation_kh"), deficits.iter().sum(), 1e-9), "{name}");
+        assert!(
+            close(
+                f(s, "violation_pct"),
+                100.0 * deficits.len() as f64 / hours as f64,
+                1e-12
+            ),
+            "{name}"
+        );
+        assert!(close(f(s, "vented_mwh"), vented_mwh, 1e-9), "{name}");
+        assert!(
+            rows.iter()
+                .all(|r| r.heating_w >= 0.0 && r.heating_w <= 300_000.0 + 1e-6),
+            "{name}: heating out of [0, u_max]"
+        );
+        assert!(
+            f(s, "step_ms_p99") >= f(s, "step_ms_p50") && f(s, "step_ms_p50") >= 0.0,
+            "{name}"
+        );
+        // Months add up to the total.
+        let months = s["months"].as_object().unwrap();
+        assert!(!months.is_empty());
+        let month_energy: f64 = months.values().map(|m| f(m, "energy_mwh")).sum();
+        assert!(
+            close(month_energy, energy_mwh, 1e-9),
+            "{name}: months {month_energy} vs {energy_mwh}"
+        );
+        let month_kh: f64 = months.values().map(|m| f(m, "violation_kh")).sum();
+        assert!(close(month_kh, f(s, "violation_kh"), 1e-9), "{name}");
+        // Table III carries the same totals.
+        let line = table3
+            .lines()
+            .find(|l| l.split(',').next() == Some(*name))
+            .unwrap_or_else(|| panic!("{name} in table III"));
+        let e3: f64 = line.split(',').nth(1).unwrap().parse().unwrap();
+        assert!(close(e3, energy_mwh, 1e-5), "{name}: table III {e3} vs {energy_mwh}");
+        assert!(
+            tables_md.contains(&format!("| {name} |")),
+            "{name} missing from tables.md"
+        );
+    }
+    if strategies.contains(&"PB") {
+        let pb = &summary["strategies"]["PB"];
+        assert!(close(f(pb, "extra_energy_pct"), 0.0, 1e-12));
+        // PB knows the weather: no MPC that is at least as safe can use less energy
+        // (1 % slack for the receding horizon, which is not a full-season optimum).
+        for name in strategies.iter().filter(|n| n.contains("MPC")) {
+            let s = &summary["strategies"][*name];
+            if f(s, "violation_kh") <= f(pb, "violation_kh") + 1e-9 {
+                assert!(
+                    f(pb, "energy_mwh") <= 1.01 * f(s, "energy_mwh") + 1e-3,
+                    "PB {} MWh above {name} {} MWh",
+                    pb["energy_mwh"],
+                    s["energy_mwh"]
+                );
+            }
+        }
+    }
+    summary
+}
+
+fn pipeline(site: &str, name: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut c = train_bin();
+    c.args(["run", "--site", site, "--out"])
+        .arg(&out)
+        .args(["--hours", &HOURS.to_string()]);
+    let stdout = run_ok(c);
+    assert!(stdout.contains("Table I") && stdout.contains("Table III"), "{stdout}");
+    for file in [
+        "observations.csv",
+        "forecasts.csv",
+        "artifact.ddrmpc",
+        "artifact-wide.ddrmpc",
+        "audit.txt",
+        "audit.json",
+        "table1_energy.md",
+        "table1_energy.csv",
+        "table2_violation.md",
+        "table2_violation.csv",
+        "table3_totals.md",
+        "frontier.csv",
+    ] {
+        assert!(out.join(file).is_file(), "{site}: {file} missing");
+    }
+    let summary = check_reports(&out, HOURS, &STRATEGIES);
+    assert_eq!(summary["site"].as_str(), Some(name));
+    for set in ["ambient", "solar"] {
+        assert_eq!(
+            summary["sets"][set]["n_calib"].as_u64(),
+            Some(45),
+            "{set}: the paper's N_calib"
+        );
+    }
+
+    // `simulate` on the artifact `run` wrote: the paper's plant (no vents) and a finer plant.
+    let sim_out = dir.path().join("sim");
+    let mut c = train_bin();
+    c.args(["simulate", "--site", site, "--artifact"])
+        .arg(out.join("artifact.ddrmpc"))
+        .arg("--observations")
+        .arg(out.join("observations.csv"))
+        .arg("--forecasts")
+        .arg(out.join("forecasts.csv"))
+        .args([
+            "--hours",
+            "24",
+            "--strategies",
+            "PB,RBC,CEMPC,RMPC_6",
+            "--no-ventilation",
+        ])
+        .args(["--plant-nodes-per-layer", "3", "--out"])
+        .arg(&sim_out);
+    run_ok(c);
+    let s = check_reports(&sim_out, 24, &["PB", "RBC", "CEMPC", "RMPC_6"]);
+    for name in ["PB", "RBC", "CEMPC", "RMPC_6"] {
+        assert_eq!(
+            f(&s["strategies"][name], "vented_mwh"),
+            0.0,
+            "{name} vented without vents"
+        );
+    }
+
+    // A name that is not a strategy is refused, naming it.
+    let mut c = train_bin();
+    c.args(["simulate", "--site", site, "--artifact"])
+        .arg(out.join("artifact.ddrmpc"))
+        .arg("--observations")
+        .arg(out.join("observations.csv"))
+        .arg("--forecasts")
+        .arg(out.join("forecasts.csv"))
+        .args(["--hours", "2", "--strategies", "PB,MAGIC", "--out"])
+        .arg(dir.path().join("bad"));
+    let o = c.output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("MAGIC"));
+}
+
+#[test]
+fn chicago_pipeline_short_window() {
+    pipeline("data/sites/chicago-ohare.toml", "chicago-ohare");
+}
+
+#[test]
+fn nyc_pipeline_short_window() {
+    if !root().join("../shared/data/nyc").is_dir() {
+        eprintln!("skipping: ../shared/data/nyc not found beside the checkout");
+        return;
+    }
+    pipeline("data/sites/nyc-jfk.toml", "nyc-jfk");
+}
