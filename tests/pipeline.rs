@@ -9,7 +9,7 @@ use ddrmpc_e2e::{binary, workspace_root};
 use ddrmpc_online::encoding::{decode, encode};
 
 fn chicago() -> PathBuf {
-    workspace_root().join("data/sites/chicago.toml")
+    workspace_root().join("data/sites/chicago-ohare.toml")
 }
 
 fn train(args: &[&str]) -> Output {

@@ -41,7 +41,7 @@ pub enum AuditSeason {
 
 #[derive(Debug, thiserror::Error)]
 pub enum AuditError {
-    #[error("error samples of the {season} season: {source}")]
+    #[error("error samples of the {season} season")]
     Samples {
         season: &'static str,
         #[source]

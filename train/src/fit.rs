@@ -86,27 +86,27 @@ pub enum FitError {
         value: String,
         why: &'static str,
     },
-    #[error("cannot read {path} to record its SHA-256: {source}")]
+    #[error("cannot read {path} to record its SHA-256")]
     Hash {
         path: String,
         #[source]
         source: std::io::Error,
     },
-    #[error("error samples of the training season: {0}")]
+    #[error("error samples of the training season")]
     Samples(#[from] SamplesError),
-    #[error("observations: {0}")]
+    #[error("reading the observations")]
     Observations(#[from] ObservationsError),
-    #[error("training-calibration split: {0}")]
+    #[error("calibration")]
     Calibration(#[from] CalibrationError),
-    #[error("{set} set: {source}")]
+    #[error("fitting the {set} set")]
     Svc {
         set: &'static str,
         #[source]
         source: SvcError,
     },
-    #[error("greenhouse model: {0}")]
+    #[error("building the greenhouse model")]
     Model(#[from] ModelError),
-    #[error("Kalman gain: {0}")]
+    #[error("computing the Kalman gain")]
     Kalman(#[from] KalmanError),
     #[error("{set} set: the clarabel check of the SMO solution failed: {message}")]
     SolverCheck { set: &'static str, message: String },

@@ -147,7 +147,8 @@ mod tests {
             .map(|_| {
                 let a = gaussianish(&mut rng);
                 let b = gaussianish(&mut rng);
-                vec![3.0 * a, a + 0.5 * b, -2.0 * b + 0.1 * a]
+                let c = gaussianish(&mut rng);
+                vec![3.0 * a, a + 0.5 * b, -2.0 * b + 0.1 * a + 0.3 * c]
             })
             .collect();
         let q = whitening(&samples).unwrap();
