@@ -24,7 +24,7 @@ pub enum Mode {
     Rmpc { omega: f64 },
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ControllerOptions {
     /// Intersect every robust set with B = {w_sol ≥ −v̂_sol} (DESIGN §4.4).
     pub physical_bounds: bool,
