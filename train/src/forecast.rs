@@ -127,9 +127,9 @@ impl AnomalyModel {
             count[h] += 1;
         }
         let mut climatology = [None; 24];
-        for h in 0..24 {
-            if count[h] > 0 {
-                climatology[h] = Some(sum[h] / count[h] as f64);
+        for ((c, &s), &n) in climatology.iter_mut().zip(&sum).zip(&count) {
+            if n > 0 {
+                *c = Some(s / n as f64);
             }
         }
         let anomaly = |j: usize| values[j] - climatology[(first_hour + j) % 24].unwrap_or(0.0);

@@ -485,17 +485,13 @@ pub struct LeadSkill {
 /// [`LeadSkill`] of error vectors `w` with `horizon` entries each (NaN when empty).
 pub fn lead_skill(w: &[Vec<f64>], horizon: usize) -> LeadSkill {
     let n = w.len() as f64;
-    let mut bias = vec![0.0; horizon];
-    let mut rmse = vec![0.0; horizon];
-    for k in 0..horizon {
-        let (mut sum, mut sum_sq) = (0.0, 0.0);
-        for row in w {
-            sum += row[k];
-            sum_sq += row[k] * row[k];
-        }
-        bias[k] = -sum / n;
-        rmse[k] = (sum_sq / n).sqrt();
-    }
+    let (bias, rmse) = (0..horizon)
+        .map(|k| {
+            let sum: f64 = w.iter().map(|row| row[k]).sum();
+            let sum_sq: f64 = w.iter().map(|row| row[k] * row[k]).sum();
+            (-sum / n, (sum_sq / n).sqrt())
+        })
+        .unzip();
     LeadSkill { bias, rmse }
 }
 

@@ -117,17 +117,16 @@ fn true_is_forecast_plus_error_on_real_rows() {
         let a = prepare(name);
         let s = error_samples(&a.observations_path, &a.forecasts_path, &a.site, &a.site.eval, 5).unwrap();
         assert!(s.len() > 3000, "{name}: {} samples", s.len());
-        let first = a.rows[0].time_utc;
         let row_at = |v: i64| {
-            let r = &a.rows[((v - first) / HOUR_S) as usize];
-            assert_eq!(r.time_utc, v);
-            r
+            let j = a.rows.binary_search_by_key(&v, |r| r.time_utc).unwrap();
+            &a.rows[j]
         };
         let fc_at = |issue: i64, valid: i64| {
-            *a.forecasts
-                .iter()
-                .find(|f| f.issue_time_utc == issue && f.valid_time_utc == valid)
-                .unwrap()
+            let j = a
+                .forecasts
+                .binary_search_by_key(&(issue, valid), |f| (f.issue_time_utc, f.valid_time_utc))
+                .unwrap();
+            a.forecasts[j]
         };
         for i in (0..s.len()).step_by(97) {
             let t = s.decision_hours_utc[i];

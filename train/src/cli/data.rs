@@ -159,11 +159,12 @@ fn render(d: &DataSummary) -> String {
             "  {:>4}  {:>13}  {:>13}  {:>17}  {:>17}",
             "lead", "temp bias [K]", "temp RMSE [K]", "solar bias [W/m²]", "solar RMSE [W/m²]"
         );
-        for k in 0..d.horizon {
+        let (amb, sol) = (&season.ambient, &season.solar);
+        let leads = amb.bias.iter().zip(&amb.rmse).zip(sol.bias.iter().zip(&sol.rmse));
+        for (k, ((amb_bias, amb_rmse), (sol_bias, sol_rmse))) in leads.enumerate() {
             let _ = writeln!(
                 s,
-                "  {:>4}  {:>13.3}  {:>13.3}  {:>17.2}  {:>17.2}",
-                k, season.ambient.bias[k], season.ambient.rmse[k], season.solar.bias[k], season.solar.rmse[k]
+                "  {k:>4}  {amb_bias:>13.3}  {amb_rmse:>13.3}  {sol_bias:>17.2}  {sol_rmse:>17.2}"
             );
         }
     }
