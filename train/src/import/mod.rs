@@ -167,6 +167,7 @@ pub struct ImportReport {
     /// Rows written (hours over all seasons).
     pub hours: usize,
     pub files: Vec<FileSummary>,
+    /// Values kept after stripping a flag suffix, plus ISD-Lite sky cover 9/10 read as 8.
     pub repaired_flagged_values: usize,
     pub filled_hours: FilledHours,
     pub long_gaps: Vec<LongGap>,
@@ -218,7 +219,8 @@ impl fmt::Display for ImportReport {
         )?;
         writeln!(
             f,
-            "  repaired flagged values {}, duplicates dropped {}, input sorted: {}",
+            "  repaired values (flag suffix stripped, or ISD-Lite sky 9/10 read as 8) {}, \
+             duplicates dropped {}, input sorted: {}",
             self.repaired_flagged_values,
             self.duplicates_dropped,
             if self.input_sorted {
