@@ -508,10 +508,29 @@ impl Controller {
     /// next floor plus [`FALLBACK_MARGIN_K`]; else the CEMPC plan (robust
     /// modes); if that fails too (or in CEMPC mode), the constant power that
     /// brings the nominal air at t+1 to floor + margin, clipped to [0, u_max].
-    /// Returns the plan (M = 0) and the iterations spent.
+    /// Invalid input gets full power. Returns the plan (M = 0) and the
+    /// iterations spent.
     pub fn fallback(&mut self, input: &StepInput) -> (Policy, u32) {
         let h = self.h;
         let zero_m = vec![vec![0.0; 2 * h]; h];
+        if self.check_input(input).is_err() {
+            return (
+                Policy {
+                    h_w: vec![self.u_max_w; h],
+                    m: zero_m,
+                },
+                0,
+            );
+        }
+        for (o, &v) in self.solar_w_m2.iter_mut().zip(input.forecast_solar_w_m2) {
+            *o = v.max(0.0);
+        }
+        self.horizon.free_air(
+            input.x0_c,
+            input.forecast_ambient_c,
+            &self.solar_w_m2,
+            &mut self.free_air_c,
+        );
         let air = input.x0_c.get(AIR).copied().unwrap_or(f64::NAN);
         let floor = input.floors_c.first().copied().unwrap_or(f64::NAN);
         if !(air >= floor + FALLBACK_MARGIN_K) {
