@@ -111,6 +111,7 @@ fn transpose(a: &[Vec<f64>]) -> Vec<Vec<f64>> {
 }
 
 /// Solve the predictor Riccati equation for `model` measured at the air node.
+#[allow(clippy::needless_range_loop)] // index loops mirror the Riccati formula
 pub fn steady_state_predictor(
     model: &DiscreteModel,
     noise: &NoiseAssumptions,
@@ -188,6 +189,7 @@ pub fn error_dynamics(model: &DiscreteModel, gain: &[f64]) -> Vec<Vec<f64>> {
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)] // index loops mirror the matrix formulas
 mod tests {
     use super::*;
     use crate::discretize::{greenhouse_model, spectral_radius};

@@ -258,9 +258,9 @@ impl RcNetwork {
                 Endpoint::Ground => e[i][IN_GROUND] += g,
             }
         }
-        for i in 0..n {
-            e[i][IN_HEATING] = self.heater_share[i];
-            e[i][IN_SOLAR] = self.solar_gain_m2[i];
+        for (i, row) in e.iter_mut().enumerate() {
+            row[IN_HEATING] = self.heater_share[i];
+            row[IN_SOLAR] = self.solar_gain_m2[i];
         }
         let c = &self.capacities_j_per_k;
         let a_c = (0..n).map(|i| k[i].iter().map(|v| v / c[i]).collect()).collect();
@@ -338,6 +338,7 @@ impl ContinuousModel {
 
 /// Gaussian elimination with partial pivoting for the small, well-conditioned
 /// (diagonally dominant) conductance blocks of the network.
+#[allow(clippy::needless_range_loop)] // elimination reads rows r and col of the same matrix
 fn solve_dense(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
     let n = b.len();
     for col in 0..n {
@@ -365,6 +366,7 @@ fn solve_dense(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)] // index loops mirror the matrix formulas
 mod tests {
     use super::*;
     use crate::spec::default_spec_path;
