@@ -1,1 +1,179 @@
-//! (in progress)
+//! The robust step with REAL fitted sets: `ddrmpc-train fit` on the Chicago
+//! O'Hare site (NOAA ISD-Lite 2016, baseline forecaster), then hours spread
+//! over the 2017 evaluation season: the state moves by the DDRMPC decision
+//! under the observed weather, the real forecasts feed the controllers. For
+//! every solved DDRMPC and RMPC policy the independent worst case (primal LPs
+//! over the sets) must meet every floor (up to the reported slack) and input
+//! bound to 1e-6, and the plain (λ, μ) LP must give the substituted LP's
+//! optimum to 1e-6 relative; steps with slack in use (ρ-weighted objective,
+//! looser effective solver accuracy) are held to 1e-5.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use ddrmpc_e2e::{binary, workspace_root};
+use ddrmpc_online::artifact::Artifact;
+use ddrmpc_online::lp::Formulation;
+use ddrmpc_online::step::{Controller, ControllerOptions, Mode, Status, StepInput};
+use ddrmpc_online::worst_case::{OracleSet, WorstCase, WorstCaseReport};
+use ddrmpc_train::samples::{error_samples, ErrorSamples};
+use ddrmpc_train::site::Site;
+
+fn chicago() -> PathBuf {
+    workspace_root().join("data/sites/chicago-ohare.toml")
+}
+
+/// Fit an artifact into `dir`; returns it with the evaluation-season samples.
+fn fitted(dir: &Path) -> (Artifact, ErrorSamples, Site) {
+    let work = dir.join("work");
+    let out = dir.join("chicago.ddrmpc");
+    let site_path = chicago();
+    let status = Command::new(binary("ddrmpc-train"))
+        .args([
+            "fit",
+            "--site",
+            site_path.to_str().unwrap(),
+            "--max-train",
+            "300",
+            "--seed",
+            "7",
+        ])
+        .arg("--work")
+        .arg(&work)
+        .arg("-o")
+        .arg(&out)
+        .current_dir(workspace_root())
+        .output()
+        .expect("run ddrmpc-train fit");
+    assert!(
+        status.status.success(),
+        "fit failed: {}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let artifact = ddrmpc_online::encoding::load(&out).expect("load the fitted artifact");
+    let site = Site::load(&site_path).expect("site file");
+    let samples = error_samples(
+        &work.join("observations.csv"),
+        &work.join("forecasts.csv"),
+        &site,
+        &site.eval,
+        artifact.horizon,
+    )
+    .expect("evaluation-season samples");
+    (artifact, samples, site)
+}
+
+fn floors(art: &Artifact, t_utc: i64) -> Vec<f64> {
+    (1..=art.horizon as i64)
+        .map(|k| art.schedule.floor_c(t_utc + 3600 * k))
+        .collect()
+}
+
+#[test]
+fn robust_policies_hold_over_real_fitted_sets() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let (art, samples, _site) = fitted(dir.path());
+    let h = art.horizon;
+    assert!(art.sets.ambient.support_vectors.len() >= 5 && art.sets.solar.support_vectors.len() >= 5);
+    let opts = ControllerOptions::default();
+    let modes = [Mode::Ddrmpc, Mode::Rmpc { omega: 3.0 }];
+    let mut controllers: Vec<Controller> = modes
+        .iter()
+        .map(|&m| Controller::new(&art, m, opts).expect("controller"))
+        .collect();
+    let mut plain = Controller::with_formulation(&art, Mode::Ddrmpc, opts, Formulation::Plain).expect("plain LP");
+    let mut oracles: Vec<WorstCase> = modes
+        .iter()
+        .map(|&m| {
+            let set = match m {
+                Mode::Ddrmpc => OracleSet::Svc {
+                    ambient: &art.sets.ambient,
+                    solar: &art.sets.solar,
+                },
+                Mode::Rmpc { omega } => OracleSet::Budget {
+                    sigma: &art.rmpc_sigma,
+                    omega,
+                },
+                Mode::Cempc => OracleSet::Nominal,
+            };
+            WorstCase::new(&art.model, h, art.site.ground_c, art.u_max_w, set, true).expect("oracle")
+        })
+        .collect();
+    let mut report = WorstCaseReport {
+        air_min_c: vec![],
+        u_min_w: vec![],
+        u_max_w: vec![],
+    };
+    // Closed loop under DDRMPC from 20 °C, over hours spread through January
+    // and a sunny spring stretch, checking every mode at the states reached.
+    let n = art.model.n_states();
+    let mut x = vec![20.0; n];
+    let picks: Vec<usize> = (0..samples.decision_hours_utc.len()).step_by(97).take(12).collect();
+    let mut checked = 0;
+    for &s in &picks {
+        let t = samples.decision_hours_utc[s];
+        let amb = &samples.forecast_ambient_c[s];
+        let sol = &samples.forecast_solar_w_m2[s];
+        let fl = floors(&art, t);
+        let input = StepInput {
+            x0_c: &x,
+            forecast_ambient_c: amb,
+            forecast_solar_w_m2: sol,
+            floors_c: &fl,
+        };
+        let mut applied = 0.0;
+        for (ci, ctl) in controllers.iter_mut().enumerate() {
+            let out = ctl.step(&input);
+            assert!(out.status != Status::Fallback, "{:?} fell back at {t}", modes[ci]);
+            oracles[ci]
+                .evaluate(&x, amb, sol, &out.policy, true, &mut report)
+                .expect("worst case");
+            // Soft steps (slack in use, ρ-weighted objective) to 1e-5 K.
+            let tol = if out.status == Status::Optimal { 1e-6 } else { 1e-5 };
+            for k in 0..h {
+                assert!(
+                    report.air_min_c[k] + out.max_slack_k >= fl[k] - tol,
+                    "{:?} t={t} k={}: worst air {} + slack {} < floor {}",
+                    modes[ci],
+                    k + 1,
+                    report.air_min_c[k],
+                    out.max_slack_k,
+                    fl[k]
+                );
+                assert!(
+                    report.u_min_w[k] >= -1e-6 * art.u_max_w,
+                    "{:?} u_{k} min {}",
+                    modes[ci],
+                    report.u_min_w[k]
+                );
+                assert!(
+                    report.u_max_w[k] <= art.u_max_w * (1.0 + 1e-6),
+                    "{:?} u_{k} max {}",
+                    modes[ci],
+                    report.u_max_w[k]
+                );
+            }
+            if ci == 0 {
+                applied = out.heating_w;
+                let reference = plain.step(&input);
+                assert!(reference.status != Status::Fallback);
+                let rel = (reference.objective_kwh - out.objective_kwh).abs() / out.objective_kwh.abs().max(1.0);
+                assert!(
+                    rel <= tol,
+                    "plain {} vs substituted {}",
+                    reference.objective_kwh,
+                    out.objective_kwh
+                );
+            }
+            checked += 1;
+        }
+        // Plant: the true disturbance is forecast + error.
+        let v = [
+            sol[0] + samples.solar[s][0],
+            amb[0] + samples.ambient[s][0],
+            art.site.ground_c,
+        ];
+        x = art.model.step(&x, applied, &v);
+    }
+    assert_eq!(checked, 2 * picks.len());
+}

@@ -396,10 +396,13 @@ fn check_robust(art: &Artifact, mode: Mode, physical_bounds: bool, seed: u64) {
         oracle
             .evaluate(&c.x0, &c.amb, &c.sol, &out.policy, true, &mut report)
             .expect("worst case");
+        // With slack in use the ρ-weighted objective dominates clarabel's
+        // relative tolerances, so soft steps are checked to 1e-5 K.
+        let tol = if out.status == Status::Optimal { 1e-6 } else { 1e-5 };
         for k in 0..h {
             // Slack is per floor; the LP's max slack bounds each of them.
             assert!(
-                report.air_min_c[k] + out.max_slack_k >= c.floors[k] - 1e-6,
+                report.air_min_c[k] + out.max_slack_k >= c.floors[k] - tol,
                 "{mode:?} k={}: worst air {} + slack {} < floor {}",
                 k + 1,
                 report.air_min_c[k],

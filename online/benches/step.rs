@@ -1,0 +1,233 @@
+//! Step-time benchmark (`cargo bench -p ddrmpc-online --bench step`): medians
+//! over seeded winter hours, H = 5, 50 support vectors per set. For DDRMPC:
+//! building and solving the plain (λ, μ) LP from scratch, the substituted LP
+//! from scratch, and the warm path (one controller, data updates only);
+//! RMPC (Ω = 3) and CEMPC on the warm path. Ratios are to the plain build.
+
+use std::time::Instant;
+
+use ddrmpc_online::artifact::{Artifact, Cost, Estimator, Provenance, Sets, SiteInfo, SvcSet, FORMAT_VERSION};
+use ddrmpc_online::lp::Formulation;
+use ddrmpc_online::model::DiscreteModel;
+use ddrmpc_online::schedule::Schedule;
+use ddrmpc_online::step::{Controller, ControllerOptions, Mode, StepInput};
+
+struct Rng(u64);
+
+impl Rng {
+    fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn normal(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform().max(1e-300), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    }
+}
+
+const H: usize = 5;
+const N_SV: usize = 50;
+
+fn set(rng: &mut Rng, std0: f64) -> (SvcSet, Vec<f64>) {
+    let draw = |rng: &mut Rng| {
+        let mut e = 0.0;
+        (0..H)
+            .map(|k| {
+                e = 0.7 * e + std0 * (1.0 + 0.3 * k as f64) * rng.normal();
+                e
+            })
+            .collect::<Vec<f64>>()
+    };
+    let svs: Vec<Vec<f64>> = (0..N_SV).map(|_| draw(rng)).collect();
+    let sigma: Vec<f64> = (0..H)
+        .map(|k| (svs.iter().map(|v| v[k] * v[k]).sum::<f64>() / N_SV as f64).sqrt())
+        .collect();
+    let q = (0..H)
+        .map(|r| (0..H).map(|c| if r == c { 1.0 / sigma[r] } else { 0.0 }).collect())
+        .collect();
+    let mut s = SvcSet {
+        q,
+        support_vectors: svs,
+        alpha: vec![1.0 / N_SV as f64; N_SV],
+        theta: 0.0,
+        nu: 0.05,
+        l: vec![0.0; H],
+        n_train: N_SV,
+        n_bsv: N_SV,
+        n_calib: 45,
+        epsilon: 0.05,
+        beta: 0.1,
+        calibration_scores: Vec::new(),
+        order_statistic_k: 45,
+        train_hours_utc: Vec::new(),
+        calib_hours_utc: Vec::new(),
+    };
+    s.theta = (0..45).map(|_| s.score(&draw(rng))).fold(0.0, f64::max);
+    (s, sigma)
+}
+
+fn artifact() -> Artifact {
+    let mut rng = Rng(42);
+    let (ambient, sa) = set(&mut rng, 1.2);
+    let (solar, ss) = set(&mut rng, 60.0);
+    let b_v = vec![vec![0.004, 0.25, 0.0], vec![0.006, 0.01, 0.04]];
+    Artifact {
+        format_version: FORMAT_VERSION,
+        horizon: H,
+        dt_s: 3600.0,
+        u_max_w: 300e3,
+        model: DiscreteModel {
+            states: vec!["air".into(), "floor".into()],
+            disturbances: vec!["solar".into(), "ambient".into(), "ground".into()],
+            dt_s: 3600.0,
+            a: vec![vec![0.55, 0.2], vec![0.1, 0.85]],
+            b_u: vec![3e-5, 4e-6],
+            b_w: b_v.iter().map(|r| vec![r[1], r[0]]).collect(),
+            b_v,
+        },
+        schedule: Schedule::default(),
+        site: SiteInfo {
+            name: "bench".into(),
+            latitude_deg: 41.96,
+            longitude_deg: -87.93,
+            ground_c: 18.0,
+        },
+        cost: Cost { penalty_kwh_per_k: 3e5 },
+        sets: Sets { ambient, solar },
+        rmpc_sigma: sa.into_iter().chain(ss).collect(),
+        estimator: Estimator {
+            gain: vec![0.0; 2],
+            process_noise_k2: vec![0.0; 2],
+            measurement_noise_k2: 1.0,
+        },
+        provenance: Provenance {
+            tool: "bench".into(),
+            tool_version: "0".into(),
+            created_at_utc: "2017-01-01T00:00:00Z".into(),
+            site_file: String::new(),
+            inputs: Vec::new(),
+            train_season: [String::new(), String::new()],
+            seed: 42,
+            settings: Vec::new(),
+        },
+    }
+}
+
+struct Hour {
+    x0: Vec<f64>,
+    amb: Vec<f64>,
+    sol: Vec<f64>,
+    floors: Vec<f64>,
+}
+
+fn hours(n: usize) -> Vec<Hour> {
+    let mut rng = Rng(7);
+    (0..n)
+        .map(|_| {
+            let air = 21.0 + 5.0 * rng.uniform();
+            let t_out = -8.0 + 12.0 * rng.uniform();
+            let sunny = rng.uniform() < 0.5;
+            Hour {
+                x0: vec![air, air - 1.5],
+                amb: (0..H).map(|k| t_out + 0.5 * k as f64).collect(),
+                sol: (0..H)
+                    .map(|k| {
+                        if sunny && k >= 1 {
+                            150.0 + 100.0 * rng.uniform()
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect(),
+                floors: vec![25.0; H],
+            }
+        })
+        .collect()
+}
+
+fn input(h: &Hour) -> StepInput<'_> {
+    StepInput {
+        x0_c: &h.x0,
+        forecast_ambient_c: &h.amb,
+        forecast_solar_w_m2: &h.sol,
+        floors_c: &h.floors,
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// (median wall ms per step, median LP-only ms, median iterations).
+fn run(art: &Artifact, mode: Mode, formulation: Formulation, fresh: bool, hs: &[Hour]) -> (f64, f64, f64) {
+    let opts = ControllerOptions::default();
+    let mut warm = Controller::with_formulation(art, mode, opts, formulation).expect("controller");
+    let (mut wall, mut lp, mut it) = (Vec::new(), Vec::new(), Vec::new());
+    for h in hs {
+        let start = Instant::now();
+        let out = if fresh {
+            Controller::with_formulation(art, mode, opts, formulation)
+                .expect("controller")
+                .step(&input(h))
+        } else {
+            warm.step(&input(h))
+        };
+        wall.push(start.elapsed().as_secs_f64() * 1e3);
+        lp.push(out.solve_ms);
+        it.push(out.iterations as f64);
+    }
+    (median(wall), median(lp), median(it))
+}
+
+fn main() {
+    let art = artifact();
+    let hs = hours(15);
+    let opts = ControllerOptions::default();
+    for (name, f) in [("plain", Formulation::Plain), ("substituted", Formulation::Substituted)] {
+        let (v, r, nnz) = Controller::with_formulation(&art, Mode::Ddrmpc, opts, f)
+            .expect("controller")
+            .lp_dims();
+        println!("DDRMPC {name:<12} LP: {v} variables, {r} rows, {nnz} nonzeros");
+    }
+    for (name, m) in [("RMPC", Mode::Rmpc { omega: 3.0 }), ("CEMPC", Mode::Cempc)] {
+        let (v, r, nnz) = Controller::new(&art, m, opts).expect("controller").lp_dims();
+        println!("{name:<19} LP: {v} variables, {r} rows, {nnz} nonzeros");
+    }
+    let cases = [
+        ("DDRMPC plain, build+solve", Mode::Ddrmpc, Formulation::Plain, true),
+        ("DDRMPC plain, warm", Mode::Ddrmpc, Formulation::Plain, false),
+        (
+            "DDRMPC substituted, build+solve",
+            Mode::Ddrmpc,
+            Formulation::Substituted,
+            true,
+        ),
+        (
+            "DDRMPC substituted, warm",
+            Mode::Ddrmpc,
+            Formulation::Substituted,
+            false,
+        ),
+        (
+            "RMPC(3), warm",
+            Mode::Rmpc { omega: 3.0 },
+            Formulation::Substituted,
+            false,
+        ),
+        ("CEMPC, warm", Mode::Cempc, Formulation::Substituted, false),
+    ];
+    let mut base = None;
+    println!(
+        "{:<34} {:>12} {:>12} {:>8} {:>10}",
+        "case", "step ms", "LP ms", "iters", "vs plain"
+    );
+    for (name, mode, f, fresh) in cases {
+        let (wall, lp, it) = run(&art, mode, f, fresh, &hs);
+        let b = *base.get_or_insert(wall);
+        println!("{name:<34} {wall:>12.2} {lp:>12.2} {it:>8.0} {:>9.3}x", wall / b);
+    }
+}
