@@ -9,8 +9,13 @@ use std::process::Command;
 
 use serde_json::Value;
 
-/// Decision hours simulated per site (two days: every strategy, both floors).
-const HOURS: usize = 48;
+/// Decision hours of the full `run` per site. The DDRMPC step is built for
+/// the release binary; in the unoptimised test profile it takes seconds, and
+/// `run` has five DDRMPC strategies, so the full run stays short here while
+/// the cheaper strategies get a whole day below.
+const HOURS: usize = 3;
+/// Decision hours of the `simulate` run with PB, RBC, CEMPC and RMPC_6 (a day: both floors).
+const SIM_HOURS: usize = 24;
 
 const STRATEGIES: [&str; 15] = [
     "PB",
@@ -246,7 +251,7 @@ fn pipeline(site: &str, name: &str) {
         .args(["--plant-nodes-per-layer", "3", "--out"])
         .arg(&sim_out);
     run_ok(c);
-    let s = check_reports(&sim_out, 24, &["PB", "RBC", "CEMPC", "RMPC_6"]);
+    let s = check_reports(&sim_out, SIM_HOURS, &["PB", "RBC", "CEMPC", "RMPC_6"]);
     for name in ["PB", "RBC", "CEMPC", "RMPC_6"] {
         assert_eq!(
             f(&s["strategies"][name], "vented_mwh"),
