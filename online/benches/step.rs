@@ -73,7 +73,7 @@ fn artifact() -> Artifact {
     let mut rng = Rng(42);
     let (ambient, sa) = set(&mut rng, 1.2);
     let (solar, ss) = set(&mut rng, 60.0);
-    let b_v = vec![vec![0.004, 0.25, 0.0], vec![0.006, 0.01, 0.04]];
+    let b_v = vec![vec![0.004, 0.15, 0.0], vec![0.006, 0.01, 0.04]];
     Artifact {
         format_version: FORMAT_VERSION,
         horizon: H,
@@ -83,8 +83,8 @@ fn artifact() -> Artifact {
             states: vec!["air".into(), "floor".into()],
             disturbances: vec!["solar".into(), "ambient".into(), "ground".into()],
             dt_s: 3600.0,
-            a: vec![vec![0.55, 0.2], vec![0.1, 0.85]],
-            b_u: vec![3e-5, 4e-6],
+            a: vec![vec![0.6, 0.2], vec![0.1, 0.85]],
+            b_u: vec![6e-5, 4e-6],
             b_w: b_v.iter().map(|r| vec![r[1], r[0]]).collect(),
             b_v,
         },
