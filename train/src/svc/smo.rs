@@ -28,6 +28,9 @@
 //! 1889–1918 (Algorithm 1, WSS 1 with the τ rule). C.-C. Chang, C.-J. Lin,
 //! "LIBSVM: a library for support vector machines", ACM TIST 2 (2011), §4.1.
 
+// Index loops mirror the matrix formulas (D_ij, Σ_ab) they implement.
+#![allow(clippy::needless_range_loop)]
+
 /// Relative KKT-gap tolerance (see the module docs).
 pub const DEFAULT_TOL: f64 = 1e-9;
 /// Curvature used when a_it ≤ 0 (LIBSVM's τ).

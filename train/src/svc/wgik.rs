@@ -21,6 +21,9 @@
 //! kernel learning", Computers & Chemical Engineering 106 (2017) 464–479,
 //! Eqs. (21)–(25) (WGIK, its positive definiteness, the whitening).
 
+// Index loops mirror the matrix formulas (D_ij, Σ_ab) they implement.
+#![allow(clippy::needless_range_loop)]
+
 use faer::{Mat, Side};
 
 use super::SvcError;
