@@ -112,7 +112,7 @@ pub fn build_plant(artifact: &Artifact, config: &SimulateConfig) -> Result<Plant
         ("b_u", max_rel_diff(&m.b_u, &coarse.discrete.b_u)),
         ("b_v", max_rel_diff(&flat(&m.b_v), &flat(&coarse.discrete.b_v))),
     ] {
-        if !(diff <= MODEL_MATCH_REL_TOL) {
+        if diff.is_nan() || diff > MODEL_MATCH_REL_TOL {
             return Err(SimulateError::ModelMismatch {
                 path: path.clone(),
                 field,

@@ -153,7 +153,7 @@ impl StateMap {
         }
         for (c, g) in groups.iter_mut().enumerate() {
             let total: f64 = g.iter().map(|(_, w)| w).sum();
-            if g.is_empty() || !(total > 0.0) {
+            if g.is_empty() || total.is_nan() || total <= 0.0 {
                 return Err(PlantError::NoNodes(
                     controller_states[c].clone(),
                     plant_states.join(", "),
@@ -255,10 +255,11 @@ impl Plant {
         v[V_AMBIENT] = ambient_c;
         v[V_GROUND] = self.ground_c;
         scratch.clear();
-        for i in 0..n {
-            let ax: f64 = self.model.a[i].iter().zip(x_c.iter()).map(|(a, x)| a * x).sum();
-            let bv: f64 = self.model.b_v[i].iter().zip(&v).map(|(b, v)| b * v).sum();
-            scratch.push(ax + self.model.b_u[i] * heating_w + bv);
+        let m = &self.model;
+        for ((a_row, bv_row), bu) in m.a.iter().zip(&m.b_v).zip(&m.b_u).take(n) {
+            let ax: f64 = a_row.iter().zip(x_c.iter()).map(|(a, x)| a * x).sum();
+            let bv: f64 = bv_row.iter().zip(&v).map(|(b, v)| b * v).sum();
+            scratch.push(ax + bu * heating_w + bv);
         }
         x_c.copy_from_slice(scratch);
         let unvented_air_c = x_c[AIR];
