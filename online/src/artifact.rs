@@ -102,7 +102,11 @@ impl SvcSet {
             for k in 0..d {
                 diff[k] = u[k] - sv[k];
             }
-            let l1: f64 = self.q.iter().map(|row| row.iter().zip(&diff).map(|(q, x)| q * x).sum::<f64>().abs()).sum();
+            let l1: f64 = self
+                .q
+                .iter()
+                .map(|row| row.iter().zip(&diff).map(|(q, x)| q * x).sum::<f64>().abs())
+                .sum();
             total += a * l1;
         }
         total

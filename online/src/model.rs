@@ -60,7 +60,10 @@ impl DiscreteModel {
             return Err("model.states is empty".into());
         }
         if self.disturbances.len() != 3 {
-            return Err(format!("model.disturbances has {} entries, expected 3", self.disturbances.len()));
+            return Err(format!(
+                "model.disturbances has {} entries, expected 3",
+                self.disturbances.len()
+            ));
         }
         if !(self.dt_s.is_finite() && self.dt_s > 0.0) {
             return Err(format!("model.dt_s = {} is not a positive number", self.dt_s));

@@ -44,7 +44,10 @@ impl Schedule {
 
     pub fn check(&self) -> Result<(), String> {
         if !(-14..=14).contains(&self.utc_offset_h) {
-            return Err(format!("schedule.utc_offset_h = {} is outside [-14, 14]", self.utc_offset_h));
+            return Err(format!(
+                "schedule.utc_offset_h = {} is outside [-14, 14]",
+                self.utc_offset_h
+            ));
         }
         if self.day_start_h > 24 || self.day_end_h > 24 || self.day_start_h > self.day_end_h {
             return Err(format!(
@@ -67,7 +70,10 @@ mod tests {
 
     #[test]
     fn floor_follows_local_standard_time() {
-        let s = Schedule { utc_offset_h: -5, ..Schedule::default() };
+        let s = Schedule {
+            utc_offset_h: -5,
+            ..Schedule::default()
+        };
         let day0 = crate::time::parse_utc("2018-01-01T00:00:00Z").unwrap();
         // 11:00 UTC = 06:00 EST: first day hour; 03:00 UTC = 22:00 EST: night.
         assert_eq!(s.floor_c(day0 + 11 * 3600), 25.0);
