@@ -1,1 +1,625 @@
-//! (in progress)
+//! The controller's JSON Lines protocol (DESIGN §7): one request per line
+//! on the input, one response line per request on the output, flushed.
+//!
+//! Request (an object; unknown keys are refused):
+//! ```text
+//! {"time_utc": "2017-01-05T13:00:00Z",          on the hour, never going back
+//!  "state_c": [air, floor, roof, wall]  |  "air_c": 12.3,      exactly one
+//!  "forecast": {"temp_c": [H], "cloud_okta": [H] | "ghi_w_m2": [H]},
+//!  "mode": "ddrmpc" | "cempc" | "rmpc",          optional, default "ddrmpc"
+//!  "omega": 6,                                    with "rmpc" only, in [0, 100]
+//!  "id": anything}                                optional, echoed back
+//! ```
+//! Forecast lead k (0..H−1) is the hour starting at t + k·Δt; with
+//! `cloud_okta` its irradiance is Kasten–Czeplak for that hour at the
+//! artifact's site. Floors are the artifact's schedule at t + k·Δt, k = 1..H.
+//! Ranges: temperatures in [−60, 70] °C, okta in [0, 8], GHI in [0, 1500] W/m².
+//!
+//! Response: `{"id"?, "heating_w", "status": "optimal"|"soft"|"fallback",
+//! "predicted_air_c": [H], "worst_case_air_c": [H], "solve_ms", "iterations"}`,
+//! plus `"estimator": "initialised"|"predicted"|"repeated"` for `air_c`
+//! requests, plus with `--explain` `"policy": {"h": [H] W, "M": H × 2H}`
+//! (`M[j][2i]` W per K of ambient error at lead i, `M[j][2i+1]` W per W/m²
+//! of solar error) and the `state_c`, `floors_c` and `forecast_ghi_w_m2` the
+//! step used. A request that cannot be served gets `{"id"?, "error": "…"}`
+//! naming the field; the server keeps going.
+//!
+//! State. With `air_c` the other nodes come from the steady-state Kalman
+//! predictor of [`crate::estimator`], which needs consecutive hours: a request
+//! exactly Δt after the previous one advances it; the same hour again reuses
+//! its prediction; any other gap re-initialises it (all nodes = the measured
+//! air; logged on stderr, `"estimator": "initialised"`). A `state_c` request
+//! gives the filter the exact state. Requests with a time before the latest
+//! accepted one are refused whatever they carry.
+//!
+//! One controller per mode (and per Ω for RMPC) is built on first use and kept,
+//! so its LP is built once. A panic inside a step is caught and answered with
+//! the safe rule (status `fallback`); that controller is then rebuilt.
+//!
+//! Lines longer than [`MAX_LINE_BYTES`] are answered with an error and skipped
+//! without being held in memory. Blank lines are ignored.
+
+use std::io::{self, BufRead, Write};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use serde::Serialize;
+use serde_json::{Map, Value};
+
+use crate::artifact::Artifact;
+use crate::estimator::{EstimateKind, StateEstimator};
+use crate::model::{AIR, V_AMBIENT, V_GROUND, V_SOLAR};
+use crate::solar::ghi_from_cloud_w_m2;
+use crate::step::{Controller, ControllerOptions, Mode, Policy, StepInput, StepOutput, FALLBACK_MARGIN_K};
+use crate::time::{format_utc, parse_utc};
+
+/// Longest request line served [bytes]: an H = 48 request is under 2 KiB.
+pub const MAX_LINE_BYTES: usize = 64 * 1024;
+/// Accepted temperature range [°C] (air, nodes, forecast ambient).
+pub const TEMP_RANGE_C: (f64, f64) = (-60.0, 70.0);
+pub const OKTA_RANGE: (f64, f64) = (0.0, 8.0);
+pub const GHI_RANGE_W_M2: (f64, f64) = (0.0, 1500.0);
+pub const OMEGA_RANGE: (f64, f64) = (0.0, 100.0);
+
+const REQUEST_KEYS: [&str; 7] = ["time_utc", "state_c", "air_c", "forecast", "mode", "omega", "id"];
+const FORECAST_KEYS: [&str; 3] = ["temp_c", "cloud_okta", "ghi_w_m2"];
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ServeOptions {
+    /// Add the policy and the step's inputs to every response.
+    pub explain: bool,
+    pub controller: ControllerOptions,
+    /// Longest line served [bytes].
+    pub max_line_bytes: usize,
+}
+
+impl Default for ServeOptions {
+    fn default() -> Self {
+        ServeOptions {
+            explain: false,
+            controller: ControllerOptions::default(),
+            max_line_bytes: MAX_LINE_BYTES,
+        }
+    }
+}
+
+/// How serving ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ServeEnd {
+    /// End of input.
+    Eof,
+    /// The reader of the output went away (broken pipe).
+    OutputClosed,
+}
+
+/// Counts of one serving session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ServeStats {
+    pub answered: u64,
+    pub errors: u64,
+}
+
+/// A mode as the cache key of its controller (Ω by its bits: equal Ω, same LP).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ModeKey {
+    Ddrmpc,
+    Cempc,
+    Rmpc(u64),
+}
+
+impl ModeKey {
+    fn of(mode: Mode) -> ModeKey {
+        match mode {
+            Mode::Ddrmpc => ModeKey::Ddrmpc,
+            Mode::Cempc => ModeKey::Cempc,
+            Mode::Rmpc { omega } => ModeKey::Rmpc(omega.to_bits()),
+        }
+    }
+}
+
+/// A validated request.
+#[derive(Debug, Clone, PartialEq)]
+struct Request {
+    time_utc: i64,
+    state: StateGiven,
+    forecast_ambient_c: Vec<f64>,
+    forecast_solar_w_m2: Vec<f64>,
+    mode: Mode,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum StateGiven {
+    Full(Vec<f64>),
+    Air(f64),
+}
+
+#[derive(Serialize)]
+struct Answer<'a> {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    id: Option<&'a Value>,
+    heating_w: f64,
+    status: &'static str,
+    predicted_air_c: &'a [f64],
+    worst_case_air_c: &'a [f64],
+    solve_ms: f64,
+    iterations: u32,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    estimator: Option<&'static str>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    policy: Option<PolicyAnswer<'a>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    state_c: Option<&'a [f64]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    floors_c: Option<&'a [f64]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    forecast_ghi_w_m2: Option<&'a [f64]>,
+}
+
+#[derive(Serialize)]
+struct PolicyAnswer<'a> {
+    h: &'a [f64],
+    #[serde(rename = "M")]
+    m: &'a [Vec<f64>],
+}
+
+#[derive(Serialize)]
+struct ErrorAnswer<'a> {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    id: Option<&'a Value>,
+    error: &'a str,
+}
+
+/// The controller behind the protocol: the artifact, the controllers built so
+/// far, the state estimator and the latest accepted time.
+pub struct Server {
+    artifact: Artifact,
+    options: ServeOptions,
+    controllers: Vec<(ModeKey, Controller)>,
+    estimator: StateEstimator,
+    latest_utc: Option<i64>,
+    step_s: i64,
+}
+
+impl Server {
+    pub fn new(artifact: Artifact, options: ServeOptions) -> Server {
+        let estimator = StateEstimator::new(&artifact);
+        let step_s = artifact.model.dt_s.round() as i64;
+        Server {
+            artifact,
+            options,
+            controllers: Vec::new(),
+            estimator,
+            latest_utc: None,
+            step_s,
+        }
+    }
+
+    /// The response line (without newline) to one request line.
+    pub fn respond(&mut self, line: &str) -> String {
+        self.reply(line).0
+    }
+
+    /// The response line and whether it is an error answer.
+    fn reply(&mut self, line: &str) -> (String, bool) {
+        let value: Value = match serde_json::from_str(line) {
+            Ok(v) => v,
+            Err(e) => return (error_line(None, &format!("malformed JSON: {e}")), true),
+        };
+        let id = value.as_object().and_then(|o| o.get("id")).cloned();
+        match self.answer(&value, id.as_ref()) {
+            Ok(line) => (line, false),
+            Err(msg) => (error_line(id.as_ref(), &msg), true),
+        }
+    }
+
+    fn answer(&mut self, value: &Value, id: Option<&Value>) -> Result<String, String> {
+        let req = parse_request(value, &self.artifact)?;
+        if let Some(latest) = self.latest_utc {
+            if req.time_utc < latest {
+                return Err(format!(
+                    "time_utc {} goes backwards: a request for {} was already served",
+                    format_utc(req.time_utc),
+                    format_utc(latest)
+                ));
+            }
+        }
+        let (x0_c, kind) = match &req.state {
+            StateGiven::Full(x) => (x.clone(), None),
+            StateGiven::Air(air_c) => {
+                let e = self.estimator.estimate(req.time_utc, *air_c);
+                if e.kind == EstimateKind::Initialised && self.latest_utc.is_some() {
+                    eprintln!(
+                        "ddrmpc-online: {}: no estimate for the previous hour, state estimate initialised to the measured air",
+                        format_utc(req.time_utc)
+                    );
+                }
+                (e.state_c, Some((e.kind, e.prior_c)))
+            }
+        };
+        let h = self.artifact.horizon;
+        let floors_c: Vec<f64> = (1..=h as i64)
+            .map(|k| self.artifact.schedule.floor_c(req.time_utc + k * self.step_s))
+            .collect();
+        let input = StepInput {
+            x0_c: &x0_c,
+            forecast_ambient_c: &req.forecast_ambient_c,
+            forecast_solar_w_m2: &req.forecast_solar_w_m2,
+            floors_c: &floors_c,
+        };
+        let out = self.step(req.mode, &input)?;
+        let mut v = [0.0; 3];
+        v[V_SOLAR] = req.forecast_solar_w_m2[0];
+        v[V_AMBIENT] = req.forecast_ambient_c[0];
+        v[V_GROUND] = self.artifact.site.ground_c;
+        match &kind {
+            Some((_, prior_c)) => self
+                .estimator
+                .record(req.time_utc, prior_c, x0_c[AIR], out.heating_w, v),
+            None => self.estimator.record(req.time_utc, &x0_c, x0_c[AIR], out.heating_w, v),
+        }
+        self.latest_utc = Some(req.time_utc);
+        let explain = self.options.explain;
+        let answer = Answer {
+            id,
+            heating_w: out.heating_w,
+            status: out.status.as_str(),
+            predicted_air_c: &out.predicted_air_c,
+            worst_case_air_c: &out.worst_case_air_c,
+            solve_ms: out.solve_ms,
+            iterations: out.iterations,
+            estimator: kind.as_ref().map(|(k, _)| k.as_str()),
+            policy: explain.then_some(PolicyAnswer {
+                h: &out.policy.h_w,
+                m: &out.policy.m,
+            }),
+            state_c: explain.then_some(&x0_c[..]),
+            floors_c: explain.then_some(&floors_c[..]),
+            forecast_ghi_w_m2: explain.then_some(&req.forecast_solar_w_m2[..]),
+        };
+        Ok(serde_json::to_string(&answer).expect("a response of numbers and strings serialises"))
+    }
+
+    /// One step of the mode's controller, built on first use. A panic inside
+    /// it becomes the safe rule's answer and drops that controller.
+    fn step(&mut self, mode: Mode, input: &StepInput) -> Result<StepOutput, String> {
+        let key = ModeKey::of(mode);
+        let idx = self.controller_index(key, mode)?;
+        let result = catch_unwind(AssertUnwindSafe(|| self.controllers[idx].1.step(input)));
+        match result {
+            Ok(out) => Ok(out),
+            Err(_) => {
+                eprintln!(
+                    "ddrmpc-online: the {} step panicked; answering with the safe rule",
+                    mode_name(mode)
+                );
+                self.controllers.remove(idx);
+                Ok(self.safe_rule(mode, input))
+            }
+        }
+    }
+
+    fn controller_index(&mut self, key: ModeKey, mode: Mode) -> Result<usize, String> {
+        if let Some(i) = self.controllers.iter().position(|(k, _)| *k == key) {
+            return Ok(i);
+        }
+        let built = catch_unwind(AssertUnwindSafe(|| {
+            Controller::new(&self.artifact, mode, self.options.controller)
+        }));
+        match built {
+            Ok(Ok(c)) => {
+                self.controllers.push((key, c));
+                Ok(self.controllers.len() - 1)
+            }
+            Ok(Err(e)) => Err(format!(
+                "cannot build the {} controller from this artifact: {e}",
+                mode_name(mode)
+            )),
+            Err(_) => Err(format!("building the {} controller panicked", mode_name(mode))),
+        }
+    }
+
+    /// DESIGN §5's safe rule when the step itself failed: full power if the
+    /// air is below its next floor plus the margin, else the CEMPC decision
+    /// (full power if that fails too). Predictions are nominal, with the
+    /// decision held over the horizon.
+    fn safe_rule(&mut self, mode: Mode, input: &StepInput) -> StepOutput {
+        let u_max_w = self.artifact.u_max_w;
+        let mut heating_w = u_max_w;
+        let mut iterations = 0;
+        if input.x0_c[AIR] >= input.floors_c[0] + FALLBACK_MARGIN_K && mode != Mode::Cempc {
+            if let Ok(out) = self.step(Mode::Cempc, input) {
+                heating_w = out.heating_w;
+                iterations = out.iterations;
+            }
+        }
+        let h = self.artifact.horizon;
+        let mut x = input.x0_c.to_vec();
+        let mut predicted_air_c = Vec::with_capacity(h);
+        for k in 0..h {
+            let mut v = [0.0; 3];
+            v[V_SOLAR] = input.forecast_solar_w_m2[k];
+            v[V_AMBIENT] = input.forecast_ambient_c[k];
+            v[V_GROUND] = self.artifact.site.ground_c;
+            x = self.artifact.model.step(&x, heating_w, &v);
+            predicted_air_c.push(x[AIR]);
+        }
+        StepOutput {
+            heating_w,
+            status: crate::step::Status::Fallback,
+            worst_case_air_c: predicted_air_c.clone(),
+            predicted_air_c,
+            worst_case_ok: false,
+            solve_ms: 0.0,
+            iterations,
+            max_slack_k: f64::NAN,
+            objective_kwh: f64::NAN,
+            policy: Policy {
+                h_w: vec![heating_w; h],
+                m: vec![vec![0.0; 2 * h]; h],
+            },
+        }
+    }
+}
+
+fn mode_name(mode: Mode) -> String {
+    match mode {
+        Mode::Ddrmpc => "ddrmpc".into(),
+        Mode::Cempc => "cempc".into(),
+        Mode::Rmpc { omega } => format!("rmpc (omega {omega})"),
+    }
+}
+
+fn error_line(id: Option<&Value>, msg: &str) -> String {
+    serde_json::to_string(&ErrorAnswer { id, error: msg }).expect("an error answer serialises")
+}
+
+/// Serve every line of `reader`, answering on `writer` (flushed per line),
+/// until end of input or until the output is closed.
+pub fn serve<R: BufRead, W: Write>(
+    server: &mut Server,
+    mut reader: R,
+    mut writer: W,
+) -> io::Result<(ServeEnd, ServeStats)> {
+    let mut stats = ServeStats::default();
+    let mut buf = Vec::new();
+    let mut line_no = 0u64;
+    loop {
+        let line = match read_line_limited(&mut reader, &mut buf, server.options.max_line_bytes)? {
+            Line::Eof => return Ok((ServeEnd::Eof, stats)),
+            Line::TooLong(len) => {
+                line_no += 1;
+                Err(format!(
+                    "line {line_no} is {len} bytes long, above the limit of {} bytes; skipped",
+                    server.options.max_line_bytes
+                ))
+            }
+            Line::Complete => {
+                line_no += 1;
+                match std::str::from_utf8(&buf) {
+                    Ok(text) if text.trim().is_empty() => continue,
+                    Ok(text) => Ok(server.reply(text)),
+                    Err(e) => Err(format!("line {line_no} is not UTF-8: {e}")),
+                }
+            }
+        };
+        let (text, is_error) = line.unwrap_or_else(|msg| (error_line(None, &msg), true));
+        if is_error {
+            stats.errors += 1;
+        } else {
+            stats.answered += 1;
+        }
+        let written = writer
+            .write_all(text.as_bytes())
+            .and_then(|()| writer.write_all(b"\n"))
+            .and_then(|()| writer.flush());
+        match written {
+            Ok(()) => {}
+            Err(e) if e.kind() == io::ErrorKind::BrokenPipe => return Ok((ServeEnd::OutputClosed, stats)),
+            Err(e) => return Err(e),
+        }
+    }
+}
+
+enum Line {
+    Eof,
+    /// `buf` holds the line without its terminator.
+    Complete,
+    /// The line had this many bytes (terminator excluded); nothing kept.
+    TooLong(u64),
+}
+
+/// Read one `\n`-terminated line into `buf` (without `\n` or `\r\n`), keeping
+/// at most `limit` bytes: a longer line is consumed and dropped as it streams.
+fn read_line_limited<R: BufRead>(reader: &mut R, buf: &mut Vec<u8>, limit: usize) -> io::Result<Line> {
+    buf.clear();
+    let mut total: u64 = 0;
+    let mut seen_any = false;
+    loop {
+        let chunk = match reader.fill_buf() {
+            Ok(c) => c,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e),
+        };
+        if chunk.is_empty() {
+            if !seen_any {
+                return Ok(Line::Eof);
+            }
+            break;
+        }
+        seen_any = true;
+        let (part, done) = match chunk.iter().position(|&b| b == b'\n') {
+            Some(i) => (&chunk[..i], Some(i + 1)),
+            None => (chunk, None),
+        };
+        total += part.len() as u64;
+        if total as usize <= limit {
+            buf.extend_from_slice(part);
+        } else {
+            buf.clear();
+        }
+        let used = done.unwrap_or(chunk.len());
+        reader.consume(used);
+        if done.is_some() {
+            break;
+        }
+    }
+    if buf.last() == Some(&b'\r') && total as usize <= limit {
+        buf.pop();
+    }
+    if total as usize > limit {
+        return Ok(Line::TooLong(total));
+    }
+    Ok(Line::Complete)
+}
+
+fn parse_request(value: &Value, artifact: &Artifact) -> Result<Request, String> {
+    let obj = value
+        .as_object()
+        .ok_or_else(|| format!("a request must be a JSON object, got {}", type_name(value)))?;
+    if let Some(k) = obj.keys().find(|k| !REQUEST_KEYS.contains(&k.as_str())) {
+        return Err(format!("unknown field {k:?} (known: {})", REQUEST_KEYS.join(", ")));
+    }
+    let time_text = match obj.get("time_utc") {
+        Some(Value::String(s)) => s,
+        Some(other) => return Err(format!("time_utc must be a string, got {}", type_name(other))),
+        None => return Err("missing field time_utc".into()),
+    };
+    let time_utc = parse_utc(time_text).map_err(|e| format!("time_utc: {e}"))?;
+    let step_s = artifact.model.dt_s.round() as i64;
+    if time_utc.rem_euclid(step_s) != 0 {
+        return Err(format!(
+            "time_utc {time_text} is not on the hour (decisions are every {step_s} s)"
+        ));
+    }
+    let n = artifact.model.n_states();
+    let state = match (obj.get("state_c"), obj.get("air_c")) {
+        (Some(_), Some(_)) => return Err("give either state_c or air_c, not both".into()),
+        (None, None) => return Err("missing field state_c (all nodes) or air_c (air only)".into()),
+        (Some(s), None) => StateGiven::Full(numbers("state_c", s, n, TEMP_RANGE_C, "°C")?),
+        (None, Some(a)) => StateGiven::Air(number("air_c", a, TEMP_RANGE_C, "°C")?),
+    };
+    let h = artifact.horizon;
+    let forecast = match obj.get("forecast") {
+        Some(Value::Object(f)) => f,
+        Some(other) => return Err(format!("forecast must be an object, got {}", type_name(other))),
+        None => return Err("missing field forecast".into()),
+    };
+    let (forecast_ambient_c, forecast_solar_w_m2) = parse_forecast(forecast, h, time_utc, step_s, artifact)?;
+    let mode_text = match obj.get("mode") {
+        None => "ddrmpc",
+        Some(Value::String(s)) => s.as_str(),
+        Some(other) => return Err(format!("mode must be a string, got {}", type_name(other))),
+    };
+    let omega = obj.get("omega");
+    let mode = match mode_text {
+        "ddrmpc" | "cempc" if omega.is_some() => {
+            return Err(format!("omega is only used with mode \"rmpc\", not {mode_text:?}"))
+        }
+        "ddrmpc" => Mode::Ddrmpc,
+        "cempc" => Mode::Cempc,
+        "rmpc" => match omega {
+            Some(o) => Mode::Rmpc {
+                omega: number("omega", o, OMEGA_RANGE, "")?,
+            },
+            None => return Err("mode \"rmpc\" needs omega (the budget Ω, e.g. 6)".into()),
+        },
+        other => return Err(format!("mode {other:?} is not one of \"ddrmpc\", \"cempc\", \"rmpc\"")),
+    };
+    Ok(Request {
+        time_utc,
+        state,
+        forecast_ambient_c,
+        forecast_solar_w_m2,
+        mode,
+    })
+}
+
+fn parse_forecast(
+    f: &Map<String, Value>,
+    h: usize,
+    time_utc: i64,
+    step_s: i64,
+    artifact: &Artifact,
+) -> Result<(Vec<f64>, Vec<f64>), String> {
+    if let Some(k) = f.keys().find(|k| !FORECAST_KEYS.contains(&k.as_str())) {
+        return Err(format!(
+            "unknown field forecast.{k} (known: {})",
+            FORECAST_KEYS.join(", ")
+        ));
+    }
+    let temp = f.get("temp_c").ok_or("missing field forecast.temp_c")?;
+    let ambient = numbers("forecast.temp_c", temp, h, TEMP_RANGE_C, "°C")?;
+    let solar = match (f.get("cloud_okta"), f.get("ghi_w_m2")) {
+        (Some(_), Some(_)) => return Err("give either forecast.cloud_okta or forecast.ghi_w_m2, not both".into()),
+        (None, None) => return Err("missing field forecast.cloud_okta or forecast.ghi_w_m2".into()),
+        (None, Some(g)) => numbers("forecast.ghi_w_m2", g, h, GHI_RANGE_W_M2, "W/m²")?,
+        (Some(c), None) => {
+            let okta = numbers("forecast.cloud_okta", c, h, OKTA_RANGE, "okta")?;
+            let site = &artifact.site;
+            okta.iter()
+                .enumerate()
+                .map(|(k, &o)| {
+                    ghi_from_cloud_w_m2(time_utc + k as i64 * step_s, o, site.latitude_deg, site.longitude_deg)
+                })
+                .collect()
+        }
+    };
+    Ok((ambient, solar))
+}
+
+fn numbers(field: &str, v: &Value, len: usize, range: (f64, f64), unit: &str) -> Result<Vec<f64>, String> {
+    let items = match v {
+        Value::Array(items) => items,
+        other => {
+            return Err(format!(
+                "{field} must be an array of {len} numbers, got {}",
+                type_name(other)
+            ))
+        }
+    };
+    if items.len() != len {
+        return Err(format!("{field} has {} values, expected {len}", items.len()));
+    }
+    items
+        .iter()
+        .enumerate()
+        .map(|(i, x)| number(&format!("{field}[{i}]"), x, range, unit))
+        .collect()
+}
+
+fn number(field: &str, v: &Value, (lo, hi): (f64, f64), unit: &str) -> Result<f64, String> {
+    let x = match v {
+        Value::Number(n) => n
+            .as_f64()
+            .ok_or_else(|| format!("{field} = {n} is not representable as a number"))?,
+        Value::String(s) if s.trim().parse::<f64>().is_ok_and(|x| !x.is_finite()) => {
+            return Err(format!(
+                "{field} is {s:?}: non-finite values are refused (JSON has no NaN or infinity)"
+            ))
+        }
+        Value::Null => return Err(format!("{field} is null; expected a finite number")),
+        other => return Err(format!("{field} must be a number, got {}", type_name(other))),
+    };
+    if !x.is_finite() {
+        return Err(format!("{field} is not finite"));
+    }
+    if !(lo..=hi).contains(&x) {
+        let unit = if unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {unit}")
+        };
+        return Err(format!("{field} = {x} is outside [{lo}, {hi}]{unit}"));
+    }
+    Ok(x)
+}
+
+fn type_name(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}

@@ -1,0 +1,409 @@
+//! The JSON Lines protocol through `serve`, with the real step on clarabel and
+//! the example artifact.
+
+use std::io::{self, Cursor, Write};
+
+use ddrmpc_online::artifact::Artifact;
+use ddrmpc_online::encoding::fixture::example_artifact;
+use ddrmpc_online::protocol::{serve, ServeEnd, ServeOptions, Server};
+use ddrmpc_online::solar::ghi_from_cloud_w_m2;
+use ddrmpc_online::time::{format_utc, parse_utc};
+use serde_json::{json, Value};
+
+const H: usize = 6;
+
+fn artifact() -> Artifact {
+    example_artifact(H)
+}
+
+/// 05:00 local standard time in New York: the day floor starts at t + 1 h.
+fn t0() -> i64 {
+    parse_utc("2018-01-05T10:00:00Z").unwrap()
+}
+
+fn request(t: i64, mode: &str) -> Value {
+    let mut r = json!({
+        "time_utc": format_utc(t),
+        "state_c": [15.0, 14.0, 5.0, 4.0],
+        "forecast": {"temp_c": [-5.0, -4.5, -4.0, -3.0, -2.0, -1.0], "cloud_okta": [8.0, 7.0, 5.0, 3.0, 2.0, 2.0]},
+        "mode": mode,
+    });
+    if mode == "rmpc" {
+        r["omega"] = json!(6);
+    }
+    r
+}
+
+fn run(server: &mut Server, lines: &[String]) -> Vec<Value> {
+    let input = lines.join("\n") + "\n";
+    let mut out = Vec::new();
+    let (end, _) = serve(server, Cursor::new(input.into_bytes()), &mut out).unwrap();
+    assert_eq!(end, ServeEnd::Eof);
+    let text = String::from_utf8(out).unwrap();
+    text.lines()
+        .map(|l| serde_json::from_str(l).expect("every output line is JSON"))
+        .collect()
+}
+
+fn explaining() -> Server {
+    Server::new(
+        artifact(),
+        ServeOptions {
+            explain: true,
+            ..ServeOptions::default()
+        },
+    )
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+}
+
+#[test]
+fn answers_every_mode_and_the_plan_matches_the_model() {
+    let a = artifact();
+    let mut server = explaining();
+    let lines: Vec<String> = ["ddrmpc", "cempc", "rmpc"]
+        .iter()
+        .map(|m| request(t0(), m).to_string())
+        .collect();
+    let answers = run(&mut server, &lines);
+    assert_eq!(answers.len(), 3);
+    let mut energy = Vec::new();
+    for (mode, ans) in ["ddrmpc", "cempc", "rmpc"].iter().zip(&answers) {
+        assert!(ans.get("error").is_none(), "{mode}: {ans}");
+        assert_eq!(ans["status"], "optimal", "{mode}: {ans}");
+        let heating_w = ans["heating_w"].as_f64().unwrap();
+        assert!((0.0..=a.u_max_w).contains(&heating_w), "{mode}: {heating_w}");
+        let h = floats(&ans["policy"]["h"]);
+        assert_eq!(h.len(), H);
+        assert!((h[0].clamp(0.0, a.u_max_w) - heating_w).abs() < 1e-9);
+        assert_eq!(ans["policy"]["M"].as_array().unwrap().len(), H);
+        // The nominal prediction, recomputed by stepping the model with the plan.
+        let state = floats(&ans["state_c"]);
+        let ambient = floats(&request(t0(), mode)["forecast"]["temp_c"]);
+        let solar = floats(&ans["forecast_ghi_w_m2"]);
+        let predicted = floats(&ans["predicted_air_c"]);
+        let worst = floats(&ans["worst_case_air_c"]);
+        let floors = floats(&ans["floors_c"]);
+        let mut x = state.clone();
+        for k in 0..H {
+            x = a.model.step(&x, h[k], &[solar[k], ambient[k], a.site.ground_c]);
+            assert!(
+                (x[0] - predicted[k]).abs() < 1e-6,
+                "{mode} k={k}: {} vs {}",
+                x[0],
+                predicted[k]
+            );
+            assert!(
+                worst[k] <= predicted[k] + 1e-6,
+                "{mode}: worst case above nominal at k={k}"
+            );
+            // Optimal means no slack: the worst case meets every floor.
+            assert!(
+                worst[k] >= floors[k] - 1e-4,
+                "{mode} k={k}: worst {} below floor {}",
+                worst[k],
+                floors[k]
+            );
+        }
+        energy.push(h.iter().sum::<f64>());
+    }
+    // w = 0 lies in every robust set, so the CE plan needs no more energy.
+    assert!(
+        energy[1] <= energy[0] + 1e-3 && energy[1] <= energy[2] + 1e-3,
+        "{energy:?}"
+    );
+    let cempc_worst = floats(&answers[1]["worst_case_air_c"]);
+    let cempc_pred = floats(&answers[1]["predicted_air_c"]);
+    assert!(cempc_worst.iter().zip(&cempc_pred).all(|(w, p)| (w - p).abs() < 1e-6));
+}
+
+#[test]
+fn cloud_forecast_and_floors_follow_the_hour_and_site() {
+    let a = artifact();
+    let mut server = explaining();
+    let ans = &run(&mut server, &[request(t0(), "cempc").to_string()])[0];
+    let okta = [8.0, 7.0, 5.0, 3.0, 2.0, 2.0];
+    let ghi = floats(&ans["forecast_ghi_w_m2"]);
+    for k in 0..H {
+        let t = t0() + 3600 * k as i64;
+        let expected = ghi_from_cloud_w_m2(t, okta[k], a.site.latitude_deg, a.site.longitude_deg);
+        assert_eq!(ghi[k], expected);
+    }
+    // 05:00–11:00 EST in January: dark for the first hours, then sun.
+    assert_eq!(ghi[0], 0.0);
+    assert!(ghi[5] > 50.0, "{ghi:?}");
+    let floors = floats(&ans["floors_c"]);
+    assert_eq!(floors, vec![25.0; H]);
+    // Without --explain only the protocol fields are present.
+    let mut plain = Server::new(a, ServeOptions::default());
+    let ans = &run(&mut plain, &[request(t0(), "cempc").to_string()])[0];
+    let mut keys: Vec<&str> = ans.as_object().unwrap().keys().map(String::as_str).collect();
+    keys.sort_unstable();
+    assert_eq!(
+        keys,
+        [
+            "heating_w",
+            "iterations",
+            "predicted_air_c",
+            "solve_ms",
+            "status",
+            "worst_case_air_c"
+        ]
+    );
+}
+
+#[test]
+fn ghi_forecast_is_used_directly() {
+    let mut server = explaining();
+    let mut r = request(t0(), "ddrmpc");
+    r["forecast"] = json!({"temp_c": vec![0.0; H], "ghi_w_m2": [0.0, 10.0, 100.0, 200.0, 300.0, 400.0]});
+    r["id"] = json!({"seq": 7});
+    let ans = &run(&mut server, &[r.to_string()])[0];
+    assert_eq!(
+        floats(&ans["forecast_ghi_w_m2"]),
+        vec![0.0, 10.0, 100.0, 200.0, 300.0, 400.0]
+    );
+    assert_eq!(ans["id"], json!({"seq": 7}));
+}
+
+/// Each bad request gets an error naming the field, and the server goes on
+/// answering the valid request that follows it.
+#[test]
+fn bad_requests_are_answered_with_errors_naming_the_field() {
+    let good = request(t0() + 7 * 24 * 3600, "cempc");
+    let with = |f: &dyn Fn(&mut Value)| {
+        let mut r = request(t0(), "cempc");
+        f(&mut r);
+        r.to_string()
+    };
+    let cases: Vec<(String, &str)> = vec![
+        ("{\"time_utc\": ".into(), "malformed JSON"),
+        ("[1, 2]".into(), "JSON object"),
+        ("{\"time_utc\": \"2018-01-05T10:00:00Z\", NaN}".into(), "malformed JSON"),
+        (with(&|r| r["colour"] = json!("red")), "unknown field \"colour\""),
+        (with(&|r| r["forecast"]["wind"] = json!(vec![0; H])), "forecast.wind"),
+        (
+            with(&|r| r["state_c"] = json!([15.0, 14.0, 5.0])),
+            "state_c has 3 values, expected 4",
+        ),
+        (
+            with(&|r| r["forecast"]["temp_c"] = json!(vec![1.0; 5])),
+            "forecast.temp_c has 5 values, expected 6",
+        ),
+        (
+            with(&|r| r["forecast"]["temp_c"][2] = json!(null)),
+            "forecast.temp_c[2] is null",
+        ),
+        (
+            with(&|r| r["forecast"]["cloud_okta"][1] = json!("NaN")),
+            "forecast.cloud_okta[1] is \"NaN\"",
+        ),
+        (with(&|r| r["state_c"][3] = json!("inf")), "state_c[3]"),
+        (
+            with(&|r| r["state_c"][0] = json!(71.0)),
+            "state_c[0] = 71 is outside [-60, 70]",
+        ),
+        (with(&|r| r["forecast"]["temp_c"][0] = json!(-61)), "forecast.temp_c[0]"),
+        (
+            with(&|r| r["forecast"]["cloud_okta"][4] = json!(9)),
+            "forecast.cloud_okta[4] = 9 is outside [0, 8]",
+        ),
+        (
+            with(&|r| r["forecast"] = json!({"temp_c": vec![0.0; H], "ghi_w_m2": [0, 0, 0, 0, 0, 1600]})),
+            "forecast.ghi_w_m2[5]",
+        ),
+        (with(&|r| r["forecast"]["ghi_w_m2"] = json!(vec![0.0; H])), "not both"),
+        (
+            with(&|r| r["forecast"] = json!({"temp_c": vec![0.0; H]})),
+            "forecast.cloud_okta or forecast.ghi_w_m2",
+        ),
+        (
+            with(&|r| r["time_utc"] = json!("2018-01-05T10:30:00Z")),
+            "not on the hour",
+        ),
+        (with(&|r| r["time_utc"] = json!("2018-01-05 10:00")), "time_utc"),
+        (
+            with(&|r| r["time_utc"] = json!(1515146400)),
+            "time_utc must be a string",
+        ),
+        (with(&|r| r["air_c"] = json!(15.0)), "either state_c or air_c"),
+        (
+            with(&|r| {
+                r.as_object_mut().unwrap().remove("state_c");
+            }),
+            "missing field state_c",
+        ),
+        (with(&|r| r["mode"] = json!("pid")), "mode \"pid\""),
+        (
+            with(&|r| r["omega"] = json!(6)),
+            "omega is only used with mode \"rmpc\"",
+        ),
+        (
+            with(&|r| {
+                r["mode"] = json!("rmpc");
+                r["omega"] = json!(101);
+            }),
+            "omega = 101 is outside [0, 100]",
+        ),
+        (with(&|r| r["mode"] = json!("rmpc")), "needs omega"),
+        (with(&|r| r["forecast"] = json!([1, 2])), "forecast must be an object"),
+    ];
+    let mut lines = Vec::new();
+    for (line, _) in &cases {
+        lines.push(line.clone());
+        lines.push(good.to_string());
+    }
+    let answers = run(&mut Server::new(artifact(), ServeOptions::default()), &lines);
+    assert_eq!(answers.len(), 2 * cases.len());
+    for (i, (line, needle)) in cases.iter().enumerate() {
+        let err = answers[2 * i]["error"]
+            .as_str()
+            .unwrap_or_else(|| panic!("no error for {line}: {}", answers[2 * i]));
+        assert!(
+            err.contains(needle),
+            "error for {line}\n  was {err:?}\n  should contain {needle:?}"
+        );
+        assert!(
+            answers[2 * i + 1].get("heating_w").is_some(),
+            "after {line}: {}",
+            answers[2 * i + 1]
+        );
+    }
+}
+
+#[test]
+fn time_must_not_go_backwards_and_errors_echo_the_id() {
+    let mut r1 = request(t0() + 3600, "cempc");
+    r1["id"] = json!(1);
+    let mut r0 = request(t0(), "cempc");
+    r0["id"] = json!("back");
+    let answers = run(
+        &mut Server::new(artifact(), ServeOptions::default()),
+        &[r1.to_string(), r0.to_string(), r1.to_string()],
+    );
+    assert_eq!(answers[0]["id"], 1);
+    assert!(
+        answers[1]["error"].as_str().unwrap().contains("goes backwards"),
+        "{}",
+        answers[1]
+    );
+    assert_eq!(answers[1]["id"], "back");
+    // The same hour again is fine (e.g. another mode for the same state).
+    assert!(answers[2].get("heating_w").is_some(), "{}", answers[2]);
+}
+
+#[test]
+fn long_lines_blank_lines_crlf_and_bad_utf8() {
+    let mut input = Vec::new();
+    input.extend_from_slice(b"{\"x\": \"");
+    input.extend(std::iter::repeat_n(b'a', 200_000));
+    input.extend_from_slice(b"\"}\n\n   \n");
+    input.extend_from_slice(request(t0(), "cempc").to_string().as_bytes());
+    input.extend_from_slice(b"\r\n\xff\xfe\n");
+    input.extend_from_slice(request(t0(), "cempc").to_string().as_bytes());
+    // The last line has no newline.
+    let mut out = Vec::new();
+    let mut server = Server::new(artifact(), ServeOptions::default());
+    let (end, stats) = serve(&mut server, Cursor::new(input), &mut out).unwrap();
+    assert_eq!(end, ServeEnd::Eof);
+    let answers: Vec<Value> = String::from_utf8(out)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(answers.len(), 4, "{answers:?}");
+    let e0 = answers[0]["error"].as_str().unwrap();
+    assert!(e0.contains("200009 bytes") && e0.contains("limit of 65536"), "{e0}");
+    assert!(answers[1].get("heating_w").is_some());
+    assert!(answers[2]["error"].as_str().unwrap().contains("UTF-8"));
+    assert!(answers[3].get("heating_w").is_some());
+    assert_eq!((stats.answered, stats.errors), (2, 2));
+}
+
+#[test]
+fn air_only_requests_run_the_kalman_predictor() {
+    let a = artifact();
+    let mut server = explaining();
+    let mut x_true = vec![19.0, 16.0, 2.0, 1.0];
+    let forecast = json!({"temp_c": vec![-5.0; H], "ghi_w_m2": vec![0.0; H]});
+    let mut first_error = 0.0;
+    let mut errors = Vec::new();
+    for hour in 0..48 {
+        let t = t0() + 3600 * hour;
+        let r = json!({"time_utc": format_utc(t), "air_c": x_true[0], "forecast": forecast, "mode": "cempc"});
+        let ans = &run(&mut server, &[r.to_string()])[0];
+        assert_eq!(
+            ans["estimator"],
+            if hour == 0 { "initialised" } else { "predicted" },
+            "{ans}"
+        );
+        let est = floats(&ans["state_c"]);
+        assert_eq!(est[0], x_true[0]);
+        let error = est.iter().zip(&x_true).map(|(e, x)| (e - x).abs()).fold(0.0, f64::max);
+        if hour == 0 {
+            first_error = error;
+        }
+        errors.push(error);
+        // The plant is the plan model driven by the forecast itself.
+        x_true = a.model.step(
+            &x_true,
+            ans["heating_w"].as_f64().unwrap(),
+            &[0.0, -5.0, a.site.ground_c],
+        );
+    }
+    let last = *errors.last().unwrap();
+    assert!(first_error > 10.0 && last < 0.01 * first_error, "errors {errors:?}");
+    // Same hour again reuses its prediction; a gap re-initialises.
+    let t_last = t0() + 3600 * 47;
+    let again = json!({"time_utc": format_utc(t_last), "air_c": 20.0, "forecast": forecast, "mode": "cempc"});
+    let gap = json!({"time_utc": format_utc(t_last + 5 * 3600), "air_c": 20.0, "forecast": forecast, "mode": "cempc"});
+    let answers = run(&mut server, &[again.to_string(), gap.to_string()]);
+    assert_eq!(answers[0]["estimator"], "repeated");
+    assert_eq!(answers[1]["estimator"], "initialised");
+    assert_eq!(floats(&answers[1]["state_c"]), vec![20.0; 4]);
+}
+
+/// After a full-state request, an air-only request an hour later predicts from it.
+#[test]
+fn full_state_then_air_only_predicts_from_the_known_state() {
+    let a = artifact();
+    let mut server = explaining();
+    let first = request(t0(), "cempc");
+    let ans0 = run(&mut server, &[first.to_string()]).remove(0);
+    let u = ans0["heating_w"].as_f64().unwrap();
+    let solar0 = floats(&ans0["forecast_ghi_w_m2"])[0];
+    let x1 = a
+        .model
+        .step(&[15.0, 14.0, 5.0, 4.0], u, &[solar0, -5.0, a.site.ground_c]);
+    let mut next = request(t0() + 3600, "cempc");
+    next.as_object_mut().unwrap().remove("state_c");
+    next["air_c"] = json!(x1[0]);
+    let ans1 = run(&mut server, &[next.to_string()]).remove(0);
+    assert_eq!(ans1["estimator"], "predicted");
+    let est = floats(&ans1["state_c"]);
+    for (e, x) in est.iter().zip(&x1) {
+        assert!((e - x).abs() < 1e-9, "{est:?} vs {x1:?}");
+    }
+}
+
+struct ClosedPipe;
+
+impl Write for ClosedPipe {
+    fn write(&mut self, _: &[u8]) -> io::Result<usize> {
+        Err(io::Error::from(io::ErrorKind::BrokenPipe))
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+#[test]
+fn a_closed_output_ends_serving_cleanly() {
+    let input = format!("{}\n{}\n", request(t0(), "cempc"), request(t0(), "cempc"));
+    let mut server = Server::new(artifact(), ServeOptions::default());
+    let (end, stats) = serve(&mut server, Cursor::new(input.into_bytes()), ClosedPipe).unwrap();
+    assert_eq!(end, ServeEnd::OutputClosed);
+    assert_eq!(stats.answered, 1);
+}
