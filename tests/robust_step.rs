@@ -130,6 +130,7 @@ fn robust_policies_hold_over_real_fitted_sets() {
                 .expect("worst case");
             // Soft steps (slack in use, ρ-weighted objective) to 1e-5 K.
             let tol = if out.status == Status::Optimal { 1e-6 } else { 1e-5 };
+            #[allow(clippy::needless_range_loop)] // k is also the lead printed in the message
             for k in 0..h {
                 assert!(
                     report.air_min_c[k] + out.max_slack_k >= fl[k] - tol,

@@ -13,8 +13,8 @@
 pub fn elevation_deg(t_utc: i64, latitude_deg: f64, longitude_deg: f64) -> f64 {
     let jd = t_utc as f64 / 86_400.0 + 2_440_587.5;
     let jc = (jd - 2_451_545.0) / 36_525.0;
-    let l0 = (280.46646 + jc * (36_000.76983 + jc * 0.0003032)).rem_euclid(360.0);
-    let m = 357.52911 + jc * (35_999.05029 - 0.0001537 * jc);
+    let l0 = (280.46646 + jc * (36000.76983 + jc * 0.0003032)).rem_euclid(360.0);
+    let m = 357.52911 + jc * (35999.05029 - 0.0001537 * jc);
     let e = 0.016708634 - jc * (0.000042037 + 0.0000001267 * jc);
     let mr = m.to_radians();
     let center = mr.sin() * (1.914602 - jc * (0.004817 + 0.000014 * jc))

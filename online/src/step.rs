@@ -533,7 +533,7 @@ impl Controller {
         );
         let air = input.x0_c.get(AIR).copied().unwrap_or(f64::NAN);
         let floor = input.floors_c.first().copied().unwrap_or(f64::NAN);
-        if !(air >= floor + FALLBACK_MARGIN_K) {
+        if air.is_nan() || floor.is_nan() || air < floor + FALLBACK_MARGIN_K {
             return (
                 Policy {
                     h_w: vec![self.u_max_w; h],

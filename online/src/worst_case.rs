@@ -196,6 +196,7 @@ fn svc_lp(what: &'static str, set: &SvcSet, bound: bool) -> Result<SupportLp, Wo
 }
 
 /// Lifted budget set: variables (w ∈ R^{2H}, t ∈ R^{2H}).
+#[allow(clippy::needless_range_loop)] // m indexes w, t and σ together
 fn budget_lp(sigma: &[f64], omega: f64, bound: bool) -> Result<SupportLp, WorstCaseError> {
     let dim = sigma.len();
     let h = dim / 2;

@@ -146,7 +146,7 @@ impl MpcLp {
                         }
                     }
                 }
-                add_robust(&mut lp, row, &spec, &b, &mut forecast);
+                add_robust(&mut lp, row, spec, &b, &mut forecast);
             }
         }
         // Input rows.
@@ -162,7 +162,7 @@ impl MpcLp {
                             b[c * h + i].terms.push((var, sign));
                         }
                     }
-                    add_robust(&mut lp, row, &spec, &b, &mut forecast);
+                    add_robust(&mut lp, row, spec, &b, &mut forecast);
                 }
             }
         }

@@ -79,7 +79,7 @@ pub fn whitening(samples: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, SvcError> {
     let u = evd.U();
     let s = evd.S().column_vector();
     let largest = (0..d).map(|k| s[k]).fold(0.0_f64, f64::max);
-    if !(largest > 0.0) {
+    if largest.is_nan() || largest <= 0.0 {
         return Err(SvcError::ZeroCovariance);
     }
     let floor = EIGENVALUE_FLOOR * largest;
