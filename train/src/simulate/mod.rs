@@ -6,7 +6,8 @@
 //! - [`plant`]: the plant step and its ventilation;
 //! - [`strategies`]: PB, RBC and the online controller's modes, the closed loop;
 //! - [`metrics`]: energy, violations, vented heat, step times;
-//! - [`report`]: Tables I–III, trajectories, `summary.json`.
+//! - [`progress`]: the progress line on stderr;
+//! - [`report`]: Tables I–III, trajectories, `summary.json`, the plots.
 
 use std::num::NonZeroUsize;
 use std::path::PathBuf;
@@ -19,6 +20,7 @@ use ddrmpc_online::step::ControllerOptions;
 pub mod data;
 pub mod metrics;
 pub mod plant;
+pub mod progress;
 pub mod report;
 pub mod strategies;
 
