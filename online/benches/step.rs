@@ -162,11 +162,22 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// (median wall ms per step, median LP-only ms, median iterations).
-fn run(art: &Artifact, mode: Mode, formulation: Formulation, fresh: bool, hs: &[Hour]) -> (f64, f64, f64) {
+fn percentile(mut v: Vec<f64>, q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+struct Figures {
+    wall: Vec<f64>,
+    lp: Vec<f64>,
+    iterations: Vec<f64>,
+}
+
+fn run(art: &Artifact, mode: Mode, formulation: Formulation, fresh: bool, hs: &[Hour]) -> Figures {
     let opts = ControllerOptions::default();
     let mut warm = Controller::with_formulation(art, mode, opts, formulation).expect("controller");
     let (mut wall, mut lp, mut it) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut rounds, mut full) = (0usize, 0usize);
     for h in hs {
         let start = Instant::now();
         let out = if fresh {
@@ -179,15 +190,36 @@ fn run(art: &Artifact, mode: Mode, formulation: Formulation, fresh: bool, hs: &[
         wall.push(start.elapsed().as_secs_f64() * 1e3);
         lp.push(out.solve_ms);
         it.push(out.iterations as f64);
+        if let Some((r, f)) = warm.piece_generation() {
+            rounds += r;
+            full += usize::from(f);
+        }
     }
-    (median(wall), median(lp), median(it))
+    if !fresh && formulation == Formulation::Generated && mode == Mode::Ddrmpc {
+        println!(
+            "  piece generation: {:.2} slot solves per step, full piece LP in {full} of {} steps",
+            rounds as f64 / hs.len() as f64,
+            hs.len()
+        );
+    }
+    Figures {
+        wall,
+        lp,
+        iterations: it,
+    }
 }
 
 fn main() {
     let art = artifact();
-    let hs = hours(15);
+    let hs = hours(40);
     let opts = ControllerOptions::default();
-    for (name, f) in [("plain", Formulation::Plain), ("substituted", Formulation::Substituted)] {
+    let forms = [
+        ("plain", Formulation::Plain),
+        ("substituted", Formulation::Substituted),
+        ("knapsack", Formulation::Knapsack),
+        ("generated", Formulation::Generated),
+    ];
+    for (name, f) in forms {
         let (v, r, nnz) = Controller::with_formulation(&art, Mode::Ddrmpc, opts, f)
             .expect("controller")
             .lp_dims();
@@ -197,37 +229,38 @@ fn main() {
         let (v, r, nnz) = Controller::new(&art, m, opts).expect("controller").lp_dims();
         println!("{name:<19} LP: {v} variables, {r} rows, {nnz} nonzeros");
     }
-    let cases = [
-        ("DDRMPC plain, build+solve", Mode::Ddrmpc, Formulation::Plain, true),
-        ("DDRMPC plain, warm", Mode::Ddrmpc, Formulation::Plain, false),
-        (
-            "DDRMPC substituted, build+solve",
-            Mode::Ddrmpc,
-            Formulation::Substituted,
-            true,
-        ),
-        (
-            "DDRMPC substituted, warm",
-            Mode::Ddrmpc,
-            Formulation::Substituted,
-            false,
-        ),
-        (
-            "RMPC(3), warm",
-            Mode::Rmpc { omega: 3.0 },
-            Formulation::Substituted,
-            false,
-        ),
-        ("CEMPC, warm", Mode::Cempc, Formulation::Substituted, false),
-    ];
+    let mut cases: Vec<(String, Mode, Formulation, bool)> = vec![(
+        "DDRMPC plain, build+solve".into(),
+        Mode::Ddrmpc,
+        Formulation::Plain,
+        true,
+    )];
+    for (name, f) in forms {
+        cases.push((format!("DDRMPC {name}, warm"), Mode::Ddrmpc, f, false));
+    }
+    cases.push((
+        "RMPC(3), warm".into(),
+        Mode::Rmpc { omega: 3.0 },
+        Formulation::Generated,
+        false,
+    ));
+    cases.push(("CEMPC, warm".into(), Mode::Cempc, Formulation::Generated, false));
     let mut base = None;
     println!(
-        "{:<34} {:>12} {:>12} {:>8} {:>10}",
-        "case", "step ms", "LP ms", "iters", "vs plain"
+        "{:<34} {:>9} {:>9} {:>9} {:>9} {:>6} {:>10}",
+        "case (medians, ms)", "step", "step p99", "LP", "LP p99", "iters", "vs plain"
     );
     for (name, mode, f, fresh) in cases {
-        let (wall, lp, it) = run(&art, mode, f, fresh, &hs);
+        let fig = run(&art, mode, f, fresh, &hs);
+        let wall = median(fig.wall.clone());
         let b = *base.get_or_insert(wall);
-        println!("{name:<34} {wall:>12.2} {lp:>12.2} {it:>8.0} {:>9.3}x", wall / b);
+        println!(
+            "{name:<34} {wall:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>6.0} {:>9.4}x",
+            percentile(fig.wall, 0.99),
+            median(fig.lp.clone()),
+            percentile(fig.lp, 0.99),
+            median(fig.iterations),
+            wall / b
+        );
     }
 }

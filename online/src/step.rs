@@ -7,11 +7,12 @@ use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, I
 use serde::Serialize;
 
 use crate::artifact::Artifact;
+use crate::lp::generation::{Outcome, Slots};
 use crate::lp::horizon::Horizon;
 use crate::lp::{Formulation, LpSet, LpSpec, MpcLp};
 use crate::model::AIR;
 use crate::sets::{BudgetSet, SetError, SvcPolytope, WScale};
-use crate::worst_case::{OracleSet, WorstCase, WorstCaseError, WorstCaseReport};
+use crate::worst_case::{Method, OracleSet, WorstCase, WorstCaseError, WorstCaseReport};
 
 /// Which uncertainty the step guards against.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -157,6 +158,13 @@ struct SolvedLp {
     solver: DefaultSolver<f64>,
     b: Vec<f64>,
     forecast_values: Vec<f64>,
+    /// [`Formulation::Generated`]: the piece slots, kept from one step to the next.
+    slots: Slots,
+    /// [`Formulation::Generated`]: the same LP with every piece, used when
+    /// generation is incomplete (same variable layout).
+    full: Option<Box<SolvedLp>>,
+    /// Whether the last solution came from `full`.
+    used_full: bool,
 }
 
 /// What one solve left behind.
@@ -167,7 +175,10 @@ struct SolveResult {
 }
 
 impl SolvedLp {
-    fn new(what: &'static str, lp: MpcLp) -> Result<SolvedLp, StepError> {
+    fn new(what: &'static str, mut lp: MpcLp) -> Result<SolvedLp, StepError> {
+        let groups = std::mem::take(&mut lp.groups);
+        let pieces = std::mem::take(&mut lp.pieces);
+        let slots = Slots::new(groups, pieces, &mut lp.problem.a.nzval);
         let p = lp.problem.p();
         let solver = DefaultSolver::new(
             &p,
@@ -188,10 +199,14 @@ impl SolvedLp {
             solver,
             b,
             forecast_values,
+            slots,
+            full: None,
+            used_full: false,
         })
     }
 
-    fn solve(&mut self, free_air_c: &[f64], floors_c: &[f64], solar_w_m2: &[f64]) -> SolveResult {
+    /// Load this step's data into the solver.
+    fn load(&mut self, free_air_c: &[f64], floors_c: &[f64], solar_w_m2: &[f64]) -> bool {
         self.lp.fill_b(free_air_c, floors_c, &mut self.b);
         let mut ok = self.solver.update_b(&self.b).is_ok();
         if !self.forecast_values.is_empty() {
@@ -199,25 +214,55 @@ impl SolvedLp {
             let update = std::iter::zip(self.lp.forecast_nz.iter(), self.forecast_values.iter());
             ok &= self.solver.update_A(&update).is_ok();
         }
-        if !ok {
+        ok
+    }
+
+    fn result(&self, ok: bool, iterations: u32) -> SolveResult {
+        let sol = &self.solver.solution;
+        let solved = matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
+        SolveResult {
+            ok: ok && solved && sol.x.iter().all(|v| v.is_finite()),
+            iterations,
+            objective: sol.obj_val,
+        }
+    }
+
+    fn solve(&mut self, free_air_c: &[f64], floors_c: &[f64], solar_w_m2: &[f64]) -> SolveResult {
+        self.used_full = false;
+        if !self.load(free_air_c, floors_c, solar_w_m2) {
             return SolveResult {
                 ok: false,
                 iterations: 0,
                 objective: f64::NAN,
             };
         }
-        self.solver.solve();
-        let sol = &self.solver.solution;
-        let solved = matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
-        SolveResult {
-            ok: solved && sol.x.iter().all(|v| v.is_finite()),
-            iterations: sol.iterations,
-            objective: sol.obj_val,
+        if self.slots.is_empty() {
+            self.solver.solve();
+            return self.result(true, self.solver.solution.iterations);
+        }
+        let outcome = self.slots.solve(&mut self.solver);
+        let iterations = self.slots.iterations;
+        if outcome == Outcome::Exact {
+            return self.result(true, iterations);
+        }
+        match self.full.as_deref_mut() {
+            Some(full) => {
+                let res = full.solve(free_air_c, floors_c, solar_w_m2);
+                self.used_full = true;
+                SolveResult {
+                    iterations: iterations + res.iterations,
+                    ..res
+                }
+            }
+            None => self.result(false, iterations),
         }
     }
 
     fn x(&self) -> &[f64] {
-        &self.solver.solution.x
+        match (&self.full, self.used_full) {
+            (Some(full), true) => full.x(),
+            _ => &self.solver.solution.x,
+        }
     }
 }
 
@@ -240,7 +285,7 @@ pub struct Controller {
 
 impl Controller {
     pub fn new(artifact: &Artifact, mode: Mode, options: ControllerOptions) -> Result<Controller, StepError> {
-        Controller::with_formulation(artifact, mode, options, Formulation::Substituted)
+        Controller::with_formulation(artifact, mode, options, Formulation::Generated)
     }
 
     /// Like [`Controller::new`] with a chosen SVC formulation (the plain one is the reference).
@@ -319,7 +364,14 @@ impl Controller {
             scale: &scale,
             formulation,
         };
-        let main = SolvedLp::new("MPC", MpcLp::build(&spec))?;
+        let mut main = SolvedLp::new("MPC", MpcLp::build(&spec))?;
+        if !main.slots.is_empty() {
+            let full = MpcLp::build(&LpSpec {
+                formulation: Formulation::Knapsack,
+                ..spec
+            });
+            main.full = Some(Box::new(SolvedLp::new("MPC (all pieces)", full)?));
+        }
         let cempc = match mode {
             Mode::Cempc => None,
             _ => Some(SolvedLp::new(
@@ -341,13 +393,14 @@ impl Controller {
             },
             Mode::Cempc => OracleSet::Nominal,
         };
-        let worst = WorstCase::new(
+        let worst = WorstCase::with_method(
             &artifact.model,
             h,
             artifact.site.ground_c,
             artifact.u_max_w,
             oracle,
             options.physical_bounds,
+            Method::Knapsack,
         )?;
         Ok(Controller {
             mode,
@@ -380,6 +433,12 @@ impl Controller {
     /// (variables, rows, nonzeros of A) of the mode's LP.
     pub fn lp_dims(&self) -> (usize, usize, usize) {
         self.main.lp.dims()
+    }
+
+    /// [`Formulation::Generated`]: (slot LP solves, whether the full piece LP
+    /// decided) of the last step; `None` for other formulations and modes.
+    pub fn piece_generation(&self) -> Option<(usize, bool)> {
+        (!self.main.slots.is_empty()).then_some((self.main.slots.rounds, self.main.used_full))
     }
 
     fn check_input(&self, input: &StepInput) -> Result<(), StepError> {

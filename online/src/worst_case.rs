@@ -11,6 +11,14 @@
 //!
 //! B = {w_sol,k ≥ −v̂_sol,k} (DESIGN §4.4) when physical bounds are on.
 //! This is the test oracle for the dualised rows in [`crate::lp::robust`].
+//!
+//! [`Method::Knapsack`] (the controller's default) takes the same minima as
+//! −σ(−e) through the knapsack dual of [`crate::lp::robust::svc_knapsack`]
+//! with piece generation ([`crate::lp::generation`]): a 16-variable LP per
+//! block instead of the 255-variable lifted one, still a separate
+//! optimisation per quantity over the set, not read off the MPC LP. When
+//! generation is incomplete the primal LP decides. Tests check both methods
+//! against each other and the primal against brute force.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -18,7 +26,12 @@ use clarabel::solver::{
 };
 
 use crate::artifact::SvcSet;
+use crate::lp::generation::{Outcome, Slots};
+use crate::lp::robust::{svc_knapsack, Affine, PieceRows, Pieces};
+use crate::lp::sparse::LpBuilder;
+use crate::lp::{resolve_groups, GENERATED_SLOTS};
 use crate::model::{DiscreteModel, AIR, V_AMBIENT, V_GROUND, V_SOLAR, W_AMBIENT, W_SOLAR};
+use crate::sets::SvcPolytope;
 use crate::step::Policy;
 
 /// The set a worst case is taken over, in physical units.
@@ -229,11 +242,144 @@ fn budget_lp(sigma: &[f64], omega: f64, bound: bool) -> Result<SupportLp, WorstC
     SupportLp::new("budget", dim, 2 * dim, (rows, cols, vals), b, bound.then_some(h))
 }
 
+/// How [`WorstCase`] takes the SVC minima.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Primal LP over the lifted polytope.
+    Primal,
+    /// Knapsack dual with piece generation; primal LP when generation is incomplete.
+    Knapsack,
+}
+
+/// σ(c) = min y s.t. y ≥ the knapsack dual objective, in physical units.
+struct KnapsackSupport {
+    what: &'static str,
+    solver: DefaultSolver<f64>,
+    slots: Slots,
+    b: Vec<f64>,
+    /// Index in b of the equality row of each coordinate.
+    eq_rows: Vec<usize>,
+    /// A.nzval index of the π coefficient of each coordinate (with B).
+    forecast_nz: Vec<usize>,
+    forecast_values: Vec<f64>,
+    y: usize,
+    primal: SupportLp,
+}
+
+impl KnapsackSupport {
+    fn new(what: &'static str, set: &SvcSet, bound: bool) -> Result<KnapsackSupport, WorstCaseError> {
+        let d = set.dim();
+        let build = |reason: String| WorstCaseError::Build { what, reason };
+        let poly = SvcPolytope::new(what, set, &vec![1.0; d]).map_err(|e| build(e.to_string()))?;
+        let pieces = Pieces::all(&poly);
+        let mut lp = LpBuilder::new();
+        let y = lp.vars(1);
+        lp.set_cost(y, 1.0);
+        let row = lp.le_row(0.0);
+        lp.push(row, y, -1.0);
+        let b = vec![Affine::default(); d];
+        let (mut forecast, mut groups) = (Vec::new(), Vec::new());
+        let eq = svc_knapsack(
+            &mut lp,
+            row,
+            &poly,
+            &pieces,
+            &b,
+            bound,
+            &mut forecast,
+            PieceRows::Slots {
+                count: GENERATED_SLOTS,
+                block: 0,
+                groups: &mut groups,
+            },
+        );
+        let mut problem = lp.finish();
+        let groups = resolve_groups(&problem, groups);
+        let slots = Slots::new(groups, [pieces, Vec::new()], &mut problem.a.nzval);
+        let p = problem.p();
+        let solver = DefaultSolver::new(&p, &problem.q, &problem.a, &problem.b, &problem.cones, settings())
+            .map_err(|e| build(e.to_string()))?;
+        Ok(KnapsackSupport {
+            what,
+            solver,
+            slots,
+            eq_rows: eq.iter().map(|&r| problem.row_index(r)).collect(),
+            forecast_nz: forecast.iter().map(|f| problem.nz_index(f.handle)).collect(),
+            forecast_values: vec![0.0; forecast.len()],
+            b: problem.b.clone(),
+            y,
+            primal: svc_lp(what, set, bound)?,
+        })
+    }
+
+    fn set_bound(&mut self, solar_w_m2: &[f64]) -> Result<(), WorstCaseError> {
+        self.primal.set_bound(solar_w_m2)?;
+        if self.forecast_nz.is_empty() {
+            return Ok(());
+        }
+        for (v, s) in self.forecast_values.iter_mut().zip(solar_w_m2) {
+            *v = s.max(0.0);
+        }
+        let update = std::iter::zip(self.forecast_nz.iter(), self.forecast_values.iter());
+        self.solver.update_A(&update).map_err(|e| WorstCaseError::Build {
+            what: self.what,
+            reason: e.to_string(),
+        })
+    }
+
+    /// min cᵀw = −σ(−c).
+    fn min(&mut self, c: &[f64]) -> Result<f64, WorstCaseError> {
+        if c.iter().all(|&v| v == 0.0) {
+            return Ok(0.0);
+        }
+        for (&r, &cj) in self.eq_rows.iter().zip(c) {
+            self.b[r] = -cj;
+        }
+        let loaded = self.solver.update_b(&self.b).is_ok();
+        if loaded && self.slots.solve(&mut self.solver) == Outcome::Exact {
+            let v = -self.solver.solution.x[self.y];
+            if v.is_finite() {
+                return Ok(v);
+            }
+        }
+        self.primal.min(c)
+    }
+}
+
+/// One SVC block's evaluator.
+enum SvcOracle {
+    Primal(SupportLp),
+    Knapsack(Box<KnapsackSupport>),
+}
+
+impl SvcOracle {
+    fn new(what: &'static str, set: &SvcSet, bound: bool, method: Method) -> Result<SvcOracle, WorstCaseError> {
+        Ok(match method {
+            Method::Primal => SvcOracle::Primal(svc_lp(what, set, bound)?),
+            Method::Knapsack => SvcOracle::Knapsack(Box::new(KnapsackSupport::new(what, set, bound)?)),
+        })
+    }
+
+    fn set_bound(&mut self, solar_w_m2: &[f64]) -> Result<(), WorstCaseError> {
+        match self {
+            SvcOracle::Primal(lp) => lp.set_bound(solar_w_m2),
+            SvcOracle::Knapsack(k) => k.set_bound(solar_w_m2),
+        }
+    }
+
+    fn min(&mut self, c: &[f64]) -> Result<f64, WorstCaseError> {
+        match self {
+            SvcOracle::Primal(lp) => lp.min(c),
+            SvcOracle::Knapsack(k) => k.min(c),
+        }
+    }
+}
+
 enum Oracle {
     Nominal,
     Svc {
-        ambient: Box<SupportLp>,
-        solar: Box<SupportLp>,
+        ambient: Box<SvcOracle>,
+        solar: Box<SvcOracle>,
     },
     Budget(Box<SupportLp>),
 }
@@ -256,6 +402,7 @@ pub struct WorstCase {
 }
 
 impl WorstCase {
+    /// With the primal lifted LPs ([`Method::Primal`]).
     pub fn new(
         model: &DiscreteModel,
         horizon: usize,
@@ -264,11 +411,23 @@ impl WorstCase {
         set: OracleSet,
         physical_bounds: bool,
     ) -> Result<WorstCase, WorstCaseError> {
+        WorstCase::with_method(model, horizon, ground_c, u_max_w, set, physical_bounds, Method::Primal)
+    }
+
+    pub fn with_method(
+        model: &DiscreteModel,
+        horizon: usize,
+        ground_c: f64,
+        u_max_w: f64,
+        set: OracleSet,
+        physical_bounds: bool,
+        method: Method,
+    ) -> Result<WorstCase, WorstCaseError> {
         let oracle = match set {
             OracleSet::Nominal => Oracle::Nominal,
             OracleSet::Svc { ambient, solar } => Oracle::Svc {
-                ambient: Box::new(svc_lp("ambient set", ambient, false)?),
-                solar: Box::new(svc_lp("solar set", solar, physical_bounds)?),
+                ambient: Box::new(SvcOracle::new("ambient set", ambient, false, method)?),
+                solar: Box::new(SvcOracle::new("solar set", solar, physical_bounds, method)?),
             },
             OracleSet::Budget { sigma, omega } => Oracle::Budget(Box::new(budget_lp(sigma, omega, physical_bounds)?)),
         };

@@ -302,6 +302,12 @@ fn support_function_matches_brute_force_on_tiny_sets() {
                 (subst - brute).abs() <= 1e-6 * (1.0 + brute.abs()),
                 "substituted {subst} vs brute force {brute}"
             );
+            let knap =
+                dual_support(DualForm::SvcKnapsack(&poly), &c, v_hat.as_ref().map(|v| &v[..])).expect("knapsack");
+            assert!(
+                (knap - brute).abs() <= 1e-6 * (1.0 + brute.abs()),
+                "knapsack {knap} vs brute force {brute}"
+            );
         }
     }
 }
@@ -439,27 +445,52 @@ fn rmpc_policies_are_robust_over_the_budget_set() {
 }
 
 #[test]
-fn plain_and_substituted_forms_have_the_same_optimum() {
+fn every_formulation_has_the_plain_optimum() {
     let art = artifact(9, 5, 25);
     let mut rng = Rng(10);
     for pb in [true, false] {
         let opts = ControllerOptions { physical_bounds: pb };
-        let mut plain = Controller::with_formulation(&art, Mode::Ddrmpc, opts, Formulation::Plain).expect("plain");
-        let mut subst =
-            Controller::with_formulation(&art, Mode::Ddrmpc, opts, Formulation::Substituted).expect("subst");
-        assert!(plain.lp_dims().0 > subst.lp_dims().0, "substitution removes variables");
-        for _ in 0..3 {
+        let build = |f| Controller::with_formulation(&art, Mode::Ddrmpc, opts, f).expect("controller");
+        let mut plain = build(Formulation::Plain);
+        let mut others = [
+            build(Formulation::Substituted),
+            build(Formulation::Knapsack),
+            build(Formulation::Generated),
+        ];
+        let dims: Vec<usize> = others.iter().map(|c| c.lp_dims().0).collect();
+        assert!(plain.lp_dims().0 > dims[0] && dims[0] > dims[1], "{dims:?}");
+        assert_eq!(dims[1], dims[2], "generated = knapsack variables");
+        assert!(
+            others[2].lp_dims().1 < others[1].lp_dims().1 / 2,
+            "slots hold few pieces: {:?} vs {:?}",
+            others[2].lp_dims(),
+            others[1].lp_dims()
+        );
+        let mut exact_rounds = 0;
+        for _ in 0..4 {
             let c = case(&mut rng, 5);
             let a = plain.step(&c.input());
-            let b = subst.step(&c.input());
-            assert!(a.status != Status::Fallback && b.status != Status::Fallback);
-            assert!(
-                rel_diff(a.objective_kwh, b.objective_kwh) <= 1e-6,
-                "{} vs {}",
-                a.objective_kwh,
-                b.objective_kwh
-            );
+            assert!(a.status != Status::Fallback);
+            for other in others.iter_mut() {
+                let b = other.step(&c.input());
+                assert!(b.status != Status::Fallback);
+                assert!(
+                    rel_diff(a.objective_kwh, b.objective_kwh) <= 1e-6,
+                    "{} vs {}",
+                    a.objective_kwh,
+                    b.objective_kwh
+                );
+            }
+            let (rounds, used_full) = others[2].piece_generation().expect("generated form");
+            assert!(rounds >= 1);
+            if !used_full {
+                exact_rounds += 1;
+            }
         }
+        assert!(
+            exact_rounds >= 3,
+            "piece generation converged in only {exact_rounds} of 4 steps"
+        );
     }
 }
 

@@ -17,12 +17,13 @@
 //! (c_k − floor_k, c_k the free response) and, with the physical bound, the
 //! π coefficients v̂_sol,k/s_k in each robust row.
 
+pub mod generation;
 pub mod horizon;
 pub mod robust;
 pub mod sparse;
 
 use horizon::Horizon;
-use robust::{Affine, ForecastEntry};
+use robust::{Affine, ForecastEntry, PieceGroup, PieceRows, Pieces};
 use sparse::{LpBuilder, LpProblem, Row};
 
 use crate::sets::{BudgetSet, SvcPolytope, WScale};
@@ -32,8 +33,30 @@ use crate::sets::{BudgetSet, SvcPolytope, WScale};
 pub enum Formulation {
     /// λ and μ, as in the paper (reference).
     Plain,
-    /// λ = ηα1 − μ and ν = Σμ (production).
+    /// λ = ηα1 − μ and ν = Σμ.
     Substituted,
+    /// μ eliminated per coordinate by the knapsack pieces, all pieces written.
+    Knapsack,
+    /// Knapsack form with [`GENERATED_SLOTS`] piece slots per coordinate,
+    /// filled by piece generation in [`crate::step`] (production).
+    Generated,
+}
+
+/// Piece slots per (robust row, block, coordinate) of [`Formulation::Generated`]:
+/// at an LP vertex ν_l/η sits on one segment or at a kink between two, so
+/// two slots are active and the others take new pieces.
+pub const GENERATED_SLOTS: usize = 4;
+
+/// Piece slots of one (row, block, coordinate), as indices in A.nzval.
+#[derive(Debug, Clone)]
+pub struct SlotGroup {
+    pub block: usize,
+    pub coord: usize,
+    pub nu: usize,
+    pub eta: usize,
+    pub e: usize,
+    /// (ν nz, η nz) per slot.
+    pub slots: Vec<(usize, usize)>,
 }
 
 /// The uncertainty a robust row guards against, in LP coordinates.
@@ -98,6 +121,10 @@ pub struct MpcLp {
     forecast_lead: Vec<usize>,
     /// s_k of the solar leads.
     solar_scale: Vec<f64>,
+    /// [`Formulation::Generated`] only: the slot groups and the pieces of
+    /// each block (0 ambient, 1 solar) and coordinate.
+    pub groups: Vec<SlotGroup>,
+    pub pieces: [Vec<Pieces>; 2],
 }
 
 impl MpcLp {
@@ -123,6 +150,15 @@ impl MpcLp {
             lp.nonneg(layout.s(k));
         }
         let mut forecast: Vec<ForecastEntry> = Vec::new();
+        let pieces = match spec.set {
+            LpSet::Svc { ambient, solar }
+                if matches!(spec.formulation, Formulation::Knapsack | Formulation::Generated) =>
+            {
+                [Pieces::all(ambient), Pieces::all(solar)]
+            }
+            _ => [Vec::new(), Vec::new()],
+        };
+        let mut groups: Vec<PieceGroup> = Vec::new();
         let mut floor_rows = Vec::with_capacity(h);
         let scale = &spec.scale.s;
         // Floor rows: −Σ g h − s_k + b(z)ᵀw̃ ≤ c_k − floor_k with
@@ -146,7 +182,7 @@ impl MpcLp {
                         }
                     }
                 }
-                add_robust(&mut lp, row, spec, &b, &mut forecast);
+                add_robust(&mut lp, row, spec, &b, &pieces, &mut forecast, &mut groups);
             }
         }
         // Input rows.
@@ -162,7 +198,7 @@ impl MpcLp {
                             b[c * h + i].terms.push((var, sign));
                         }
                     }
-                    add_robust(&mut lp, row, spec, &b, &mut forecast);
+                    add_robust(&mut lp, row, spec, &b, &pieces, &mut forecast, &mut groups);
                 }
             }
         }
@@ -170,6 +206,7 @@ impl MpcLp {
         let floor_rows = floor_rows.into_iter().map(|r| problem.row_index(r)).collect();
         let forecast_nz = forecast.iter().map(|f| problem.nz_index(f.handle)).collect();
         let forecast_lead = forecast.iter().map(|f| f.lead).collect();
+        let groups = resolve_groups(&problem, groups);
         MpcLp {
             problem,
             layout,
@@ -177,6 +214,8 @@ impl MpcLp {
             forecast_nz,
             forecast_lead,
             solar_scale: scale[h..].to_vec(),
+            groups,
+            pieces,
         }
     }
 
@@ -202,17 +241,66 @@ impl MpcLp {
     }
 }
 
-fn add_robust(lp: &mut LpBuilder, row: Row, spec: &LpSpec, b: &[Affine], forecast: &mut Vec<ForecastEntry>) {
+/// Slot groups with their entries as indices in `problem.a.nzval`.
+pub fn resolve_groups(problem: &LpProblem, groups: Vec<PieceGroup>) -> Vec<SlotGroup> {
+    groups
+        .into_iter()
+        .map(|g| SlotGroup {
+            block: g.block,
+            coord: g.coord,
+            nu: g.nu,
+            eta: g.eta,
+            e: g.e,
+            slots: g
+                .slots
+                .iter()
+                .map(|&(n, e)| (problem.nz_index(n), problem.nz_index(e)))
+                .collect(),
+        })
+        .collect()
+}
+
+fn add_robust(
+    lp: &mut LpBuilder,
+    row: Row,
+    spec: &LpSpec,
+    b: &[Affine],
+    pieces: &[Vec<Pieces>; 2],
+    forecast: &mut Vec<ForecastEntry>,
+    groups: &mut Vec<PieceGroup>,
+) {
     let h = spec.horizon.h;
     match spec.set {
         LpSet::Nominal => {}
         LpSet::Svc { ambient, solar } => {
-            let f = match spec.formulation {
-                Formulation::Plain => robust::svc_plain,
-                Formulation::Substituted => robust::svc_substituted,
-            };
-            f(lp, row, ambient, &b[..h], false, &mut Vec::new());
-            f(lp, row, solar, &b[h..], spec.physical_bounds, forecast);
+            let blocks = [(ambient, &b[..h], false), (solar, &b[h..], spec.physical_bounds)];
+            for (block, (set, bb, bound)) in blocks.into_iter().enumerate() {
+                let mut none = Vec::new();
+                let fc = if bound { &mut *forecast } else { &mut none };
+                match spec.formulation {
+                    Formulation::Plain => robust::svc_plain(lp, row, set, bb, bound, fc),
+                    Formulation::Substituted => robust::svc_substituted(lp, row, set, bb, bound, fc),
+                    Formulation::Knapsack => {
+                        robust::svc_knapsack(lp, row, set, &pieces[block], bb, bound, fc, PieceRows::All);
+                    }
+                    Formulation::Generated => {
+                        robust::svc_knapsack(
+                            lp,
+                            row,
+                            set,
+                            &pieces[block],
+                            bb,
+                            bound,
+                            fc,
+                            PieceRows::Slots {
+                                count: GENERATED_SLOTS,
+                                block,
+                                groups,
+                            },
+                        );
+                    }
+                }
+            }
         }
         LpSet::Budget(set) => robust::budget(lp, row, set, b, spec.physical_bounds, forecast),
     }

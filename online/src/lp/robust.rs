@@ -45,6 +45,26 @@
 //! ν = Σ_i μ_i,   (Σ_i α_i) η Qᵀ1 − 2 Qᵀ ν − π = b,   0 ≤ μ_i ≤ η α_i 1,   η, π ≥ 0.
 //! ```
 //!
+//! **Knapsack form** ([`svc_knapsack`]): for fixed (ν, η) the minimisation
+//! over μ separates per coordinate l into a continuous knapsack,
+//! min −2 Σ_i μ_il c_il s.t. Σ_i μ_il = ν_l, 0 ≤ μ_il ≤ η α_i (c = Q u⁽ⁱ⁾),
+//! solved by filling the largest c_il first. With the SVs sorted by c_il
+//! descending, A_p and V_p the cumulative α and α·c before the p-th, its value
+//! is η·G_l(ν_l/η) with G_l convex piecewise linear, and the perspective of
+//! the maximum of G_l's segment lines gives, exactly,
+//!
+//! ```text
+//! e_l ≥ −2 c_(p) ν_l − 2 (V_p − c_(p) A_p) η   for every p,   0 ≤ ν_l ≤ (Σ_i α_i) η,
+//! a + η (θ + Σ_i α_i 1ᵀ Q u⁽ⁱ⁾) + Σ_l e_l + v̂ᵀπ ≤ c,
+//! ```
+//!
+//! with the equality rows of the substituted form. The μ disappear: 3d + 1
+//! multipliers per block and row instead of n_sv·d, and each piece row has
+//! three entries. Only the pieces where ν_l/η lands are ever active, which is
+//! what [`crate::step`]'s piece generation exploits: the row then holds a few
+//! *slots* whose (ν, η) coefficients are rewritten by `update_A`, and a
+//! slot set is exact as soon as no piece of any coordinate is violated.
+//!
 //! # Budget set (DESIGN §4.3) with B
 //!
 //! max bᵀw s.t. Σ_m |w_m|/σ_m ≤ Ω, −w_m ≤ v̂_m (solar m only). Lifting
@@ -204,6 +224,172 @@ pub fn svc_substituted(
     }
 }
 
+/// The pieces of one coordinate's knapsack term (module doc, knapsack form):
+/// piece p reads e ≥ `coef[p].0`·ν + `coef[p].1`·η.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pieces {
+    pub coef: Vec<(f64, f64)>,
+}
+
+impl Pieces {
+    /// Pieces of coordinate `l` of `set`, in breakpoint order.
+    pub fn of(set: &SvcPolytope, l: usize) -> Pieces {
+        let mut order: Vec<usize> = (0..set.n_sv()).collect();
+        order.sort_by(|&i, &j| set.center(j, l).total_cmp(&set.center(i, l)).then(i.cmp(&j)));
+        let (mut mass, mut value) = (0.0, 0.0);
+        let mut coef = Vec::with_capacity(order.len());
+        for i in order {
+            let c = set.center(i, l);
+            coef.push((-2.0 * c, -2.0 * (value - c * mass)));
+            mass += set.alpha[i];
+            value += set.alpha[i] * c;
+        }
+        Pieces { coef }
+    }
+
+    /// All coordinates of a block.
+    pub fn all(set: &SvcPolytope) -> Vec<Pieces> {
+        (0..set.d).map(|l| Pieces::of(set, l)).collect()
+    }
+
+    pub fn value(&self, p: usize, nu: f64, eta: f64) -> f64 {
+        let (a, b) = self.coef[p];
+        a * nu + b * eta
+    }
+
+    /// (piece, value) of the largest piece at (ν, η).
+    pub fn argmax(&self, nu: f64, eta: f64) -> (usize, f64) {
+        let mut best = (0, f64::NEG_INFINITY);
+        for p in 0..self.coef.len() {
+            let v = self.value(p, nu, eta);
+            if v > best.1 {
+                best = (p, v);
+            }
+        }
+        best
+    }
+}
+
+/// The piece slots of one (robust row, block, coordinate) in the generated form.
+#[derive(Debug, Clone)]
+pub struct PieceGroup {
+    /// 0 ambient, 1 solar.
+    pub block: usize,
+    pub coord: usize,
+    pub nu: usize,
+    pub eta: usize,
+    pub e: usize,
+    /// (ν entry, η entry) of each slot row.
+    pub slots: Vec<(EntryHandle, EntryHandle)>,
+}
+
+/// How many pieces [`svc_knapsack`] writes per coordinate.
+#[derive(Debug)]
+pub enum PieceRows<'a> {
+    /// Every piece, static.
+    All,
+    /// `count` slots per coordinate, recorded in `groups` (values set later).
+    Slots {
+        count: usize,
+        block: usize,
+        groups: &'a mut Vec<PieceGroup>,
+    },
+}
+
+/// Knapsack form: η, ν, e (and π with B) per block and row. `pieces` = [`Pieces::all`].
+/// Returns the equality rows, whose right-hand sides are the constants of `b`.
+#[allow(clippy::too_many_arguments)]
+pub fn svc_knapsack(
+    lp: &mut LpBuilder,
+    row: Row,
+    set: &SvcPolytope,
+    pieces: &[Pieces],
+    b: &[Affine],
+    bound: bool,
+    forecast: &mut Vec<ForecastEntry>,
+    rows: PieceRows,
+) -> Vec<Row> {
+    let d = set.d;
+    let eta = lp.vars(1);
+    let nu = lp.vars(d);
+    let e = lp.vars(d);
+    let pi = bound.then(|| lp.vars(d));
+    lp.nonneg(eta);
+    let sum_alpha: f64 = set.alpha.iter().sum();
+    for l in 0..d {
+        lp.nonneg(nu + l);
+        let r = lp.le_row(0.0);
+        lp.push(r, nu + l, 1.0);
+        lp.push(r, eta, -sum_alpha);
+    }
+    let mut eq_rows = Vec::with_capacity(d);
+    for (j, bj) in b.iter().enumerate() {
+        let r = lp.eq_row(bj.constant);
+        eq_rows.push(r);
+        let col_sum: f64 = (0..d).map(|l| set.q_at(l, j)).sum();
+        lp.push(r, eta, sum_alpha * col_sum);
+        for l in 0..d {
+            lp.push(r, nu + l, -2.0 * set.q_at(l, j));
+        }
+        if let Some(pi) = pi {
+            lp.push(r, pi + j, -1.0);
+        }
+        for &(var, coef) in &bj.terms {
+            lp.push(r, var, -coef);
+        }
+    }
+    match rows {
+        PieceRows::All => {
+            for (l, pl) in pieces.iter().enumerate() {
+                for &(a, c) in &pl.coef {
+                    let r = lp.le_row(0.0);
+                    lp.push(r, nu + l, a);
+                    lp.push(r, eta, c);
+                    lp.push(r, e + l, -1.0);
+                }
+            }
+        }
+        PieceRows::Slots { count, block, groups } => {
+            for l in 0..d {
+                let slots = (0..count)
+                    .map(|_| {
+                        let r = lp.le_row(0.0);
+                        let hn = lp.push_tracked(r, nu + l, 0.0);
+                        let he = lp.push_tracked(r, eta, 0.0);
+                        lp.push(r, e + l, -1.0);
+                        (hn, he)
+                    })
+                    .collect();
+                groups.push(PieceGroup {
+                    block,
+                    coord: l,
+                    nu: nu + l,
+                    eta,
+                    e: e + l,
+                    slots,
+                });
+            }
+        }
+    }
+    let centre_sum: f64 = (0..set.n_sv())
+        .map(|i| set.alpha[i] * (0..d).map(|l| set.center(i, l)).sum::<f64>())
+        .sum();
+    lp.push(row, eta, set.theta + centre_sum);
+    for l in 0..d {
+        lp.push(row, e + l, 1.0);
+    }
+    if let Some(pi) = pi {
+        for j in 0..d {
+            lp.nonneg(pi + j);
+            forecast.push(ForecastEntry {
+                handle: lp.push_tracked(row, pi + j, 0.0),
+                lead: j,
+            });
+        }
+    }
+    eq_rows
+}
+
 /// Budget set over all 2H components; `b` has length 2H (ambient then solar),
 /// `bound` adds π for the solar half.
 pub fn budget(
@@ -248,6 +434,7 @@ pub fn budget(
 pub enum DualForm<'a> {
     SvcPlain(&'a SvcPolytope),
     SvcSubstituted(&'a SvcPolytope),
+    SvcKnapsack(&'a SvcPolytope),
     Budget(&'a BudgetSet),
 }
 
@@ -274,6 +461,18 @@ pub fn dual_support(form: DualForm, b: &[f64], v_hat: Option<&[f64]>) -> Option<
     match form {
         DualForm::SvcPlain(s) => svc_plain(&mut lp, row, s, &affine, bound, &mut forecast),
         DualForm::SvcSubstituted(s) => svc_substituted(&mut lp, row, s, &affine, bound, &mut forecast),
+        DualForm::SvcKnapsack(s) => {
+            svc_knapsack(
+                &mut lp,
+                row,
+                s,
+                &Pieces::all(s),
+                &affine,
+                bound,
+                &mut forecast,
+                PieceRows::All,
+            );
+        }
         DualForm::Budget(s) => budget(&mut lp, row, s, &affine, bound, &mut forecast),
     }
     let mut problem = lp.finish();

@@ -1,0 +1,140 @@
+//! Piece generation for the knapsack form ([`super::robust::svc_knapsack`]):
+//! each (robust row, block, coordinate) holds a few slot rows
+//! e ≥ a·ν + b·η whose coefficients are rewritten through clarabel's
+//! `update_A`. After a solve, every coordinate's largest piece at the
+//! solution's (ν, η) is evaluated (O(n_sv)); a violated piece replaces a
+//! slack slot and the LP is solved again. Each slot LP is a relaxation of the
+//! full piece LP, so when no piece is violated its optimum is the full
+//! optimum; if a violated coordinate has no slack slot, or the rounds run
+//! out, the caller solves the full LP instead.
+
+use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus};
+
+use super::robust::Pieces;
+use super::SlotGroup;
+
+/// Generation rounds before the caller falls back to the full piece LP.
+pub const MAX_ROUNDS: usize = 12;
+/// A piece is violated when it exceeds its epigraph variable by more than
+/// this, relative to max(1, |value|), in the row's units.
+pub const PIECE_TOL: f64 = 1e-8;
+/// A slot is free for a new piece when its slack exceeds this (relative).
+const SLOT_FREE_TOL: f64 = 1e-6;
+
+fn rel(v: f64) -> f64 {
+    v.abs().max(1.0)
+}
+
+/// What a generated solve ended with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// Solved and no piece violated: the full LP's optimum.
+    Exact,
+    /// A solve failed, a violated coordinate had no slack slot, or the rounds ran out.
+    Incomplete,
+}
+
+/// The slot state of one LP, kept from one solve to the next (warm start).
+#[derive(Debug, Clone)]
+pub struct Slots {
+    pub groups: Vec<SlotGroup>,
+    /// Pieces per block (0 ambient, 1 solar) and coordinate.
+    pub pieces: [Vec<Pieces>; 2],
+    /// Piece in each slot of each group.
+    slot_piece: Vec<Vec<usize>>,
+    update_nz: Vec<usize>,
+    update_values: Vec<f64>,
+    /// Slot LP solves of the last [`Slots::solve`].
+    pub rounds: usize,
+    /// Interior-point iterations of the last [`Slots::solve`].
+    pub iterations: u32,
+}
+
+impl Slots {
+    /// Spread each group's slots over its breakpoints and write them into `nzval`
+    /// (the matrix the solver is then built from).
+    pub fn new(groups: Vec<SlotGroup>, pieces: [Vec<Pieces>; 2], nzval: &mut [f64]) -> Slots {
+        let mut slot_piece = Vec::with_capacity(groups.len());
+        for g in &groups {
+            let pl = &pieces[g.block][g.coord];
+            let (n, k) = (pl.coef.len(), g.slots.len());
+            let chosen: Vec<usize> = (0..k).map(|q| ((2 * q + 1) * n / (2 * k)).min(n - 1)).collect();
+            for (&(nz_nu, nz_eta), &p) in g.slots.iter().zip(&chosen) {
+                nzval[nz_nu] = pl.coef[p].0;
+                nzval[nz_eta] = pl.coef[p].1;
+            }
+            slot_piece.push(chosen);
+        }
+        let capacity = 2 * groups.iter().map(|g| g.slots.len()).sum::<usize>();
+        Slots {
+            groups,
+            pieces,
+            slot_piece,
+            update_nz: Vec::with_capacity(capacity),
+            update_values: Vec::with_capacity(capacity),
+            rounds: 0,
+            iterations: 0,
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.groups.is_empty()
+    }
+
+    /// Solve with generation; the solver's data (b, other A entries) is already loaded.
+    pub fn solve(&mut self, solver: &mut DefaultSolver<f64>) -> Outcome {
+        self.rounds = 0;
+        self.iterations = 0;
+        for _ in 0..MAX_ROUNDS {
+            solver.solve();
+            self.rounds += 1;
+            let sol = &solver.solution;
+            self.iterations += sol.iterations;
+            let solved = matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
+            if !solved || !sol.x.iter().all(|v| v.is_finite()) {
+                return Outcome::Incomplete;
+            }
+            match self.separate(&sol.x) {
+                None => return Outcome::Incomplete,
+                Some(false) => return Outcome::Exact,
+                Some(true) => {
+                    let update = std::iter::zip(self.update_nz.iter(), self.update_values.iter());
+                    if solver.update_A(&update).is_err() {
+                        return Outcome::Incomplete;
+                    }
+                }
+            }
+        }
+        Outcome::Incomplete
+    }
+
+    /// Put the most violated piece of each violated group into its slackest
+    /// slot. `Some(true)` when pieces were added, `Some(false)` when none is
+    /// violated, `None` when a violated group has no free slot.
+    fn separate(&mut self, x: &[f64]) -> Option<bool> {
+        self.update_nz.clear();
+        self.update_values.clear();
+        for (g, slots) in self.groups.iter().zip(self.slot_piece.iter_mut()) {
+            let (nu, eta, e) = (x[g.nu], x[g.eta], x[g.e]);
+            let pl = &self.pieces[g.block][g.coord];
+            let (p, v) = pl.argmax(nu, eta);
+            if v <= e + PIECE_TOL * rel(v) || slots.contains(&p) {
+                continue;
+            }
+            let (q, slack) = slots
+                .iter()
+                .enumerate()
+                .map(|(q, &sp)| (q, e - pl.value(sp, nu, eta)))
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .expect("a group has slots");
+            if slack <= SLOT_FREE_TOL * rel(e) {
+                return None;
+            }
+            slots[q] = p;
+            let (nz_nu, nz_eta) = g.slots[q];
+            self.update_nz.extend([nz_nu, nz_eta]);
+            self.update_values.extend([pl.coef[p].0, pl.coef[p].1]);
+        }
+        Some(!self.update_nz.is_empty())
+    }
+}
