@@ -348,14 +348,14 @@ impl KnapsackSupport {
 
 /// One SVC block's evaluator.
 enum SvcOracle {
-    Primal(SupportLp),
+    Primal(Box<SupportLp>),
     Knapsack(Box<KnapsackSupport>),
 }
 
 impl SvcOracle {
     fn new(what: &'static str, set: &SvcSet, bound: bool, method: Method) -> Result<SvcOracle, WorstCaseError> {
         Ok(match method {
-            Method::Primal => SvcOracle::Primal(svc_lp(what, set, bound)?),
+            Method::Primal => SvcOracle::Primal(Box::new(svc_lp(what, set, bound)?)),
             Method::Knapsack => SvcOracle::Knapsack(Box::new(KnapsackSupport::new(what, set, bound)?)),
         })
     }
