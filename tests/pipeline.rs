@@ -1,12 +1,18 @@
 //! The nightly job end to end with the real binaries on the Chicago site:
 //! `fit` → artifact → `inspect` and `audit`; a refit is byte-identical; a
 //! damaged or tampered artifact is refused by `audit` with a non-zero exit.
+//!
+//! Audit exit codes: 0 when the artifact is consistent with the data, 2
+//! (`AUDIT_FAILED_EXIT`) when a recomputation or rule check contradicts it,
+//! and for unusable inputs the loader's own code (one per refusal, 10–20) or
+//! 1 for any other input error (e.g. a missing site file): three disjoint groups.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use ddrmpc_e2e::{binary, workspace_root};
-use ddrmpc_online::encoding::{decode, encode};
+use ddrmpc_online::encoding::{decode, encode, load};
+use ddrmpc_train::cli::audit::AUDIT_FAILED_EXIT;
 
 fn chicago() -> PathBuf {
     workspace_root().join("data/sites/chicago-ohare.toml")
@@ -101,7 +107,7 @@ fn fit_audit_refit_and_tamper_on_chicago() {
     assert_eq!(json["sets"]["ambient"]["order_statistic_k"], 45);
 
     let out = audit(&a_path, &work);
-    assert!(out.status.success(), "audit failed\n{}", text(&out));
+    assert_eq!(out.status.code(), Some(0), "audit failed\n{}", text(&out));
     let report = String::from_utf8_lossy(&out.stdout);
     assert!(
         report.contains("audit passed") && !report.contains("[FAIL]"),
@@ -125,6 +131,57 @@ fn fit_audit_refit_and_tamper_on_chicago() {
         "{}",
         text(&out)
     );
+    let mut unusable = vec![(
+        "flipped payload byte",
+        out.status.code(),
+        decode(&damaged).unwrap_err().exit_code(),
+    )];
+
+    // More unusable artifacts: each exits with the loader's code for its refusal.
+    let mut bad_magic = bytes_a.clone();
+    bad_magic[0] ^= 0xff;
+    let truncated = bytes_a[..bytes_a.len() / 2].to_vec();
+    let mut extended = bytes_a.clone();
+    extended.extend_from_slice(b"trailing");
+    for (what, bytes) in [
+        ("bad magic", bad_magic),
+        ("truncated", truncated),
+        ("extended", extended),
+        ("empty", Vec::new()),
+    ] {
+        let path = dir.path().join(format!("{}.ddrmpc", what.replace(' ', "-")));
+        std::fs::write(&path, &bytes).unwrap();
+        let expected = load(&path).unwrap_err().exit_code();
+        unusable.push((what, audit(&path, &work).status.code(), expected));
+    }
+    let missing = dir.path().join("missing.ddrmpc");
+    unusable.push((
+        "missing artifact",
+        audit(&missing, &work).status.code(),
+        load(&missing).unwrap_err().exit_code(),
+    ));
+    // A usable artifact with an unusable site file: a generic input error.
+    let out = train(&[
+        "audit",
+        a_path.to_str().unwrap(),
+        "--site",
+        dir.path().join("no-such-site.toml").to_str().unwrap(),
+        "--work",
+        work.to_str().unwrap(),
+    ]);
+    unusable.push(("missing site file", out.status.code(), 1));
+    for (what, got, expected) in &unusable {
+        assert_eq!(*got, Some(*expected as i32), "{what}: audit exit code");
+        assert!(
+            *expected != 0 && *expected != AUDIT_FAILED_EXIT,
+            "{what}: code {expected} collides with consistent/contradicted"
+        );
+    }
+    let mut codes: Vec<u8> = unusable.iter().map(|u| u.2).collect();
+    codes.sort_unstable();
+    codes.dedup();
+    // Every loader refusal above has its own code (plus 1 for the site file).
+    assert_eq!(codes.len(), unusable.len(), "{unusable:?}");
 
     // A consistent file with a widened set (θ and the stored scores scaled):
     // it loads, but the recomputed scores expose it.
@@ -138,13 +195,34 @@ fn fit_audit_refit_and_tamper_on_chicago() {
     let out = audit(&tampered_path, &work);
     assert_eq!(
         out.status.code(),
-        Some(2),
+        Some(AUDIT_FAILED_EXIT as i32),
         "audit did not fail on a tampered set\n{}",
         text(&out)
     );
     let report = String::from_utf8_lossy(&out.stdout);
     assert!(
         report.contains("[FAIL] recomputed calibration scores equal the stored ones"),
+        "{report}"
+    );
+
+    // Self-consistent stored numbers but the wrong order statistic (k* = 44,
+    // θ the 44th score, a narrower set): the rule check contradicts it.
+    let mut narrowed = art.clone();
+    narrowed.sets.solar.order_statistic_k = 44;
+    narrowed.sets.solar.theta = narrowed.sets.solar.calibration_scores[43];
+    let narrowed_path = dir.path().join("narrowed.ddrmpc");
+    std::fs::write(&narrowed_path, encode(&narrowed)).unwrap();
+    let out = audit(&narrowed_path, &work);
+    assert_eq!(
+        out.status.code(),
+        Some(AUDIT_FAILED_EXIT as i32),
+        "audit did not fail on a wrong order statistic\n{}",
+        text(&out)
+    );
+    let report = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        report.contains("[FAIL] order-statistic index follows the rule")
+            && !report.contains("[FAIL] recomputed calibration scores"),
         "{report}"
     );
 }

@@ -344,6 +344,210 @@ mod tests {
         assert!(cdf >= 1.0 - beta && cdf - (1.0 - beta) < 0.02, "P(X <= k-1) = {cdf}");
     }
 
+    /// Non-negative integer, little-endian base-2³² limbs: just enough to
+    /// sum binomial terms exactly (no floating point, no logarithms).
+    #[derive(Debug, Clone, PartialEq, Eq)]
+    struct Big(Vec<u32>);
+
+    impl Big {
+        fn from_u64(v: u64) -> Big {
+            let mut b = Big(vec![v as u32, (v >> 32) as u32]);
+            b.trim();
+            b
+        }
+        fn trim(&mut self) {
+            while self.0.last() == Some(&0) {
+                self.0.pop();
+            }
+        }
+        fn mul_small(&self, m: u32) -> Big {
+            let mut carry = 0u64;
+            let mut out = Vec::with_capacity(self.0.len() + 1);
+            for &limb in &self.0 {
+                let v = limb as u64 * m as u64 + carry;
+                out.push(v as u32);
+                carry = v >> 32;
+            }
+            out.push(carry as u32);
+            let mut b = Big(out);
+            b.trim();
+            b
+        }
+        /// Quotient and remainder of the division by a small divisor.
+        fn div_small(&self, d: u32) -> (Big, u32) {
+            let mut rem = 0u64;
+            let mut out = vec![0u32; self.0.len()];
+            for i in (0..self.0.len()).rev() {
+                let cur = (rem << 32) | self.0[i] as u64;
+                out[i] = (cur / d as u64) as u32;
+                rem = cur % d as u64;
+            }
+            let mut b = Big(out);
+            b.trim();
+            (b, rem as u32)
+        }
+        fn add(&self, other: &Big) -> Big {
+            let n = self.0.len().max(other.0.len());
+            let mut out = Vec::with_capacity(n + 1);
+            let mut carry = 0u64;
+            for i in 0..n {
+                let v = *self.0.get(i).unwrap_or(&0) as u64 + *other.0.get(i).unwrap_or(&0) as u64 + carry;
+                out.push(v as u32);
+                carry = v >> 32;
+            }
+            out.push(carry as u32);
+            let mut b = Big(out);
+            b.trim();
+            b
+        }
+        fn pow_small(base: u32, e: usize) -> Big {
+            (0..e).fold(Big::from_u64(1), |acc, _| acc.mul_small(base))
+        }
+    }
+
+    impl PartialOrd for Big {
+        fn partial_cmp(&self, other: &Big) -> Option<std::cmp::Ordering> {
+            Some(self.cmp(other))
+        }
+    }
+
+    impl Ord for Big {
+        fn cmp(&self, other: &Big) -> std::cmp::Ordering {
+            self.0
+                .len()
+                .cmp(&other.0.len())
+                .then_with(|| self.0.iter().rev().cmp(other.0.iter().rev()))
+        }
+    }
+
+    /// A probability as a ratio of small integers.
+    #[derive(Debug, Clone, Copy)]
+    struct Ratio {
+        num: u32,
+        den: u32,
+    }
+
+    impl Ratio {
+        fn value(self) -> f64 {
+            self.num as f64 / self.den as f64
+        }
+    }
+
+    /// k* by brute force in exact integer arithmetic, independent of the
+    /// log-space code: with 1 − ε = a/m, ε = b/m and β = r/s,
+    /// P(X ≥ k) ≤ β ⇔ s · Σ_{i≥k} C(n, i) aⁱ b^{n−i} ≤ r · mⁿ. The terms come
+    /// from T_n = aⁿ downwards by T_{i−1} = T_i · i · b / ((n − i + 1) · a),
+    /// each division exact (asserted), and Σ_i T_i = mⁿ is asserted too.
+    /// `None` when even k = n fails (the rule refuses).
+    fn k_star_exact(n: usize, eps: Ratio, beta: Ratio) -> Option<usize> {
+        let (m, b) = (eps.den, eps.num);
+        let a = m - b;
+        let mut term = Big::pow_small(a, n);
+        let bound = Big::pow_small(m, n).mul_small(beta.num);
+        let mut tail = Big::from_u64(0);
+        let mut total = Big::from_u64(0);
+        let mut k = None;
+        for i in (1..=n).rev() {
+            tail = tail.add(&term);
+            total = total.add(&term);
+            // The tail grows as k falls: stop extending k* at the first failure.
+            if (k == Some(i + 1) || (k.is_none() && i == n)) && tail.mul_small(beta.den) <= bound {
+                k = Some(i);
+            }
+            // T_{i−1} from T_i.
+            let (q, r1) = term.mul_small(i as u32).mul_small(b).div_small((n - i + 1) as u32);
+            assert_eq!(r1, 0, "C(n, i) recurrence not exact at n {n} i {i}");
+            let (q, r2) = q.div_small(a);
+            assert_eq!(r2, 0, "power recurrence not exact at n {n} i {i}");
+            term = q;
+        }
+        // term is now T_0 = bⁿ.
+        assert_eq!(term, Big::pow_small(b, n));
+        assert_eq!(
+            total.add(&term),
+            Big::pow_small(m, n),
+            "binomial terms do not sum to mⁿ"
+        );
+        k
+    }
+
+    /// (ε, β) pairs as exact ratios; the first is the paper's (0.05, 0.10).
+    const LEVELS: [(Ratio, Ratio); 6] = [
+        (Ratio { num: 1, den: 20 }, Ratio { num: 1, den: 10 }),
+        (Ratio { num: 1, den: 10 }, Ratio { num: 1, den: 20 }),
+        (Ratio { num: 1, den: 100 }, Ratio { num: 1, den: 20 }),
+        (Ratio { num: 1, den: 5 }, Ratio { num: 1, den: 100 }),
+        (Ratio { num: 1, den: 20 }, Ratio { num: 1, den: 100 }),
+        (Ratio { num: 3, den: 10 }, Ratio { num: 1, den: 10 }),
+    ];
+
+    #[test]
+    fn order_statistic_matches_exact_integer_brute_force() {
+        let mut refused = 0;
+        for &n in &[45usize, 46, 100, 1000] {
+            for &(eps, beta) in &LEVELS {
+                let exact = k_star_exact(n, eps, beta);
+                let ours = order_statistic_k(n, eps.value(), beta.value());
+                match (exact, &ours) {
+                    (Some(k), Ok(kk)) => assert_eq!(k, *kk, "n {n} eps {eps:?} beta {beta:?}"),
+                    (None, Err(CalibrationError::TooFewCalibration { n_calib, .. })) => {
+                        assert_eq!(*n_calib, n);
+                        refused += 1;
+                    }
+                    _ => panic!("n {n} eps {eps:?} beta {beta:?}: exact {exact:?}, ours {ours:?}"),
+                }
+            }
+        }
+        // (0.01, 0.05) needs 298.07 samples, (0.05, 0.01) needs 89.78: both
+        // refuse N = 45 and 46, the first also N = 100.
+        assert_eq!(refused, 5);
+        // The paper's setting: the maximum for 45 and 46, an inner order statistic after.
+        let paper = LEVELS[0];
+        assert_eq!(k_star_exact(45, paper.0, paper.1), Some(45));
+        assert_eq!(k_star_exact(46, paper.0, paper.1), Some(46));
+        assert!(k_star_exact(100, paper.0, paper.1).unwrap() < 100);
+        assert!(k_star_exact(1000, paper.0, paper.1).unwrap() < 1000);
+    }
+
+    #[test]
+    fn refusal_edge_is_log_beta_over_log_one_minus_epsilon() {
+        for &(eps, beta) in &LEVELS {
+            let needed = beta.value().ln() / (1.0 - eps.value()).ln();
+            let first = needed.ceil() as usize;
+            // Exactly at the edge: (1−ε)ⁿ ≤ β first holds at n = ⌈needed⌉.
+            assert!(k_star_exact(first, eps, beta).is_some(), "{eps:?} {beta:?} at {first}");
+            assert!(
+                k_star_exact(first - 1, eps, beta).is_none(),
+                "{eps:?} {beta:?} at {}",
+                first - 1
+            );
+            assert!(order_statistic_k(first, eps.value(), beta.value()).is_ok());
+            match order_statistic_k(first - 1, eps.value(), beta.value()) {
+                Err(CalibrationError::TooFewCalibration {
+                    n_calib,
+                    needed: reported,
+                    ..
+                }) => {
+                    assert_eq!(n_calib, first - 1);
+                    assert!((reported - needed).abs() < 1e-12);
+                }
+                other => panic!("{eps:?} {beta:?}: N = {} accepted: {other:?}", first - 1),
+            }
+        }
+        assert!(matches!(
+            order_statistic_k(0, 0.05, 0.1),
+            Err(CalibrationError::TooFewCalibration { .. })
+        ));
+        assert!(matches!(
+            order_statistic_k(45, 0.0, 0.1),
+            Err(CalibrationError::BadLevels { .. })
+        ));
+        assert!(matches!(
+            order_statistic_k(45, 0.05, 1.0),
+            Err(CalibrationError::BadLevels { .. })
+        ));
+    }
+
     #[test]
     fn theta_for_reads_the_order_statistic() {
         let scores: Vec<f64> = (1..=100).map(|v| v as f64).collect();
