@@ -76,7 +76,8 @@
 //! σ(b) = min_{τ, π ≥ 0}  Ω τ + v̂ᵀπ   s.t.  τ ≥ ±σ_m (b_m + π_m)  for all m,
 //! ```
 //!
-//! with π_m ≡ 0 for ambient components. Without B this is Ω·max_m σ_m|b_m|,
+//! with π_m ≡ 0 for ambient components; components the row does not depend
+//! on (b_m ≡ 0) get no rows. Without B this is Ω·max_m σ_m|b_m|,
 //! the dual norm of the weighted L1 ball. σ_m = 0 leaves w_m pinned at 0 and
 //! its rows read 0 ≤ τ.
 
@@ -406,6 +407,11 @@ pub fn budget(
     lp.nonneg(tau);
     for (m, bm) in b.iter().enumerate() {
         let sigma = set.sigma[m];
+        if bm.terms.is_empty() && bm.constant == 0.0 {
+            // The row does not depend on w_m: τ ≥ ±σ_m π_m is met by π_m = 0
+            // at no cost, so neither row changes the optimum.
+            continue;
+        }
         for sign in [1.0, -1.0] {
             let r = lp.le_row(-sign * sigma * bm.constant);
             lp.push(r, tau, -1.0);
