@@ -7,7 +7,10 @@
 //!   `strategy,time_utc,checked_time_utc,floor_c,air_c,heating_w,vented_kwh,ambient_c,ghi_w_m2,status`
 //!   (`air_c` is x_{t+1} after venting, checked against `floor_c` of hour t+1;
 //!   `heating_w` acts over [t, t+1); floats in shortest round-trip form);
-//! - `summary.json` with the keys DESIGN §8 lists.
+//! - `summary.json` with the keys DESIGN §8 lists;
+//! - `fig3_january.{svg,png}` (the paper's Fig. 3) and
+//!   `energy_vs_violation.{svg,png}` (the frontier plot), see [`plot`];
+//!   the latter only when PB ran (extra energy is relative to PB).
 //!
 //! Step times are wall-clock measurements and appear only in Table III and
 //! the summary; everything else is deterministic.
@@ -24,7 +27,10 @@ use super::metrics::{extra_energy_pct, Totals};
 use super::Simulation;
 use crate::observations::write_file_atomic;
 
+pub mod plot;
+pub mod png;
 pub mod tables;
+pub mod typeset;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
@@ -32,6 +38,8 @@ pub enum ReportError {
     Dir { path: PathBuf, source: std::io::Error },
     #[error("cannot write {path}: {source}")]
     Write { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    Plot(#[from] plot::PlotError),
 }
 
 /// What the summary says about the run besides the metrics.
@@ -296,6 +304,15 @@ pub fn write_reports(
     let mut text = serde_json::to_string_pretty(&summary).expect("a JSON value always serializes");
     text.push('\n');
     put("summary.json", text.as_bytes())?;
+    for (name, bytes) in plot::plot_files(
+        &ctx.site,
+        &sim.weather.hours_utc,
+        &sim.trajectories,
+        &sim.metrics,
+        schedule,
+    )? {
+        put(name, &bytes)?;
+    }
     Ok(Written {
         files,
         tables_markdown: md,

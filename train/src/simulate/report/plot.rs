@@ -10,11 +10,8 @@
 //!
 //! Text uses the embedded DejaVu Sans (`train/assets/fonts`, Bitstream Vera
 //! licence) through [`super::typeset`], so the PNGs do not depend on the
-//! machine's fonts. The PNG is
-//! rendered into a memory buffer and encoded here (filter 0, zlib through
-//! flate2), which keeps the bytes a function of the input alone.
-
-use std::io::Write as _;
+//! machine's fonts. The PNG is rendered into a memory buffer and encoded by
+//! [`super::png`], which keeps the bytes a function of the input alone.
 
 use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::time::{civil_from_days, days_from_civil, unix_from_civil, HOUR_S};
@@ -22,6 +19,7 @@ use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use super::png::encode_png_rgb;
 use super::typeset::{font, Typeset};
 use crate::simulate::metrics::{extra_energy_pct, local_month, StrategyMetrics};
 use crate::simulate::strategies::Trajectory;
@@ -40,6 +38,7 @@ const RBC_COLOR: RGBColor = RGBColor(0xff, 0x7f, 0x0e);
 const CEMPC_COLOR: RGBColor = RGBColor(0xd6, 0x27, 0x28);
 const RMPC_COLOR: RGBColor = RGBColor(0x1f, 0x77, 0xb4);
 const DDRMPC_COLOR: RGBColor = RGBColor(0x94, 0x67, 0xbd);
+const DDRMPC_LEAD_COLOR: RGBColor = RGBColor(0x8c, 0x56, 0x4b);
 const FLOOR_COLOR: RGBColor = RGBColor(0x33, 0x33, 0x33);
 
 #[derive(Debug, thiserror::Error)]
@@ -86,6 +85,8 @@ pub struct Tradeoff {
     pub rmpc: Vec<TradeoffPoint>,
     /// From the riskiest to the safest point.
     pub ddrmpc: Vec<TradeoffPoint>,
+    /// The `DDRMPC_lead` family (ε points), drawn as a third curve when it ran.
+    pub ddrmpc_lead: Vec<TradeoffPoint>,
     /// RBC, CEMPC, PB (those present) with their colours.
     pub singles: Vec<(TradeoffPoint, RGBColor)>,
 }
@@ -362,25 +363,35 @@ pub fn tradeoff_data(site: &str, metrics: &[StrategyMetrics]) -> Option<Tradeoff
             Some(point(m, format!("Ω={o}")))
         })
         .collect();
-    let mut ddrmpc: Vec<TradeoffPoint> = [
+    let frontier = |names: &[(&str, &str)]| -> Vec<TradeoffPoint> {
+        let mut points: Vec<TradeoffPoint> = names
+            .iter()
+            .filter_map(|(name, tag)| {
+                let m = metrics.iter().find(|m| m.name == *name)?;
+                Some(point(m, tag.to_string()))
+            })
+            .collect();
+        // A frontier runs from risky and cheap to safe and dear.
+        points.sort_by(|a, b| {
+            b.violation_pct
+                .total_cmp(&a.violation_pct)
+                .then(a.extra_energy_pct.total_cmp(&b.extra_energy_pct))
+        });
+        points
+    };
+    let ddrmpc = frontier(&[
         ("DDRMPC_e30", "ε=0.30"),
         ("DDRMPC_e20", "ε=0.20"),
         ("DDRMPC_e10", "ε=0.10"),
         ("DDRMPC", "ε=0.05"),
         ("DDRMPC_wide", "wide"),
-    ]
-    .iter()
-    .filter_map(|(name, tag)| {
-        let m = metrics.iter().find(|m| m.name == *name)?;
-        Some(point(m, tag.to_string()))
-    })
-    .collect();
-    // A frontier runs from risky and cheap to safe and dear.
-    ddrmpc.sort_by(|a, b| {
-        b.violation_pct
-            .total_cmp(&a.violation_pct)
-            .then(a.extra_energy_pct.total_cmp(&b.extra_energy_pct))
-    });
+    ]);
+    let ddrmpc_lead = frontier(&[
+        ("DDRMPC_lead_e30", "ε=0.30"),
+        ("DDRMPC_lead_e20", "ε=0.20"),
+        ("DDRMPC_lead_e10", "ε=0.10"),
+        ("DDRMPC_lead", "ε=0.05"),
+    ]);
     let singles = [("RBC", RBC_COLOR), ("CEMPC", CEMPC_COLOR), ("PB", PB_COLOR)]
         .iter()
         .filter_map(|(name, color)| {
@@ -392,6 +403,7 @@ pub fn tradeoff_data(site: &str, metrics: &[StrategyMetrics]) -> Option<Tradeoff
         title: format!("{site}: extra heating energy against floor violations"),
         rmpc,
         ddrmpc,
+        ddrmpc_lead,
         singles,
     })
 }
@@ -433,6 +445,7 @@ fn draw_tradeoff<DB: DrawingBackend>(
         .rmpc
         .iter()
         .chain(&t.ddrmpc)
+        .chain(&t.ddrmpc_lead)
         .chain(t.singles.iter().map(|(p, _)| p))
         .collect();
     let x_hi = all.iter().map(|p| symlog_x(p.violation_pct)).fold(0.0f64, f64::max);
@@ -481,6 +494,7 @@ fn draw_tradeoff<DB: DrawingBackend>(
     for (points, color, label, dy) in [
         (&t.rmpc, RMPC_COLOR, "RMPC Ω sweep (Ω = 0 … 6)", -20),
         (&t.ddrmpc, DDRMPC_COLOR, "DDRMPC frontier (ε, wide)", 6),
+        (&t.ddrmpc_lead, DDRMPC_LEAD_COLOR, "DDRMPC_lead frontier (ε)", 6),
     ] {
         if points.is_empty() {
             continue;
@@ -596,48 +610,13 @@ pub fn plot_files(
     Ok(files)
 }
 
-fn png_chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
-    out.extend_from_slice(&(data.len() as u32).to_be_bytes());
-    out.extend_from_slice(kind);
-    out.extend_from_slice(data);
-    let mut crc = flate2::Crc::new();
-    crc.update(kind);
-    crc.update(data);
-    out.extend_from_slice(&crc.sum().to_be_bytes());
-}
-
-/// 8-bit RGB PNG (ISO/IEC 15948): IHDR, one zlib IDAT of filter-0 scanlines, IEND.
-pub fn encode_png_rgb(width: u32, height: u32, rgb: &[u8]) -> Vec<u8> {
-    let row = width as usize * 3;
-    assert_eq!(rgb.len(), row * height as usize, "RGB buffer is not width × height × 3");
-    let mut raw = Vec::with_capacity((row + 1) * height as usize);
-    for line in rgb.chunks_exact(row.max(1)) {
-        raw.push(0);
-        raw.extend_from_slice(line);
-    }
-    let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::default());
-    z.write_all(&raw).expect("writing into a Vec cannot fail");
-    let idat = z.finish().expect("writing into a Vec cannot fail");
-    let mut ihdr = Vec::with_capacity(13);
-    ihdr.extend_from_slice(&width.to_be_bytes());
-    ihdr.extend_from_slice(&height.to_be_bytes());
-    // Bit depth 8, colour type 2 (RGB), deflate, adaptive filtering, no interlace.
-    ihdr.extend_from_slice(&[8, 2, 0, 0, 0]);
-    let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
-    png_chunk(&mut out, b"IHDR", &ihdr);
-    png_chunk(&mut out, b"IDAT", &idat);
-    png_chunk(&mut out, b"IEND", &[]);
-    out
-}
-
 #[cfg(test)]
 mod tests {
-    use std::io::Read as _;
-
     use ddrmpc_online::time::parse_utc;
 
     use super::*;
     use crate::simulate::metrics::Totals;
+    use crate::simulate::report::png::tests::decode_png;
 
     fn metrics_of(name: &str, energy_mwh: f64, violation_hours: usize) -> StrategyMetrics {
         StrategyMetrics {
@@ -705,68 +684,10 @@ mod tests {
             metrics_of("DDRMPC_e10", 12.0, 1),
             metrics_of("DDRMPC_e20", 11.5, 2),
             metrics_of("DDRMPC_wide", 12.2, 0),
+            metrics_of("DDRMPC_lead", 12.1, 0),
+            metrics_of("DDRMPC_lead_e20", 11.2, 3),
         ];
         (hours, trajs, metrics, schedule)
-    }
-
-    /// Bitwise CRC-32 (ISO 3309, reflected 0xEDB88320), independent of flate2's tables.
-    fn crc32_reference(bytes: &[u8]) -> u32 {
-        let mut crc = 0xFFFF_FFFFu32;
-        for &b in bytes {
-            crc ^= b as u32;
-            for _ in 0..8 {
-                crc = if crc & 1 == 1 {
-                    (crc >> 1) ^ 0xEDB8_8320
-                } else {
-                    crc >> 1
-                };
-            }
-        }
-        !crc
-    }
-
-    /// (chunk type, data) of a PNG, checking the signature and every CRC.
-    fn png_chunks(png: &[u8]) -> Vec<([u8; 4], Vec<u8>)> {
-        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-        let mut chunks = Vec::new();
-        let mut at = 8;
-        while at < png.len() {
-            let len = u32::from_be_bytes(png[at..at + 4].try_into().unwrap()) as usize;
-            let kind: [u8; 4] = png[at + 4..at + 8].try_into().unwrap();
-            let data = png[at + 8..at + 8 + len].to_vec();
-            let crc = u32::from_be_bytes(png[at + 8 + len..at + 12 + len].try_into().unwrap());
-            assert_eq!(crc, crc32_reference(&png[at + 4..at + 8 + len]), "CRC of {kind:?}");
-            chunks.push((kind, data));
-            at += 12 + len;
-        }
-        assert_eq!(at, png.len());
-        chunks
-    }
-
-    /// Width, height and RGB pixels of one of our PNGs (filter 0 on every row).
-    fn decode_png(png: &[u8]) -> (u32, u32, Vec<u8>) {
-        let chunks = png_chunks(png);
-        assert_eq!(&chunks[0].0, b"IHDR");
-        assert_eq!(&chunks.last().unwrap().0, b"IEND");
-        let ihdr = &chunks[0].1;
-        let w = u32::from_be_bytes(ihdr[0..4].try_into().unwrap());
-        let h = u32::from_be_bytes(ihdr[4..8].try_into().unwrap());
-        assert_eq!(&ihdr[8..], &[8, 2, 0, 0, 0]);
-        let idat: Vec<u8> = chunks
-            .iter()
-            .filter(|(k, _)| k == b"IDAT")
-            .flat_map(|(_, d)| d.clone())
-            .collect();
-        let mut raw = Vec::new();
-        flate2::read::ZlibDecoder::new(&idat[..]).read_to_end(&mut raw).unwrap();
-        let row = w as usize * 3;
-        assert_eq!(raw.len(), (row + 1) * h as usize);
-        let mut rgb = Vec::with_capacity(row * h as usize);
-        for line in raw.chunks_exact(row + 1) {
-            assert_eq!(line[0], 0, "filter type");
-            rgb.extend_from_slice(&line[1..]);
-        }
-        (w, h, rgb)
     }
 
     fn has_pixel(rgb: &[u8], c: RGBColor) -> bool {
@@ -778,18 +699,6 @@ mod tests {
         svg.lines()
             .filter(|l| l.starts_with("<polyline") && l.contains(&stroke))
             .count()
-    }
-
-    #[test]
-    fn png_encoder_round_trips_with_independent_crc() {
-        // 3 × 2: red, green, blue / white, black, grey.
-        let rgb = [255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255, 0, 0, 0, 128, 128, 128];
-        let png = encode_png_rgb(3, 2, &rgb);
-        let (w, h, back) = decode_png(&png);
-        assert_eq!((w, h), (3, 2));
-        assert_eq!(back, rgb);
-        // Known value: CRC-32 of "IEND" with no data.
-        assert_eq!(&png[png.len() - 4..], &0xAE42_6082u32.to_be_bytes());
     }
 
     #[test]
@@ -819,6 +728,8 @@ mod tests {
         // Riskiest first; equal violation (0 %) → cheaper first.
         let tags: Vec<&str> = t.ddrmpc.iter().map(|p| p.tag.as_str()).collect();
         assert_eq!(tags, ["ε=0.20", "ε=0.10", "wide", "ε=0.05"]);
+        let tags: Vec<&str> = t.ddrmpc_lead.iter().map(|p| p.tag.as_str()).collect();
+        assert_eq!(tags, ["ε=0.20", "ε=0.05"]);
         let singles: Vec<&str> = t.singles.iter().map(|(p, _)| p.tag.as_str()).collect();
         assert_eq!(singles, ["RBC", "CEMPC", "PB"]);
         assert!(tradeoff_data("X", &metrics[1..]).is_none(), "no PB, no extra energy");
@@ -890,9 +801,11 @@ mod tests {
         assert!(c.svg.starts_with("<svg "));
         assert_eq!(polylines_with_stroke(&c.svg, RMPC_COLOR), 2);
         assert_eq!(polylines_with_stroke(&c.svg, DDRMPC_COLOR), 2);
+        assert_eq!(polylines_with_stroke(&c.svg, DDRMPC_LEAD_COLOR), 2);
         for label in [
             "RMPC Ω sweep (Ω = 0 … 6)",
             "DDRMPC frontier (ε, wide)",
+            "DDRMPC_lead frontier (ε)",
             "RBC",
             "CEMPC",
             "PB",
@@ -901,11 +814,18 @@ mod tests {
         ] {
             assert!(c.svg.contains(&format!(">\n{label}\n</text>")), "label {label}");
         }
-        // Every point a circle: 4 RMPC + 4 DDRMPC + 3 singles, and 3 legend dots.
-        assert_eq!(c.svg.matches("<circle").count(), 14);
+        // Every point a circle: 4 RMPC + 4 DDRMPC + 2 DDRMPC_lead + 3 singles, and 3 legend dots.
+        assert_eq!(c.svg.matches("<circle").count(), 16);
         let (w, h, rgb) = decode_png(&c.png);
         assert_eq!((w, h), TRADEOFF_SIZE);
-        for color in [RMPC_COLOR, DDRMPC_COLOR, RBC_COLOR, CEMPC_COLOR, PB_COLOR] {
+        for color in [
+            RMPC_COLOR,
+            DDRMPC_COLOR,
+            DDRMPC_LEAD_COLOR,
+            RBC_COLOR,
+            CEMPC_COLOR,
+            PB_COLOR,
+        ] {
             assert!(has_pixel(&rgb, color));
         }
     }
