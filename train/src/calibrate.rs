@@ -488,6 +488,11 @@ mod tests {
             for &(eps, beta) in &LEVELS {
                 let exact = k_star_exact(n, eps, beta);
                 let ours = order_statistic_k(n, eps.value(), beta.value());
+                println!(
+                    "N {n:>4} eps {:.2} beta {:.2}: exact k* {exact:?}, rule {ours:?}",
+                    eps.value(),
+                    beta.value()
+                );
                 match (exact, &ours) {
                     (Some(k), Ok(kk)) => assert_eq!(k, *kk, "n {n} eps {eps:?} beta {beta:?}"),
                     (None, Err(CalibrationError::TooFewCalibration { n_calib, .. })) => {

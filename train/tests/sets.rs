@@ -207,8 +207,9 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 /// Random points around the data: a training sample scaled by a factor in
-/// [0, 2] plus noise of the data's per-lead spread, so that both members and
-/// non-members occur.
+/// [0, 5] plus noise of up to 3 × the data's per-lead spread, so that both
+/// members and non-members occur (the sets cover ~99.8 % of the data: points
+/// only up to 2 × the samples are nearly all inside).
 fn random_points(rng: &mut ChaCha8Rng, w: &[Vec<f64>], n: usize) -> Vec<Vec<f64>> {
     let d = w[0].len();
     let spread: Vec<f64> = (0..d)
@@ -220,8 +221,8 @@ fn random_points(rng: &mut ChaCha8Rng, w: &[Vec<f64>], n: usize) -> Vec<Vec<f64>
     (0..n)
         .map(|_| {
             let base = &w[(rng.next_u64() % w.len() as u64) as usize];
-            let scale = 2.0 * uniform(rng);
-            let noise = 0.5 * uniform(rng);
+            let scale = 5.0 * uniform(rng);
+            let noise = 3.0 * uniform(rng);
             (0..d)
                 .map(|k| scale * base[k] + noise * spread[k] * normal(rng))
                 .collect()
