@@ -30,3 +30,63 @@ pub fn binary(name: &str) -> PathBuf {
     );
     path
 }
+
+/// Run `command` with `input` written to its stdin (then closed), collecting
+/// stdout and stderr; kills it and panics if it has not exited within
+/// `timeout`. The input is written from its own thread, so a child that
+/// answers while it reads never blocks on a full pipe.
+pub fn run_with_timeout(
+    mut command: std::process::Command,
+    input: Vec<u8>,
+    timeout: std::time::Duration,
+) -> std::process::Output {
+    use std::io::{Read, Write};
+    use std::process::Stdio;
+    let mut child = command
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn the command");
+    let mut stdin = child.stdin.take().expect("piped stdin");
+    // The child may exit before reading everything (a refused artifact): a
+    // broken pipe here is its business, not a test failure.
+    let writer = std::thread::spawn(move || {
+        let _ = stdin.write_all(&input);
+    });
+    let mut stdout = child.stdout.take().expect("piped stdout");
+    let mut stderr = child.stderr.take().expect("piped stderr");
+    let out_reader = std::thread::spawn(move || {
+        let mut buf = Vec::new();
+        stdout.read_to_end(&mut buf).expect("read stdout");
+        buf
+    });
+    let err_reader = std::thread::spawn(move || {
+        let mut buf = Vec::new();
+        stderr.read_to_end(&mut buf).expect("read stderr");
+        buf
+    });
+    let status = wait_or_kill(&mut child, timeout);
+    writer.join().expect("stdin writer");
+    std::process::Output {
+        status,
+        stdout: out_reader.join().expect("stdout reader"),
+        stderr: err_reader.join().expect("stderr reader"),
+    }
+}
+
+/// Wait for `child` to exit; kill it and panic after `timeout`.
+pub fn wait_or_kill(child: &mut std::process::Child, timeout: std::time::Duration) -> std::process::ExitStatus {
+    let deadline = std::time::Instant::now() + timeout;
+    loop {
+        if let Some(status) = child.try_wait().expect("poll the child") {
+            return status;
+        }
+        if std::time::Instant::now() >= deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("process {} still running after {timeout:?}: killed", child.id());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}
