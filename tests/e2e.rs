@@ -698,6 +698,11 @@ fn bad_lines(v: &Value, t_utc: i64, h: usize) -> Vec<(Vec<u8>, &'static str, boo
         with_raw(with_state(v.clone(), "air_c", json!("@@")), "NaN"),
         "malformed JSON",
     ));
+    // Out of f64 range: refused, though without the field's name (see the
+    // ignored test out_of_range_number_is_refused_naming_the_field).
+    let mut r = v.clone();
+    r["forecast"]["temp_c"][1] = json!("@@");
+    raws.push((with_raw(r, "-1e999"), "malformed JSON"));
     raws.push((b"[1, 2, 3]".to_vec(), "must be a JSON object"));
     raws.push((b"{\"time_utc\": \"\xff\xfe\"}".to_vec(), "not UTF-8"));
     // A valid request padded past the 64 KiB line limit.
