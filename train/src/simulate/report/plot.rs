@@ -18,6 +18,7 @@ use ddrmpc_online::time::{civil_from_days, days_from_civil, unix_from_civil, HOU
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::png::encode_png_rgb;
 use super::typeset::{font, Typeset};
@@ -331,7 +332,8 @@ fn draw_fig3<DB: DrawingBackend>(
         .light_line_style(RGBColor(0xee, 0xee, 0xee))
         .bold_line_style(RGBColor(0xcc, 0xcc, 0xcc))
         .draw()?;
-    for s in &fig.series {
+    // Last listed on top: the floor goes under the strategies, PB (which rides the floor) over all.
+    for s in fig.series.iter().rev() {
         chart.draw_series(LineSeries::new(s.points.iter().copied(), style(s)))?;
     }
     let entries: Vec<(String, ShapeStyle, bool)> =
@@ -454,7 +456,8 @@ fn draw_tradeoff<DB: DrawingBackend>(
     });
     let (y0, y1) = pad_range(y_lo, y_hi, 0.08, 10.0);
     let x1 = (x_hi * 1.08).max(symlog_x(1.0));
-    let x0 = -0.04 * x1;
+    // Room left of 0 % for the RMPC tags, which sit left of their points.
+    let x0 = -0.10 * x1;
     let (bold, light) = symlog_ticks(x1);
     let labels = bold.clone();
     let fmt = move |u: &f64| {
@@ -491,10 +494,16 @@ fn draw_tradeoff<DB: DrawingBackend>(
         .draw()?;
     let tag_font = (FONT_FAMILY, 14).into_font();
     let mut entries = Vec::new();
-    for (points, color, label, dy) in [
-        (&t.rmpc, RMPC_COLOR, "RMPC Ω sweep (Ω = 0 … 6)", -20),
-        (&t.ddrmpc, DDRMPC_COLOR, "DDRMPC frontier (ε, wide)", 6),
-        (&t.ddrmpc_lead, DDRMPC_LEAD_COLOR, "DDRMPC_lead frontier (ε)", 6),
+    for (points, color, label, side, dx) in [
+        (&t.rmpc, RMPC_COLOR, "RMPC Ω sweep (Ω = 0 … 6)", HPos::Right, -8),
+        (&t.ddrmpc, DDRMPC_COLOR, "DDRMPC frontier (ε, wide)", HPos::Left, 8),
+        (
+            &t.ddrmpc_lead,
+            DDRMPC_LEAD_COLOR,
+            "DDRMPC_lead frontier (ε)",
+            HPos::Left,
+            8,
+        ),
     ] {
         if points.is_empty() {
             continue;
@@ -508,7 +517,11 @@ fn draw_tradeoff<DB: DrawingBackend>(
         chart.draw_series(points.iter().zip(&xy).map(|(p, &c)| {
             EmptyElement::at(c)
                 + Circle::new((0, 0), 5, color.filled())
-                + Text::new(p.tag.clone(), (8, dy), tag_font.clone().color(&color))
+                + Text::new(
+                    p.tag.clone(),
+                    (dx, 0),
+                    tag_font.clone().color(&color).pos(Pos::new(side, VPos::Center)),
+                )
         }))?;
         entries.push((label.to_string(), st, false));
     }
