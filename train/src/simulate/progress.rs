@@ -9,7 +9,8 @@ use std::time::{Duration, Instant};
 /// Shortest interval between two redraws.
 pub const MIN_REDRAW: Duration = Duration::from_millis(250);
 
-const BAR_CELLS: usize = 24;
+// Keeps a full season's line (5-digit counts) under 80 columns.
+const BAR_CELLS: usize = 16;
 
 /// `m:ss`, or `h:mm:ss` from an hour on (whole seconds, rounded down).
 pub fn format_duration(d: Duration) -> String {
@@ -30,7 +31,8 @@ pub fn eta(done: usize, total: usize, elapsed: Duration) -> Option<Duration> {
     Some(Duration::from_secs_f64(elapsed.as_secs_f64() * left / done as f64))
 }
 
-/// The progress line for `done` of `strategies × hours` strategy-hours after `elapsed`.
+/// The progress line for `done` of `strategies × hours` strategy-hours after `elapsed`:
+/// `simulate [####------------]  25 % 12684/50736 (14 × 3624) elapsed 0:20 ETA 1:00`.
 pub fn format_progress(done: usize, strategies: usize, hours: usize, elapsed: Duration) -> String {
     let total = strategies * hours;
     let done = done.min(total);
@@ -39,7 +41,7 @@ pub fn format_progress(done: usize, strategies: usize, hours: usize, elapsed: Du
     let bar = "#".repeat(full) + &"-".repeat(BAR_CELLS - full);
     let eta = eta(done, total, elapsed).map_or_else(|| "--:--".to_string(), format_duration);
     format!(
-        "simulate [{bar}] {:3} %  {done}/{total} strategy-hours ({strategies} strategies × {hours} h)  elapsed {}  ETA {eta}",
+        "simulate [{bar}] {:3} % {done}/{total} ({strategies} × {hours}) elapsed {} ETA {eta}",
         (100.0 * frac).floor() as usize,
         format_duration(elapsed),
     )
@@ -120,15 +122,15 @@ mod tests {
         let line = format_progress(12_684, 14, 3624, Duration::from_secs(20));
         assert_eq!(
             line,
-            "simulate [######------------------]  25 %  12684/50736 strategy-hours \
-             (14 strategies × 3624 h)  elapsed 0:20  ETA 1:00"
+            "simulate [####------------]  25 % 12684/50736 (14 × 3624) elapsed 0:20 ETA 1:00"
         );
+        assert!(line.chars().count() < 80);
         let start = format_progress(0, 2, 10, Duration::ZERO);
-        assert!(start.contains("[------------------------]   0 %"), "{start}");
-        assert!(start.ends_with("elapsed 0:00  ETA --:--"), "{start}");
+        assert!(start.contains("[----------------]   0 % 0/20 (2 × 10)"), "{start}");
+        assert!(start.ends_with("elapsed 0:00 ETA --:--"), "{start}");
         // More done than planned (a final tick) is clamped to the total.
         let end = format_progress(25, 2, 10, Duration::from_secs(75));
-        assert!(end.contains("[########################] 100 %  20/20"), "{end}");
-        assert!(end.ends_with("elapsed 1:15  ETA 0:00"), "{end}");
+        assert!(end.contains("[################] 100 % 20/20"), "{end}");
+        assert!(end.ends_with("elapsed 1:15 ETA 0:00"), "{end}");
     }
 }
