@@ -75,7 +75,10 @@ fn fixture() -> &'static Fixture {
     })
 }
 
-fn sets(f: &Fixture) -> [(&'static str, &SvcSet, &[Vec<f64>], &[Vec<f64>]); 2] {
+/// A set with its name and the training and evaluation samples of its disturbance.
+type NamedSet<'a> = (&'static str, &'a SvcSet, &'a [Vec<f64>], &'a [Vec<f64>]);
+
+fn sets(f: &Fixture) -> [NamedSet<'_>; 2] {
     let s = &f.fitted.artifact.sets;
     [
         ("ambient", &s.ambient, &f.train.ambient, &f.eval.ambient),
