@@ -1,11 +1,12 @@
 //! The robust step with REAL fitted sets: `ddrmpc-train fit` on the Chicago
-//! O'Hare site (NOAA ISD-Lite 2016, baseline forecaster), then hours spread
-//! over the 2017 evaluation season: the state moves by the DDRMPC decision
+//! O'Hare site (NOAA ISD-Lite 2016) and on the NYC JFK site (LCD + NSRDB
+//! 2017), baseline forecaster, then hours spread over each evaluation season: the state moves by the DDRMPC decision
 //! under the observed weather, the real forecasts feed the controllers. For
 //! every solved DDRMPC and RMPC policy the independent worst case (primal LPs
-//! over the sets) must meet every floor (up to the reported slack) and input
-//! bound to 1e-6, and the plain (λ, μ) LP must give the substituted LP's
-//! optimum to 1e-6 relative; steps with slack in use (ρ-weighted objective,
+//! over the sets; lead-aware mode: over the sets of the leads each quantity
+//! depends on) must meet every floor (up to the reported slack) and input
+//! bound to 1e-6, and the plain (λ, μ) LP must give the production LP's
+//! optimum (knapsack form with piece generation) to 1e-6 relative; steps with slack in use (ρ-weighted objective,
 //! looser effective solver accuracy) are held to 1e-5.
 
 use std::path::{Path, PathBuf};
@@ -19,15 +20,14 @@ use ddrmpc_online::worst_case::{OracleSet, WorstCase, WorstCaseReport};
 use ddrmpc_train::samples::{error_samples, ErrorSamples};
 use ddrmpc_train::site::Site;
 
-fn chicago() -> PathBuf {
-    workspace_root().join("data/sites/chicago-ohare.toml")
+fn site_file(name: &str) -> PathBuf {
+    workspace_root().join("data/sites").join(name)
 }
 
 /// Fit an artifact into `dir`; returns it with the evaluation-season samples.
-fn fitted(dir: &Path) -> (Artifact, ErrorSamples, Site) {
+fn fitted(dir: &Path, site_path: PathBuf) -> (Artifact, ErrorSamples, Site) {
     let work = dir.join("work");
-    let out = dir.join("chicago.ddrmpc");
-    let site_path = chicago();
+    let out = dir.join("fitted.ddrmpc");
     let status = Command::new(binary("ddrmpc-train"))
         .args([
             "fit",
@@ -70,23 +70,40 @@ fn floors(art: &Artifact, t_utc: i64) -> Vec<f64> {
 }
 
 #[test]
-fn robust_policies_hold_over_real_fitted_sets() {
+fn robust_policies_hold_over_real_fitted_sets_chicago() {
+    check_site("chicago-ohare.toml");
+}
+
+#[test]
+fn robust_policies_hold_over_real_fitted_sets_nyc() {
+    check_site("nyc-jfk.toml");
+}
+
+fn check_site(name: &str) {
     let dir = tempfile::tempdir().expect("temp dir");
-    let (art, samples, _site) = fitted(dir.path());
+    let (art, samples, _site) = fitted(dir.path(), site_file(name));
     let h = art.horizon;
     assert!(art.sets.ambient.support_vectors.len() >= 5 && art.sets.solar.support_vectors.len() >= 5);
     let opts = ControllerOptions::default();
-    let modes = [Mode::Ddrmpc, Mode::Rmpc { omega: 3.0 }];
+    let modes = [Mode::Ddrmpc, Mode::DdrmpcLead, Mode::Rmpc { omega: 3.0 }];
     let mut controllers: Vec<Controller> = modes
         .iter()
         .map(|&m| Controller::new(&art, m, opts).expect("controller"))
         .collect();
-    let mut plain = Controller::with_formulation(&art, Mode::Ddrmpc, opts, Formulation::Plain).expect("plain LP");
+    // The plain (λ, μ) reference of each SVC mode.
+    let mut plain: Vec<Controller> = [Mode::Ddrmpc, Mode::DdrmpcLead]
+        .iter()
+        .map(|&m| Controller::with_formulation(&art, m, opts, Formulation::Plain).expect("plain LP"))
+        .collect();
     let mut oracles: Vec<WorstCase> = modes
         .iter()
         .map(|&m| {
             let set = match m {
                 Mode::Ddrmpc => OracleSet::Svc {
+                    ambient: &art.sets.ambient,
+                    solar: &art.sets.solar,
+                },
+                Mode::DdrmpcLead => OracleSet::SvcLead {
                     ambient: &art.sets.ambient,
                     solar: &art.sets.solar,
                 },
@@ -156,12 +173,14 @@ fn robust_policies_hold_over_real_fitted_sets() {
             }
             if ci == 0 {
                 applied = out.heating_w;
-                let reference = plain.step(&input);
+            }
+            if ci < plain.len() {
+                let reference = plain[ci].step(&input);
                 assert!(reference.status != Status::Fallback);
                 let rel = (reference.objective_kwh - out.objective_kwh).abs() / out.objective_kwh.abs().max(1.0);
                 assert!(
                     rel <= tol,
-                    "plain {} vs substituted {}",
+                    "{name}: plain {} vs generated {}",
                     reference.objective_kwh,
                     out.objective_kwh
                 );
@@ -176,5 +195,5 @@ fn robust_policies_hold_over_real_fitted_sets() {
         ];
         x = art.model.step(&x, applied, &v);
     }
-    assert_eq!(checked, 2 * picks.len());
+    assert_eq!(checked, modes.len() * picks.len());
 }

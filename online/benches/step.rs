@@ -64,6 +64,7 @@ fn set(rng: &mut Rng, std0: f64) -> (SvcSet, Vec<f64>) {
         order_statistic_k: 45,
         train_hours_utc: Vec::new(),
         calib_hours_utc: Vec::new(),
+        prefixes: Vec::new(),
     };
     s.theta = (0..45).map(|_| s.score(&draw(rng))).fold(0.0, f64::max);
     (s, sigma)

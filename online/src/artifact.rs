@@ -11,7 +11,7 @@ use crate::model::DiscreteModel;
 use crate::schedule::Schedule;
 
 /// Version of the artifact layout; bump on any change of the types below.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Artifact {
@@ -86,11 +86,54 @@ pub struct SvcSet {
     pub train_hours_utc: Vec<i64>,
     /// Decision hours (Unix seconds, UTC) of the calibration samples.
     pub calib_hours_utc: Vec<i64>,
+    /// Lead-aware sets (empty when not fitted): entry k−1 is the set of the
+    /// first k leads, D_k = {u ∈ R^k : Σ_i α_i ‖Q_k(u − u⁽ⁱ⁾_{0:k})‖₁ ≤ θ_k}
+    /// with the same support vectors and α, Q_k = Σ_{0:k,0:k}^{-1/2} of the
+    /// training samples' first k leads, and θ_k calibrated on the same
+    /// calibration samples' first k leads (any score function keeps the
+    /// calibration guarantee, so each prefix holds at level ε by itself).
+    pub prefixes: Vec<PrefixSet>,
+}
+
+/// The calibrated set of the first k leads of a [`SvcSet`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PrefixSet {
+    /// k × k whitening matrix of the first k leads.
+    pub q: Vec<Vec<f64>>,
+    pub theta: f64,
+    /// f_k at the calibration samples, ascending.
+    pub calibration_scores: Vec<f64>,
+    /// θ_k = calibration_scores[order_statistic_k − 1].
+    pub order_statistic_k: usize,
 }
 
 impl SvcSet {
     pub fn dim(&self) -> usize {
         self.q.len()
+    }
+
+    /// The set of the first k leads as a [`SvcSet`] of dimension k
+    /// (1 ≤ k ≤ `prefixes.len()`), so every user of a set can use it.
+    pub fn prefix_set(&self, k: usize) -> SvcSet {
+        let p = &self.prefixes[k - 1];
+        SvcSet {
+            q: p.q.clone(),
+            support_vectors: self.support_vectors.iter().map(|sv| sv[..k].to_vec()).collect(),
+            alpha: self.alpha.clone(),
+            theta: p.theta,
+            nu: self.nu,
+            l: self.l[..k.min(self.l.len())].to_vec(),
+            n_train: self.n_train,
+            n_bsv: self.n_bsv,
+            n_calib: self.n_calib,
+            epsilon: self.epsilon,
+            beta: self.beta,
+            calibration_scores: p.calibration_scores.clone(),
+            order_statistic_k: p.order_statistic_k,
+            train_hours_utc: Vec::new(),
+            calib_hours_utc: Vec::new(),
+            prefixes: Vec::new(),
+        }
     }
 
     /// f(u) = Σ_i α_i ‖Q(u − u⁽ⁱ⁾)‖₁.

@@ -478,6 +478,42 @@ fn check_set(name: &str, s: &SvcSet, h: usize) -> Result<(), ArtifactError> {
             s.theta
         ));
     }
+    if !s.prefixes.is_empty() && s.prefixes.len() != h {
+        return bad(format!(
+            "prefixes has {} entries, expected 0 or horizon = {h}",
+            s.prefixes.len()
+        ));
+    }
+    for (i, p) in s.prefixes.iter().enumerate() {
+        let k = i + 1;
+        let field = format!("{name}.prefixes[{i}]");
+        crate::model::check_matrix(&format!("{field}.q"), &p.q, k, k).map_err(ArtifactError::Inconsistent)?;
+        if p.calibration_scores.len() != s.n_calib {
+            return Err(ArtifactError::Inconsistent(format!(
+                "{field}.calibration_scores has {} entries, n_calib = {}",
+                p.calibration_scores.len(),
+                s.n_calib
+            )));
+        }
+        if p.calibration_scores.windows(2).any(|w| w[0] > w[1]) {
+            return Err(ArtifactError::Inconsistent(format!(
+                "{field}.calibration_scores are not ascending"
+            )));
+        }
+        if p.order_statistic_k == 0 || p.order_statistic_k > s.n_calib {
+            return Err(ArtifactError::Inconsistent(format!(
+                "{field}.order_statistic_k = {} is outside [1, n_calib = {}]",
+                p.order_statistic_k, s.n_calib
+            )));
+        }
+        let kth = p.calibration_scores[p.order_statistic_k - 1];
+        if (p.theta - kth).abs() > 1e-9 * kth.abs().max(1.0) {
+            return Err(ArtifactError::Inconsistent(format!(
+                "{field}.theta = {} is not calibration_scores[order_statistic_k − 1] = {kth}",
+                p.theta
+            )));
+        }
+    }
     Ok(())
 }
 
@@ -506,6 +542,14 @@ fn check_finite(a: &Artifact) -> Result<(), ArtifactError> {
         walk.scalar(&format!("{name}.epsilon"), s.epsilon);
         walk.scalar(&format!("{name}.beta"), s.beta);
         walk.vector(&format!("{name}.calibration_scores"), &s.calibration_scores);
+        for (i, p) in s.prefixes.iter().enumerate() {
+            walk.matrix(&format!("{name}.prefixes[{i}].q"), &p.q);
+            walk.scalar(&format!("{name}.prefixes[{i}].theta"), p.theta);
+            walk.vector(
+                &format!("{name}.prefixes[{i}].calibration_scores"),
+                &p.calibration_scores,
+            );
+        }
     }
     walk.vector("rmpc_sigma", &a.rmpc_sigma);
     walk.vector("estimator.gain", &a.estimator.gain);
@@ -548,7 +592,9 @@ impl FiniteWalk {
 /// a steady-state Kalman gain. Not a trained controller: `ddrmpc-train fit`
 /// makes those from real data.
 pub mod fixture {
-    use crate::artifact::{Artifact, Cost, Estimator, InputFile, Provenance, Sets, SiteInfo, SvcSet, FORMAT_VERSION};
+    use crate::artifact::{
+        Artifact, Cost, Estimator, InputFile, PrefixSet, Provenance, Sets, SiteInfo, SvcSet, FORMAT_VERSION,
+    };
     use crate::model::DiscreteModel;
     use crate::schedule::Schedule;
 
@@ -742,11 +788,30 @@ pub mod fixture {
             calib_hours_utc: (0..n_calib as i64)
                 .map(|i| TRAIN_START_UTC + 86_400 * (10 + i))
                 .collect(),
+            prefixes: Vec::new(),
         };
-        let mut scores: Vec<f64> = (0..n_calib).map(|_| set.score(&draw(rng))).collect();
+        let calib: Vec<Vec<f64>> = (0..n_calib).map(|_| draw(rng)).collect();
+        let mut scores: Vec<f64> = calib.iter().map(|w| set.score(w)).collect();
         scores.sort_by(f64::total_cmp);
         set.theta = scores[n_calib - 1];
         set.calibration_scores = scores;
+        // Lead-aware prefixes: Q_k = diag(1/σ_0..k), θ_k the largest prefix score.
+        for k in 1..=h {
+            set.prefixes.push(PrefixSet {
+                q: (0..k)
+                    .map(|i| (0..k).map(|j| if i == j { 1.0 / sigma[i] } else { 0.0 }).collect())
+                    .collect(),
+                theta: 0.0,
+                calibration_scores: Vec::new(),
+                order_statistic_k: n_calib,
+            });
+            let view = set.prefix_set(k);
+            let mut sc: Vec<f64> = calib.iter().map(|w| view.score(&w[..k])).collect();
+            sc.sort_by(f64::total_cmp);
+            let p = &mut set.prefixes[k - 1];
+            p.theta = sc[n_calib - 1];
+            p.calibration_scores = sc;
+        }
         set
     }
 

@@ -102,6 +102,7 @@ pub struct ServeStats {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum ModeKey {
     Ddrmpc,
+    DdrmpcLead,
     Cempc,
     Rmpc(u64),
 }
@@ -110,6 +111,7 @@ impl ModeKey {
     fn of(mode: Mode) -> ModeKey {
         match mode {
             Mode::Ddrmpc => ModeKey::Ddrmpc,
+            Mode::DdrmpcLead => ModeKey::DdrmpcLead,
             Mode::Cempc => ModeKey::Cempc,
             Mode::Rmpc { omega } => ModeKey::Rmpc(omega.to_bits()),
         }
@@ -363,6 +365,7 @@ impl Server {
 fn mode_name(mode: Mode) -> String {
     match mode {
         Mode::Ddrmpc => "ddrmpc".into(),
+        Mode::DdrmpcLead => "ddrmpc-lead".into(),
         Mode::Cempc => "cempc".into(),
         Mode::Rmpc { omega } => format!("rmpc (omega {omega})"),
     }
@@ -511,10 +514,11 @@ fn parse_request(value: &Value, artifact: &Artifact) -> Result<Request, String> 
     };
     let omega = obj.get("omega");
     let mode = match mode_text {
-        "ddrmpc" | "cempc" if omega.is_some() => {
+        "ddrmpc" | "ddrmpc-lead" | "cempc" if omega.is_some() => {
             return Err(format!("omega is only used with mode \"rmpc\", not {mode_text:?}"))
         }
         "ddrmpc" => Mode::Ddrmpc,
+        "ddrmpc-lead" => Mode::DdrmpcLead,
         "cempc" => Mode::Cempc,
         "rmpc" => match omega {
             Some(o) => Mode::Rmpc {
@@ -522,7 +526,11 @@ fn parse_request(value: &Value, artifact: &Artifact) -> Result<Request, String> 
             },
             None => return Err("mode \"rmpc\" needs omega (the budget Ω, e.g. 6)".into()),
         },
-        other => return Err(format!("mode {other:?} is not one of \"ddrmpc\", \"cempc\", \"rmpc\"")),
+        other => {
+            return Err(format!(
+                "mode {other:?} is not one of \"ddrmpc\", \"ddrmpc-lead\", \"cempc\", \"rmpc\""
+            ))
+        }
     };
     Ok(Request {
         time_utc,

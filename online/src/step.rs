@@ -19,6 +19,10 @@ use crate::worst_case::{Method, OracleSet, WorstCase, WorstCaseError, WorstCaseR
 pub enum Mode {
     /// Data-driven sets D_amb × D_sol (SVC-WGIK), DESIGN §4.1.
     Ddrmpc,
+    /// Lead-aware data-driven sets: a row that depends on the first k leads
+    /// is robust over the calibrated sets of the first k leads
+    /// (`SvcSet::prefixes`) instead of the projection of the joint set.
+    DdrmpcLead,
     /// Certainty equivalence: w ≡ 0.
     Cempc,
     /// Budget set W_Ω = {Σ_m |w_m|/σ_m ≤ Ω}, DESIGN §4.3.
@@ -329,11 +333,35 @@ impl Controller {
         };
         let horizon = Horizon::new(&artifact.model, h, artifact.site.ground_c);
         let set_error = |e: SetError| artifact_error("sets", e.to_string());
+        let mut lead: (Vec<SvcPolytope>, Vec<SvcPolytope>) = (Vec::new(), Vec::new());
         let (svc, budget) = match mode {
             Mode::Ddrmpc => {
                 let a = SvcPolytope::new("sets.ambient", &artifact.sets.ambient, &scale.s[..h]).map_err(set_error)?;
                 let s = SvcPolytope::new("sets.solar", &artifact.sets.solar, &scale.s[h..]).map_err(set_error)?;
                 (Some((a, s)), None)
+            }
+            Mode::DdrmpcLead => {
+                for (name, set, first, out) in [
+                    ("sets.ambient", &artifact.sets.ambient, 0, &mut lead.0),
+                    ("sets.solar", &artifact.sets.solar, h, &mut lead.1),
+                ] {
+                    if set.prefixes.len() != h {
+                        return Err(artifact_error(
+                            format!("{name}.prefixes"),
+                            format!(
+                                "has {} lead-aware sets, expected horizon = {h} (refit to use ddrmpc-lead)",
+                                set.prefixes.len()
+                            ),
+                        ));
+                    }
+                    for k in 1..=h {
+                        let field = format!("{name}.prefixes[{}]", k - 1);
+                        let poly = SvcPolytope::new(&field, &set.prefix_set(k), &scale.s[first..first + k])
+                            .map_err(set_error)?;
+                        out.push(poly);
+                    }
+                }
+                (None, None)
             }
             Mode::Rmpc { omega } => {
                 if !sigma_ok {
@@ -352,6 +380,10 @@ impl Controller {
         let set = match (&svc, &budget) {
             (Some((a, s)), _) => LpSet::Svc { ambient: a, solar: s },
             (_, Some(b)) => LpSet::Budget(b),
+            _ if mode == Mode::DdrmpcLead => LpSet::SvcLead {
+                ambient: &lead.0,
+                solar: &lead.1,
+            },
             _ => LpSet::Nominal,
         };
         let spec = LpSpec {
@@ -384,6 +416,10 @@ impl Controller {
         };
         let oracle = match mode {
             Mode::Ddrmpc => OracleSet::Svc {
+                ambient: &artifact.sets.ambient,
+                solar: &artifact.sets.solar,
+            },
+            Mode::DdrmpcLead => OracleSet::SvcLead {
                 ambient: &artifact.sets.ambient,
                 solar: &artifact.sets.solar,
             },

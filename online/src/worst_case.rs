@@ -42,6 +42,12 @@ pub enum OracleSet<'a> {
         ambient: &'a SvcSet,
         solar: &'a SvcSet,
     },
+    /// Lead-aware: a quantity that depends on the first k leads is minimised
+    /// over the sets of the first k leads (`SvcSet::prefixes`).
+    SvcLead {
+        ambient: &'a SvcSet,
+        solar: &'a SvcSet,
+    },
     /// σ has length 2H (ambient leads, then solar leads).
     Budget {
         sigma: &'a [f64],
@@ -289,13 +295,13 @@ impl KnapsackSupport {
             &mut forecast,
             PieceRows::Slots {
                 count: GENERATED_SLOTS,
-                block: 0,
+                first_piece: 0,
                 groups: &mut groups,
             },
         );
         let mut problem = lp.finish();
         let groups = resolve_groups(&problem, groups);
-        let slots = Slots::new(groups, [pieces, Vec::new()], &mut problem.a.nzval);
+        let slots = Slots::new(groups, pieces, &mut problem.a.nzval);
         let p = problem.p();
         let solver = DefaultSolver::new(&p, &problem.q, &problem.a, &problem.b, &problem.cones, settings())
             .map_err(|e| build(e.to_string()))?;
@@ -381,6 +387,11 @@ enum Oracle {
         ambient: Box<SvcOracle>,
         solar: Box<SvcOracle>,
     },
+    /// Entry k−1: the sets of the first k leads.
+    SvcLead {
+        ambient: Vec<SvcOracle>,
+        solar: Vec<SvcOracle>,
+    },
     Budget(Box<SupportLp>),
 }
 
@@ -429,6 +440,26 @@ impl WorstCase {
                 ambient: Box::new(SvcOracle::new("ambient set", ambient, false, method)?),
                 solar: Box::new(SvcOracle::new("solar set", solar, physical_bounds, method)?),
             },
+            OracleSet::SvcLead { ambient, solar } => {
+                let build = |what: &'static str, set: &SvcSet, bound: bool| -> Result<Vec<SvcOracle>, WorstCaseError> {
+                    if set.prefixes.len() != horizon {
+                        return Err(WorstCaseError::Build {
+                            what,
+                            reason: format!(
+                                "has {} lead-aware prefixes, expected horizon = {horizon}",
+                                set.prefixes.len()
+                            ),
+                        });
+                    }
+                    (1..=horizon)
+                        .map(|k| SvcOracle::new(what, &set.prefix_set(k), bound, method))
+                        .collect()
+                };
+                Oracle::SvcLead {
+                    ambient: build("ambient lead-aware sets", ambient, false)?,
+                    solar: build("solar lead-aware sets", solar, physical_bounds)?,
+                }
+            }
             OracleSet::Budget { sigma, omega } => Oracle::Budget(Box::new(budget_lp(sigma, omega, physical_bounds)?)),
         };
         let n = model.n_states();
@@ -453,13 +484,18 @@ impl WorstCase {
         self.u_max_w
     }
 
-    /// min over the set of e₀ + eᵀw, e = `self.coef`.
-    fn min_affine(&mut self, e0: f64) -> Result<f64, WorstCaseError> {
+    /// min over the set of e₀ + eᵀw, e = `self.coef`, for a quantity that
+    /// depends on the first `leads` leads only.
+    fn min_affine(&mut self, e0: f64, leads: usize) -> Result<f64, WorstCaseError> {
         let h = self.h;
         Ok(e0
             + match &mut self.oracle {
                 Oracle::Nominal => 0.0,
                 Oracle::Svc { ambient, solar } => ambient.min(&self.coef[..h])? + solar.min(&self.coef[h..])?,
+                Oracle::SvcLead { .. } if leads == 0 => 0.0,
+                Oracle::SvcLead { ambient, solar } => {
+                    ambient[leads - 1].min(&self.coef[..leads])? + solar[leads - 1].min(&self.coef[h..h + leads])?
+                }
                 Oracle::Budget(lp) => lp.min(&self.coef)?,
             })
     }
@@ -479,6 +515,11 @@ impl WorstCase {
         match &mut self.oracle {
             Oracle::Nominal => {}
             Oracle::Svc { solar, .. } => solar.set_bound(forecast_solar_w_m2)?,
+            Oracle::SvcLead { solar, .. } => {
+                for (k, o) in solar.iter_mut().enumerate() {
+                    o.set_bound(&forecast_solar_w_m2[..=k])?;
+                }
+            }
             Oracle::Budget(lp) => lp.set_bound(forecast_solar_w_m2)?,
         }
         report.air_min_c.resize(h, 0.0);
@@ -495,11 +536,11 @@ impl WorstCase {
             let u_bar = policy.h_w[k];
             if inputs {
                 self.coef.copy_from_slice(&self.ulin);
-                report.u_min_w[k] = self.min_affine(u_bar)?;
+                report.u_min_w[k] = self.min_affine(u_bar, k)?;
                 for v in self.coef.iter_mut() {
                     *v = -*v;
                 }
-                report.u_max_w[k] = -self.min_affine(-u_bar)?;
+                report.u_max_w[k] = -self.min_affine(-u_bar, k)?;
             } else {
                 report.u_min_w[k] = u_bar;
                 report.u_max_w[k] = u_bar;
@@ -523,7 +564,7 @@ impl WorstCase {
             std::mem::swap(&mut self.xbar, &mut self.xbar_next);
             std::mem::swap(&mut self.xlin, &mut self.xlin_next);
             self.coef.copy_from_slice(&self.xlin[AIR * w..(AIR + 1) * w]);
-            report.air_min_c[k] = self.min_affine(self.xbar[AIR])?;
+            report.air_min_c[k] = self.min_affine(self.xbar[AIR], k + 1)?;
         }
         Ok(())
     }

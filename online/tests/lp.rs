@@ -3,10 +3,12 @@
 //! plain against substituted form, mode equivalences, robustness of solved
 //! policies against the independent worst case, and the data-update path.
 
-use ddrmpc_online::artifact::{Artifact, Cost, Estimator, Provenance, Sets, SiteInfo, SvcSet, FORMAT_VERSION};
+use ddrmpc_online::artifact::{
+    Artifact, Cost, Estimator, PrefixSet, Provenance, Sets, SiteInfo, SvcSet, FORMAT_VERSION,
+};
 use ddrmpc_online::lp::robust::{dual_support, DualForm};
 use ddrmpc_online::lp::Formulation;
-use ddrmpc_online::model::DiscreteModel;
+use ddrmpc_online::model::{DiscreteModel, W_AMBIENT, W_SOLAR};
 use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::sets::{BudgetSet, SvcPolytope, WScale};
 use ddrmpc_online::step::{Controller, ControllerOptions, Mode, Status, StepInput};
@@ -69,11 +71,29 @@ fn svc_set(samples: &[Vec<f64>], calib: &[Vec<f64>], sigma: &[f64]) -> SvcSet {
         order_statistic_k: calib.len(),
         train_hours_utc: Vec::new(),
         calib_hours_utc: Vec::new(),
+        prefixes: Vec::new(),
     };
     let mut scores: Vec<f64> = calib.iter().map(|u| set.score(u)).collect();
     scores.sort_by(f64::total_cmp);
     set.theta = *scores.last().expect("calibration samples");
     set.calibration_scores = scores;
+    // Lead-aware prefixes: Q_k = diag(1/σ_0..k), θ_k the largest prefix score.
+    for k in 1..=d {
+        set.prefixes.push(PrefixSet {
+            q: (0..k)
+                .map(|r| (0..k).map(|c| if r == c { 1.0 / sigma[r] } else { 0.0 }).collect())
+                .collect(),
+            theta: 0.0,
+            calibration_scores: Vec::new(),
+            order_statistic_k: calib.len(),
+        });
+        let view = set.prefix_set(k);
+        let mut sc: Vec<f64> = calib.iter().map(|u| view.score(&u[..k])).collect();
+        sc.sort_by(f64::total_cmp);
+        let p = &mut set.prefixes[k - 1];
+        p.theta = *sc.last().expect("calibration samples");
+        p.calibration_scores = sc;
+    }
     set
 }
 
@@ -377,6 +397,10 @@ fn check_robust(art: &Artifact, mode: Mode, physical_bounds: bool, seed: u64) {
             ambient: &art.sets.ambient,
             solar: &art.sets.solar,
         },
+        Mode::DdrmpcLead => OracleSet::SvcLead {
+            ambient: &art.sets.ambient,
+            solar: &art.sets.solar,
+        },
         Mode::Rmpc { omega } => OracleSet::Budget {
             sigma: &art.rmpc_sigma,
             omega,
@@ -435,6 +459,90 @@ fn ddrmpc_policies_are_robust_over_the_svc_sets() {
     let art = artifact(3, 5, 30);
     check_robust(&art, Mode::Ddrmpc, true, 4);
     check_robust(&art, Mode::Ddrmpc, false, 5);
+}
+
+#[test]
+fn lead_aware_policies_are_robust_over_the_prefix_sets() {
+    let art = artifact(21, 5, 30);
+    check_robust(&art, Mode::DdrmpcLead, true, 22);
+    check_robust(&art, Mode::DdrmpcLead, false, 23);
+}
+
+/// The one-lead set {u : Σ_i α_i |q (u − u_i)| ≤ θ₁} is an interval; its ends by bisection.
+fn interval(set: &SvcSet) -> (f64, f64) {
+    let view = set.prefix_set(1);
+    let f = |u: f64| view.score(&[u]);
+    let centre = view.support_vectors.iter().map(|v| v[0]).sum::<f64>() / view.support_vectors.len() as f64;
+    assert!(f(centre) <= view.theta, "the mean of the SVs lies in the set");
+    let end = |dir: f64| {
+        let (mut inside, mut outside) = (centre, centre + dir);
+        while f(outside) <= view.theta {
+            outside = centre + 2.0 * (outside - centre);
+        }
+        for _ in 0..200 {
+            let mid = 0.5 * (inside + outside);
+            if f(mid) <= view.theta {
+                inside = mid;
+            } else {
+                outside = mid;
+            }
+        }
+        inside
+    };
+    (end(-1.0), end(1.0))
+}
+
+#[test]
+fn lead_aware_first_hour_worst_case_is_the_one_lead_interval() {
+    // air_1 = nominal + b_amb w_amb,0 + b_sol w_sol,0: its minimum over the
+    // first-lead sets is at an end of each interval (solar clipped at −v̂₀).
+    let art = artifact(24, 5, 30);
+    let (a_lo, a_hi) = interval(&art.sets.ambient);
+    let (s_lo, s_hi) = interval(&art.sets.solar);
+    let b = &art.model.b_w[0];
+    let mut ctl = Controller::new(&art, Mode::DdrmpcLead, ControllerOptions::default()).expect("controller");
+    let mut rng = Rng(25);
+    for _ in 0..4 {
+        let c = case(&mut rng, 5);
+        let out = ctl.step(&c.input());
+        assert!(out.status != Status::Fallback);
+        let lo_s = s_lo.max(-c.sol[0].max(0.0));
+        let expect = out.predicted_air_c[0]
+            + (b[W_AMBIENT] * a_lo).min(b[W_AMBIENT] * a_hi)
+            + (b[W_SOLAR] * lo_s).min(b[W_SOLAR] * s_hi);
+        assert!(
+            (out.worst_case_air_c[0] - expect).abs() < 1e-6,
+            "worst air_1 {} vs interval {expect}",
+            out.worst_case_air_c[0]
+        );
+    }
+}
+
+#[test]
+fn lead_aware_formulations_have_the_plain_optimum() {
+    let art = artifact(26, 5, 25);
+    let mut rng = Rng(27);
+    let opts = ControllerOptions::default();
+    let build = |f| Controller::with_formulation(&art, Mode::DdrmpcLead, opts, f).expect("controller");
+    let mut plain = build(Formulation::Plain);
+    let mut fast = [build(Formulation::Knapsack), build(Formulation::Generated)];
+    let mut joint = Controller::new(&art, Mode::Ddrmpc, opts).expect("joint");
+    assert!(fast[1].lp_dims().0 < joint.lp_dims().0, "prefix sets are smaller");
+    for _ in 0..4 {
+        let c = case(&mut rng, 5);
+        let a = plain.step(&c.input());
+        assert!(a.status != Status::Fallback);
+        for f in fast.iter_mut() {
+            let b = f.step(&c.input());
+            assert!(
+                rel_diff(a.objective_kwh, b.objective_kwh) <= 1e-6,
+                "{} vs {}",
+                a.objective_kwh,
+                b.objective_kwh
+            );
+        }
+        let _ = joint.step(&c.input());
+    }
 }
 
 #[test]

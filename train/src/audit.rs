@@ -85,6 +85,18 @@ pub struct SetAudit {
     pub coverage: Coverage,
     pub guarantee: String,
     pub checks: Vec<Check>,
+    /// Lead-aware sets of the first k leads, k = 1..H (empty when not fitted).
+    pub prefixes: Vec<PrefixAudit>,
+}
+
+/// Audit of the set of the first `leads` leads (`SvcSet::prefixes`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PrefixAudit {
+    pub leads: usize,
+    pub theta: f64,
+    pub order_statistic_k: usize,
+    pub max_score_rel_diff: f64,
+    pub coverage: Coverage,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -256,6 +268,49 @@ fn audit_set(
         ),
     ));
     let inside: Vec<bool> = w_season.iter().map(|u| set.score(u) <= set.theta).collect();
+    let mut prefixes = Vec::with_capacity(set.prefixes.len());
+    for leads in 1..=set.prefixes.len() {
+        let view = set.prefix_set(leads);
+        let mut scores: Vec<f64> = set
+            .calib_hours_utc
+            .iter()
+            .filter_map(|t| train.decision_hours_utc.binary_search(t).ok())
+            .map(|i| view.score(&w_train[i][..leads]))
+            .collect();
+        scores.sort_by(f64::total_cmp);
+        let max_rel = if scores.len() == view.calibration_scores.len() {
+            scores
+                .iter()
+                .zip(&view.calibration_scores)
+                .map(|(a, b)| (a - b).abs() / b.abs().max(1.0))
+                .fold(0.0, f64::max)
+        } else {
+            f64::INFINITY
+        };
+        let k = view.order_statistic_k;
+        let rule = calibrate::order_statistic_k(set.n_calib, set.epsilon, set.beta).ok();
+        let theta_ok = rule == Some(k)
+            && k >= 1
+            && k <= scores.len()
+            && (scores[k - 1] - view.theta).abs() <= SCORE_REL_TOL * view.theta.abs().max(1.0);
+        checks.push(check(
+            &format!("lead-aware set of the first {leads} leads: scores, k* and theta recomputed"),
+            max_rel <= SCORE_REL_TOL && theta_ok,
+            format!(
+                "max relative score difference {max_rel:.3e}, k* = {k} (rule {}), theta = {}",
+                rule.map_or("none".to_string(), |r| r.to_string()),
+                view.theta
+            ),
+        ));
+        let flags: Vec<bool> = w_season.iter().map(|u| view.score(&u[..leads]) <= view.theta).collect();
+        prefixes.push(PrefixAudit {
+            leads,
+            theta: view.theta,
+            order_statistic_k: k,
+            max_score_rel_diff: max_rel,
+            coverage: coverage(&flags),
+        });
+    }
     let audit = SetAudit {
         name,
         n_train: set.n_train,
@@ -271,6 +326,7 @@ fn audit_set(
         coverage: coverage(&inside),
         guarantee: calibrate::guarantee_statement(name, set.n_calib, set.order_statistic_k, set.epsilon, set.beta),
         checks,
+        prefixes,
     };
     (audit, inside)
 }
@@ -371,6 +427,21 @@ impl std::fmt::Display for AuditReport {
                 1.0 - s.epsilon
             )?;
             writeln!(f, "  guarantee: {}", s.guarantee)?;
+            for p in &s.prefixes {
+                let c = &p.coverage;
+                writeln!(
+                    f,
+                    "  lead-aware, first {} lead(s): theta {:.6}, coverage {}/{} = {:.4} ({:.0} % CI {:.4} .. {:.4})",
+                    p.leads,
+                    p.theta,
+                    c.inside,
+                    c.samples,
+                    c.fraction,
+                    100.0 * c.confidence,
+                    c.ci_low,
+                    c.ci_high
+                )?;
+            }
         }
         let c = &self.joint;
         writeln!(

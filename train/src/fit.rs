@@ -13,7 +13,9 @@
 
 use std::path::{Path, PathBuf};
 
-use ddrmpc_online::artifact::{Artifact, Cost, InputFile, Provenance, Sets, SiteInfo, SvcSet, FORMAT_VERSION};
+use ddrmpc_online::artifact::{
+    Artifact, Cost, InputFile, PrefixSet, Provenance, Sets, SiteInfo, SvcSet, FORMAT_VERSION,
+};
 use ddrmpc_online::encoding::{hex, sha256};
 use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::time::{civil_from_unix, format_utc};
@@ -193,6 +195,7 @@ pub fn fit_set(
         order_statistic_k: 0,
         train_hours_utc: split.train.iter().map(|&i| hours_utc[i]).collect(),
         calib_hours_utc: split.calib.iter().map(|&i| hours_utc[i]).collect(),
+        prefixes: Vec::new(),
     };
     // Scores with the artifact's own f, so an audit recomputes them exactly.
     let mut scores: Vec<f64> = split.calib.iter().map(|&i| set.score(&w[i])).collect();
@@ -201,6 +204,27 @@ pub fn fit_set(
     set.theta = theta;
     set.order_statistic_k = k;
     set.calibration_scores = scores;
+    // Lead-aware prefixes (`SvcSet::prefixes`): the same SVs and α, each
+    // prefix whitened on the training samples' first k leads and calibrated
+    // on the calibration samples' first k leads at the same (ε, β).
+    for lead in 1..=set.dim() {
+        let prefix_train: Vec<Vec<f64>> = train.iter().map(|u| u[..lead].to_vec()).collect();
+        let q = svc::wgik::whitening(&prefix_train).map_err(|source| FitError::Svc { set: name, source })?;
+        set.prefixes.push(PrefixSet {
+            q,
+            theta: 0.0,
+            calibration_scores: Vec::new(),
+            order_statistic_k: 0,
+        });
+        let view = set.prefix_set(lead);
+        let mut scores: Vec<f64> = split.calib.iter().map(|&i| view.score(&w[i][..lead])).collect();
+        scores.sort_by(f64::total_cmp);
+        let (theta_k, k_k) = calibrate::theta_for(&scores, options.epsilon, options.beta)?;
+        let p = &mut set.prefixes[lead - 1];
+        p.theta = theta_k;
+        p.order_statistic_k = k_k;
+        p.calibration_scores = scores;
+    }
     let summary = SetSummary {
         name,
         n_train: model.n_train,

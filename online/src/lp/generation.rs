@@ -38,8 +38,8 @@ pub enum Outcome {
 #[derive(Debug, Clone)]
 pub struct Slots {
     pub groups: Vec<SlotGroup>,
-    /// Pieces per block (0 ambient, 1 solar) and coordinate.
-    pub pieces: [Vec<Pieces>; 2],
+    /// The LP's piece list ([`SlotGroup::piece`] indexes it).
+    pub pieces: Vec<Pieces>,
     /// Piece in each slot of each group.
     slot_piece: Vec<Vec<usize>>,
     update_nz: Vec<usize>,
@@ -48,15 +48,17 @@ pub struct Slots {
     pub rounds: usize,
     /// Interior-point iterations of the last [`Slots::solve`].
     pub iterations: u32,
+    /// A slot update was refused: rewrite every slot before the next solve.
+    stale: bool,
 }
 
 impl Slots {
     /// Spread each group's slots over its breakpoints and write them into `nzval`
     /// (the matrix the solver is then built from).
-    pub fn new(groups: Vec<SlotGroup>, pieces: [Vec<Pieces>; 2], nzval: &mut [f64]) -> Slots {
+    pub fn new(groups: Vec<SlotGroup>, pieces: Vec<Pieces>, nzval: &mut [f64]) -> Slots {
         let mut slot_piece = Vec::with_capacity(groups.len());
         for g in &groups {
-            let pl = &pieces[g.block][g.coord];
+            let pl = &pieces[g.piece];
             let (n, k) = (pl.coef.len(), g.slots.len());
             let chosen: Vec<usize> = (0..k).map(|q| ((2 * q + 1) * n / (2 * k)).min(n - 1)).collect();
             for (&(nz_nu, nz_eta), &p) in g.slots.iter().zip(&chosen) {
@@ -74,6 +76,7 @@ impl Slots {
             update_values: Vec::with_capacity(capacity),
             rounds: 0,
             iterations: 0,
+            stale: false,
         }
     }
 
@@ -85,6 +88,22 @@ impl Slots {
     pub fn solve(&mut self, solver: &mut DefaultSolver<f64>) -> Outcome {
         self.rounds = 0;
         self.iterations = 0;
+        if self.stale {
+            self.update_nz.clear();
+            self.update_values.clear();
+            for (g, slots) in self.groups.iter().zip(&self.slot_piece) {
+                let pl = &self.pieces[g.piece];
+                for (&(nz_nu, nz_eta), &p) in g.slots.iter().zip(slots) {
+                    self.update_nz.extend([nz_nu, nz_eta]);
+                    self.update_values.extend([pl.coef[p].0, pl.coef[p].1]);
+                }
+            }
+            let update = std::iter::zip(self.update_nz.iter(), self.update_values.iter());
+            if solver.update_A(&update).is_err() {
+                return Outcome::Incomplete;
+            }
+            self.stale = false;
+        }
         for _ in 0..MAX_ROUNDS {
             solver.solve();
             self.rounds += 1;
@@ -94,31 +113,39 @@ impl Slots {
             if !solved || !sol.x.iter().all(|v| v.is_finite()) {
                 return Outcome::Incomplete;
             }
-            match self.separate(&sol.x) {
-                None => return Outcome::Incomplete,
-                Some(false) => return Outcome::Exact,
-                Some(true) => {
-                    let update = std::iter::zip(self.update_nz.iter(), self.update_values.iter());
-                    if solver.update_A(&update).is_err() {
-                        return Outcome::Incomplete;
-                    }
-                }
+            let overflow = self.separate(&sol.x);
+            if self.update_nz.is_empty() && !overflow {
+                return Outcome::Exact;
+            }
+            // Apply what was recorded even on overflow: the slot list must
+            // always describe the solver's rows (it carries over to the next step).
+            let update = std::iter::zip(self.update_nz.iter(), self.update_values.iter());
+            if solver.update_A(&update).is_err() {
+                // The slot list no longer matches the solver: rebuild on the next step.
+                self.stale = true;
+                return Outcome::Incomplete;
+            }
+            if overflow {
+                return Outcome::Incomplete;
             }
         }
         Outcome::Incomplete
     }
 
     /// Put the most violated piece of each violated group into its slackest
-    /// slot. `Some(true)` when pieces were added, `Some(false)` when none is
-    /// violated, `None` when a violated group has no free slot.
-    fn separate(&mut self, x: &[f64]) -> Option<bool> {
+    /// slot, recording the updates; true when some violated group had no free slot.
+    fn separate(&mut self, x: &[f64]) -> bool {
+        let mut overflow = false;
         self.update_nz.clear();
         self.update_values.clear();
         for (g, slots) in self.groups.iter().zip(self.slot_piece.iter_mut()) {
             let (nu, eta, e) = (x[g.nu], x[g.eta], x[g.e]);
-            let pl = &self.pieces[g.block][g.coord];
+            let pl = &self.pieces[g.piece];
             let (p, v) = pl.argmax(nu, eta);
-            if v <= e + PIECE_TOL * rel(v) || slots.contains(&p) {
+            if v <= e + PIECE_TOL * rel(v) {
+                continue;
+            }
+            if slots.contains(&p) {
                 continue;
             }
             let (q, slack) = slots
@@ -128,13 +155,14 @@ impl Slots {
                 .max_by(|a, b| a.1.total_cmp(&b.1))
                 .expect("a group has slots");
             if slack <= SLOT_FREE_TOL * rel(e) {
-                return None;
+                overflow = true;
+                continue;
             }
             slots[q] = p;
             let (nz_nu, nz_eta) = g.slots[q];
             self.update_nz.extend([nz_nu, nz_eta]);
             self.update_values.extend([pl.coef[p].0, pl.coef[p].1]);
         }
-        Some(!self.update_nz.is_empty())
+        overflow
     }
 }

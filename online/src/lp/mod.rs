@@ -50,8 +50,8 @@ pub const GENERATED_SLOTS: usize = 4;
 /// Piece slots of one (row, block, coordinate), as indices in A.nzval.
 #[derive(Debug, Clone)]
 pub struct SlotGroup {
-    pub block: usize,
-    pub coord: usize,
+    /// Index of the coordinate's pieces in [`MpcLp::pieces`].
+    pub piece: usize,
     pub nu: usize,
     pub eta: usize,
     pub e: usize,
@@ -69,6 +69,11 @@ pub enum LpSet<'a> {
         solar: &'a SvcPolytope,
     },
     Budget(&'a BudgetSet),
+    /// Lead-aware SVC sets: entry k−1 is the set of the first k leads.
+    SvcLead {
+        ambient: &'a [SvcPolytope],
+        solar: &'a [SvcPolytope],
+    },
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -121,10 +126,10 @@ pub struct MpcLp {
     forecast_lead: Vec<usize>,
     /// s_k of the solar leads.
     solar_scale: Vec<f64>,
-    /// [`Formulation::Generated`] only: the slot groups and the pieces of
-    /// each block (0 ambient, 1 solar) and coordinate.
+    /// [`Formulation::Generated`] only: the slot groups and the piece list
+    /// (see [`piece_offset`]).
     pub groups: Vec<SlotGroup>,
-    pub pieces: [Vec<Pieces>; 2],
+    pub pieces: Vec<Pieces>,
 }
 
 impl MpcLp {
@@ -150,13 +155,15 @@ impl MpcLp {
             lp.nonneg(layout.s(k));
         }
         let mut forecast: Vec<ForecastEntry> = Vec::new();
-        let pieces = match spec.set {
-            LpSet::Svc { ambient, solar }
-                if matches!(spec.formulation, Formulation::Knapsack | Formulation::Generated) =>
-            {
-                [Pieces::all(ambient), Pieces::all(solar)]
-            }
-            _ => [Vec::new(), Vec::new()],
+        let knapsack = matches!(spec.formulation, Formulation::Knapsack | Formulation::Generated);
+        let pieces: Vec<Pieces> = match spec.set {
+            LpSet::Svc { ambient, solar } if knapsack => [ambient, solar].iter().flat_map(|s| Pieces::all(s)).collect(),
+            LpSet::SvcLead { ambient, solar } if knapsack => ambient
+                .iter()
+                .zip(solar)
+                .flat_map(|(a, s)| Pieces::all(a).into_iter().chain(Pieces::all(s)))
+                .collect(),
+            _ => Vec::new(),
         };
         let mut groups: Vec<PieceGroup> = Vec::new();
         let mut floor_rows = Vec::with_capacity(h);
@@ -182,7 +189,7 @@ impl MpcLp {
                         }
                     }
                 }
-                add_robust(&mut lp, row, spec, &b, &pieces, &mut forecast, &mut groups);
+                add_robust(&mut lp, row, spec, &b, k, &pieces, &mut forecast, &mut groups);
             }
         }
         // Input rows.
@@ -198,7 +205,7 @@ impl MpcLp {
                             b[c * h + i].terms.push((var, sign));
                         }
                     }
-                    add_robust(&mut lp, row, spec, &b, &pieces, &mut forecast, &mut groups);
+                    add_robust(&mut lp, row, spec, &b, j, &pieces, &mut forecast, &mut groups);
                 }
             }
         }
@@ -246,8 +253,7 @@ pub fn resolve_groups(problem: &LpProblem, groups: Vec<PieceGroup>) -> Vec<SlotG
     groups
         .into_iter()
         .map(|g| SlotGroup {
-            block: g.block,
-            coord: g.coord,
+            piece: g.piece,
             nu: g.nu,
             eta: g.eta,
             e: g.e,
@@ -260,48 +266,68 @@ pub fn resolve_groups(problem: &LpProblem, groups: Vec<PieceGroup>) -> Vec<SlotG
         .collect()
 }
 
+/// Index in [`MpcLp::pieces`] of coordinate 0 of a block's set: joint sets
+/// (`leads = None`) list ambient then solar; lead-aware sets list, for
+/// k = 1..H, the ambient then the solar set of the first k leads.
+pub fn piece_offset(h: usize, block: usize, leads: Option<usize>) -> usize {
+    match leads {
+        None => block * h,
+        Some(k) => k * (k - 1) + block * k,
+    }
+}
+
+/// The robust counterpart of `row` over the mode's set; `leads` is the number
+/// of leads the row depends on (floor k: k, input j: j), which picks the
+/// lead-aware set.
+#[allow(clippy::too_many_arguments)]
 fn add_robust(
     lp: &mut LpBuilder,
     row: Row,
     spec: &LpSpec,
     b: &[Affine],
-    pieces: &[Vec<Pieces>; 2],
+    leads: usize,
+    pieces: &[Pieces],
     forecast: &mut Vec<ForecastEntry>,
     groups: &mut Vec<PieceGroup>,
 ) {
     let h = spec.horizon.h;
-    match spec.set {
-        LpSet::Nominal => {}
-        LpSet::Svc { ambient, solar } => {
-            let blocks = [(ambient, &b[..h], false), (solar, &b[h..], spec.physical_bounds)];
-            for (block, (set, bb, bound)) in blocks.into_iter().enumerate() {
-                let mut none = Vec::new();
-                let fc = if bound { &mut *forecast } else { &mut none };
-                match spec.formulation {
-                    Formulation::Plain => robust::svc_plain(lp, row, set, bb, bound, fc),
-                    Formulation::Substituted => robust::svc_substituted(lp, row, set, bb, bound, fc),
-                    Formulation::Knapsack => {
-                        robust::svc_knapsack(lp, row, set, &pieces[block], bb, bound, fc, PieceRows::All);
-                    }
-                    Formulation::Generated => {
-                        robust::svc_knapsack(
-                            lp,
-                            row,
-                            set,
-                            &pieces[block],
-                            bb,
-                            bound,
-                            fc,
-                            PieceRows::Slots {
-                                count: GENERATED_SLOTS,
-                                block,
-                                groups,
-                            },
-                        );
-                    }
-                }
+    let (ambient, solar, prefix) = match spec.set {
+        LpSet::Nominal => return,
+        LpSet::Budget(set) => {
+            robust::budget(lp, row, set, b, spec.physical_bounds, forecast);
+            return;
+        }
+        LpSet::Svc { ambient, solar } => (ambient, solar, None),
+        LpSet::SvcLead { ambient, solar } => (&ambient[leads - 1], &solar[leads - 1], Some(leads)),
+    };
+    let d = prefix.unwrap_or(h);
+    let blocks = [(ambient, &b[..d], false), (solar, &b[h..h + d], spec.physical_bounds)];
+    for (block, (set, bb, bound)) in blocks.into_iter().enumerate() {
+        let mut none = Vec::new();
+        let fc = if bound { &mut *forecast } else { &mut none };
+        let first = piece_offset(h, block, prefix);
+        match spec.formulation {
+            Formulation::Plain => robust::svc_plain(lp, row, set, bb, bound, fc),
+            Formulation::Substituted => robust::svc_substituted(lp, row, set, bb, bound, fc),
+            Formulation::Knapsack => {
+                robust::svc_knapsack(lp, row, set, &pieces[first..first + d], bb, bound, fc, PieceRows::All);
+            }
+            Formulation::Generated => {
+                robust::svc_knapsack(
+                    lp,
+                    row,
+                    set,
+                    &pieces[first..first + d],
+                    bb,
+                    bound,
+                    fc,
+                    PieceRows::Slots {
+                        count: GENERATED_SLOTS,
+                        first_piece: first,
+                        groups,
+                    },
+                );
             }
         }
-        LpSet::Budget(set) => robust::budget(lp, row, set, b, spec.physical_bounds, forecast),
     }
 }

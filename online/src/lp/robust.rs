@@ -239,9 +239,15 @@ impl Pieces {
         order.sort_by(|&i, &j| set.center(j, l).total_cmp(&set.center(i, l)).then(i.cmp(&j)));
         let (mut mass, mut value) = (0.0, 0.0);
         let mut coef = Vec::with_capacity(order.len());
+        let mut last_c = f64::NAN;
         for i in order {
             let c = set.center(i, l);
-            coef.push((-2.0 * c, -2.0 * (value - c * mass)));
+            // SVs with the same centre give the same line (solar errors at
+            // night are exactly 0 for many SVs): keep one.
+            if c != last_c {
+                coef.push((-2.0 * c, -2.0 * (value - c * mass)));
+                last_c = c;
+            }
             mass += set.alpha[i];
             value += set.alpha[i] * c;
         }
@@ -274,9 +280,8 @@ impl Pieces {
 /// The piece slots of one (robust row, block, coordinate) in the generated form.
 #[derive(Debug, Clone)]
 pub struct PieceGroup {
-    /// 0 ambient, 1 solar.
-    pub block: usize,
-    pub coord: usize,
+    /// Index of this coordinate's [`Pieces`] in the LP's piece list.
+    pub piece: usize,
     pub nu: usize,
     pub eta: usize,
     pub e: usize,
@@ -289,10 +294,11 @@ pub struct PieceGroup {
 pub enum PieceRows<'a> {
     /// Every piece, static.
     All,
-    /// `count` slots per coordinate, recorded in `groups` (values set later).
+    /// `count` slots per coordinate, recorded in `groups` (values set later);
+    /// coordinate l's pieces are entry `first_piece + l` of the LP's piece list.
     Slots {
         count: usize,
-        block: usize,
+        first_piece: usize,
         groups: &'a mut Vec<PieceGroup>,
     },
 }
@@ -350,7 +356,11 @@ pub fn svc_knapsack(
                 }
             }
         }
-        PieceRows::Slots { count, block, groups } => {
+        PieceRows::Slots {
+            count,
+            first_piece,
+            groups,
+        } => {
             for l in 0..d {
                 let slots = (0..count)
                     .map(|_| {
@@ -362,8 +372,7 @@ pub fn svc_knapsack(
                     })
                     .collect();
                 groups.push(PieceGroup {
-                    block,
-                    coord: l,
+                    piece: first_piece + l,
                     nu: nu + l,
                     eta,
                     e: e + l,

@@ -43,6 +43,12 @@ pub fn all_names() -> Vec<String> {
     v.push("DDRMPC".into());
     v.extend(FRONTIER_EPSILONS.iter().map(|(_, n)| n.to_string()));
     v.push("DDRMPC_wide".into());
+    v.push("DDRMPC_lead".into());
+    v.extend(
+        FRONTIER_EPSILONS
+            .iter()
+            .map(|(_, n)| n.replace("DDRMPC", "DDRMPC_lead")),
+    );
     v
 }
 
@@ -91,6 +97,14 @@ fn retheta(set: &mut SvcSet, name: &'static str, epsilon: f64) -> Result<(), Str
     set.theta = theta;
     set.epsilon = epsilon;
     set.order_statistic_k = k;
+    for (i, p) in set.prefixes.iter_mut().enumerate() {
+        let (theta, k) = theta_for(&p.calibration_scores, epsilon, set.beta).map_err(|e| StrategyError::Theta {
+            set: name,
+            reason: format!("prefix {}: {e}", i + 1),
+        })?;
+        p.theta = theta;
+        p.order_statistic_k = k;
+    }
     Ok(())
 }
 
@@ -128,11 +142,17 @@ pub fn strategies(
             "CEMPC" => mk(Kind::Mpc(Mode::Cempc), artifact),
             "DDRMPC" => mk(Kind::Mpc(Mode::Ddrmpc), artifact),
             "DDRMPC_wide" => mk(Kind::Mpc(Mode::Ddrmpc), wide.ok_or(StrategyError::NoWideArtifact)?),
+            "DDRMPC_lead" => mk(Kind::Mpc(Mode::DdrmpcLead), artifact),
             other => {
                 if let Some(omega) = other.strip_prefix("RMPC_").and_then(|o| o.parse::<u32>().ok()) {
                     mk(Kind::Mpc(Mode::Rmpc { omega: omega as f64 }), artifact)
                 } else if let Some(&(eps, _)) = FRONTIER_EPSILONS.iter().find(|(_, n)| *n == other) {
                     mk(Kind::Mpc(Mode::Ddrmpc), &Arc::new(with_epsilon(artifact, eps)?))
+                } else if let Some(&(eps, _)) = FRONTIER_EPSILONS
+                    .iter()
+                    .find(|(_, n)| n.replace("DDRMPC", "DDRMPC_lead") == other)
+                {
+                    mk(Kind::Mpc(Mode::DdrmpcLead), &Arc::new(with_epsilon(artifact, eps)?))
                 } else {
                     return Err(StrategyError::Unknown(other.to_string()));
                 }
@@ -355,6 +375,7 @@ mod tests {
             order_statistic_k: 45,
             train_hours_utc: vec![],
             calib_hours_utc: vec![],
+            prefixes: vec![],
         };
         retheta(&mut set, "ambient", 0.20).unwrap();
         assert!(set.theta < 22.5 && set.epsilon == 0.20 && set.theta == scores[set.order_statistic_k - 1]);
@@ -365,9 +386,11 @@ mod tests {
     #[test]
     fn names_are_the_summary_keys() {
         let n = all_names();
-        assert_eq!(n.len(), 15);
+        assert_eq!(n.len(), 19);
         assert_eq!(n[3], "RMPC_0");
         assert_eq!(n[9], "RMPC_6");
         assert_eq!(n[14], "DDRMPC_wide");
+        assert_eq!(n[15], "DDRMPC_lead");
+        assert_eq!(n[18], "DDRMPC_lead_e30");
     }
 }
