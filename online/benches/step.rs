@@ -1,5 +1,6 @@
 //! Step-time benchmark (`cargo bench -p ddrmpc-online --bench step`): medians
-//! over seeded winter hours, H = 5, 50 support vectors per set. For DDRMPC:
+//! over seeded winter hours, H = 5, 50 support vectors per set (or a fitted
+//! artifact given by `DDRMPC_BENCH_ARTIFACT`, e.g. `run`'s `artifact.ddrmpc`). For DDRMPC:
 //! building and solving the plain (λ, μ) LP from scratch, the substituted LP
 //! from scratch, and the warm path (one controller, data updates only);
 //! RMPC (Ω = 3) and CEMPC on the warm path. Ratios are to the plain build.
@@ -124,7 +125,7 @@ struct Hour {
     floors: Vec<f64>,
 }
 
-fn hours(n: usize) -> Vec<Hour> {
+fn hours(n: usize, n_states: usize) -> Vec<Hour> {
     let mut rng = Rng(7);
     (0..n)
         .map(|_| {
@@ -132,7 +133,7 @@ fn hours(n: usize) -> Vec<Hour> {
             let t_out = -8.0 + 12.0 * rng.uniform();
             let sunny = rng.uniform() < 0.5;
             Hour {
-                x0: vec![air, air - 1.5],
+                x0: (0..n_states).map(|i| if i == 0 { air } else { air - 1.5 }).collect(),
                 amb: (0..H).map(|k| t_out + 0.5 * k as f64).collect(),
                 sol: (0..H)
                     .map(|k| {
@@ -196,7 +197,7 @@ fn run(art: &Artifact, mode: Mode, formulation: Formulation, fresh: bool, hs: &[
             full += usize::from(f);
         }
     }
-    if !fresh && formulation == Formulation::Generated && mode == Mode::Ddrmpc {
+    if !fresh && formulation == Formulation::Generated && matches!(mode, Mode::Ddrmpc | Mode::DdrmpcLead) {
         println!(
             "  piece generation: {:.2} slot solves per step, full piece LP in {full} of {} steps",
             rounds as f64 / hs.len() as f64,
@@ -211,8 +212,21 @@ fn run(art: &Artifact, mode: Mode, formulation: Formulation, fresh: bool, hs: &[
 }
 
 fn main() {
-    let art = artifact();
-    let hs = hours(40);
+    // DDRMPC_BENCH_ARTIFACT=path: a fitted artifact (e.g. `run`'s artifact.ddrmpc) instead of the synthetic one.
+    let art = match std::env::var("DDRMPC_BENCH_ARTIFACT") {
+        Ok(path) => {
+            let a = ddrmpc_online::encoding::load(std::path::Path::new(&path)).expect("load the artifact");
+            println!(
+                "artifact {path} (site {}, {} + {} SVs)",
+                a.site.name,
+                a.sets.ambient.alpha.len(),
+                a.sets.solar.alpha.len()
+            );
+            a
+        }
+        Err(_) => artifact(),
+    };
+    let hs = hours(40, art.model.n_states());
     let opts = ControllerOptions::default();
     let forms = [
         ("plain", Formulation::Plain),
@@ -220,6 +234,7 @@ fn main() {
         ("knapsack", Formulation::Knapsack),
         ("generated", Formulation::Generated),
     ];
+    let modes_lead = !art.sets.ambient.prefixes.is_empty();
     for (name, f) in forms {
         let (v, r, nnz) = Controller::with_formulation(&art, Mode::Ddrmpc, opts, f)
             .expect("controller")
@@ -238,6 +253,14 @@ fn main() {
     )];
     for (name, f) in forms {
         cases.push((format!("DDRMPC {name}, warm"), Mode::Ddrmpc, f, false));
+    }
+    if modes_lead {
+        cases.push((
+            "DDRMPC-lead generated, warm".into(),
+            Mode::DdrmpcLead,
+            Formulation::Generated,
+            false,
+        ));
     }
     cases.push((
         "RMPC(3), warm".into(),

@@ -17,7 +17,7 @@ const HOURS: usize = 3;
 /// Decision hours of the `simulate` run with PB, RBC, CEMPC and RMPC_6 (a day: both floors).
 const SIM_HOURS: usize = 24;
 
-const STRATEGIES: [&str; 15] = [
+const STRATEGIES: [&str; 19] = [
     "PB",
     "RBC",
     "CEMPC",
@@ -33,6 +33,10 @@ const STRATEGIES: [&str; 15] = [
     "DDRMPC_e20",
     "DDRMPC_e30",
     "DDRMPC_wide",
+    "DDRMPC_lead",
+    "DDRMPC_lead_e10",
+    "DDRMPC_lead_e20",
+    "DDRMPC_lead_e30",
 ];
 
 fn root() -> PathBuf {

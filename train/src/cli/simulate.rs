@@ -1,7 +1,6 @@
 //! `ddrmpc-train simulate`: the closed-loop evaluation (DESIGN §8) of every
 //! strategy over a season, and its reports.
 
-use std::io::{IsTerminal, Write as _};
 use std::num::NonZeroUsize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -16,6 +15,7 @@ use ddrmpc_online::time::{format_utc, HOUR_S};
 use crate::cli::fit::site_inputs;
 use crate::observations::read_observations_csv;
 use crate::simulate::data::{eval_weather, read_forecast_archive, Location};
+use crate::simulate::progress::Progress;
 use crate::simulate::report::{write_reports, ReportContext, Written};
 use crate::simulate::strategies::all_names;
 use crate::simulate::{simulate, SimulateConfig, Simulation};
@@ -154,24 +154,10 @@ pub fn evaluate(
             req.forecasts.display()
         )
     })?;
-    let terminal = std::io::stderr().is_terminal();
     let started = Instant::now();
-    let mut last_pct = usize::MAX;
-    let sim = simulate(artifact, wide, weather, &req.config, |done, total| {
-        if terminal && total > 0 {
-            let pct = 100 * done / total;
-            if pct != last_pct {
-                last_pct = pct;
-                let bar = "#".repeat(pct / 4) + &" ".repeat(25 - pct / 4);
-                let mut e = std::io::stderr().lock();
-                let _ = write!(e, "\rsimulate [{bar}] {pct:3} % ({done}/{total} steps)");
-                let _ = e.flush();
-            }
-        }
-    })?;
-    if terminal {
-        eprintln!();
-    }
+    let mut progress = Progress::stderr(req.config.strategies.len(), weather.len());
+    let sim = simulate(artifact, wide, weather, &req.config, |done, _total| progress.tick(done))?;
+    progress.finish();
     eprintln!(
         "simulated {} strategies × {} hours in {:.1} s",
         sim.trajectories.len(),
