@@ -698,11 +698,13 @@ fn bad_lines(v: &Value, t_utc: i64, h: usize) -> Vec<(Vec<u8>, &'static str, boo
         with_raw(with_state(v.clone(), "air_c", json!("@@")), "NaN"),
         "malformed JSON",
     ));
-    // Out of f64 range: refused, though without the field's name (see the
-    // ignored test out_of_range_number_is_refused_naming_the_field).
+    // Out of f64 range: refused naming the field.
     let mut r = v.clone();
     r["forecast"]["temp_c"][1] = json!("@@");
-    raws.push((with_raw(r, "-1e999"), "malformed JSON"));
+    if let Some(o) = r.as_object_mut() {
+        o.remove("id");
+    }
+    raws.push((with_raw(r, "-1e999"), "forecast.temp_c[1]"));
     raws.push((b"[1, 2, 3]".to_vec(), "must be a JSON object"));
     raws.push((b"{\"time_utc\": \"\xff\xfe\"}".to_vec(), "not UTF-8"));
     // A valid request padded past the 64 KiB line limit.
@@ -954,9 +956,8 @@ fn malformed_lines_between_valid_ones_get_one_error_each() {
 
 /// A number JSON can write but f64 cannot hold (1e999, how a client's
 /// infinity often comes out) should be refused like "Infinity" is: naming the
-/// field. The line is refused, but only as "malformed JSON … column N".
+/// field.
 #[test]
-#[ignore = "ddrmpc-online: 1e999 is refused as malformed JSON without naming the field (protocol.rs promises the field)"]
 fn out_of_range_number_is_refused_naming_the_field() {
     let f = fitted();
     let lines = day_lines(&f, false);
@@ -1403,10 +1404,8 @@ fn air_only_requests_after_a_gap_reinitialise() {
 /// The line limit counts the bytes of the line without its terminator
 /// (protocol.rs `read_line_limited`: "without `\n` or `\r\n`", `TooLong`
 /// "terminator excluded"): a request of exactly 64 KiB must be served whether
-/// it ends in LF or CRLF. With CRLF the `\r` is counted, the line refused and
-/// reported as 65537 bytes long.
+/// it ends in LF or CRLF.
 #[test]
-#[ignore = "ddrmpc-online: a 65536-byte line ending in CRLF is refused as 65537 bytes long (the \\r is counted against the limit)"]
 fn line_limit_excludes_the_crlf_terminator() {
     let f = fitted();
     let line = day_lines(&f, false)[6].clone();

@@ -204,6 +204,14 @@ impl Server {
     fn reply(&mut self, line: &str) -> (String, bool) {
         let value: Value = match serde_json::from_str(line) {
             Ok(v) => v,
+            // serde_json refuses numbers beyond f64 (1e999) for the whole
+            // line; quote them so the field check below can name the field.
+            Err(e) if e.to_string().starts_with("number out of range") => {
+                match serde_json::from_str(&quote_huge_numbers(line)) {
+                    Ok(v) => v,
+                    Err(_) => return (error_line(None, &format!("malformed JSON: {e}")), true),
+                }
+            }
             Err(e) => return (error_line(None, &format!("malformed JSON: {e}")), true),
         };
         let id = value.as_object().and_then(|o| o.get("id")).cloned();
@@ -432,6 +440,40 @@ enum Line {
 
 /// Read one `\n`-terminated line into `buf` (without `\n` or `\r\n`), keeping
 /// at most `limit` bytes: a longer line is consumed and dropped as it streams.
+/// `line` with every number token outside strings that overflows f64
+/// replaced by a string naming it, e.g. `1e999` → `"out-of-range number 1e999"`.
+fn quote_huge_numbers(line: &str) -> String {
+    let bytes = line.as_bytes();
+    let mut out: Vec<u8> = Vec::with_capacity(line.len() + 32);
+    let (mut i, mut in_string, mut escaped) = (0, false, false);
+    while i < bytes.len() {
+        let b = bytes[i];
+        if in_string {
+            in_string = escaped || b != b'"';
+            escaped = !escaped && b == b'\\';
+        } else if b == b'"' {
+            in_string = true;
+        } else if b == b'-' || b.is_ascii_digit() {
+            let end = i + bytes[i..]
+                .iter()
+                .position(|c| !(c.is_ascii_digit() || matches!(c, b'-' | b'+' | b'.' | b'e' | b'E')))
+                .unwrap_or(bytes.len() - i);
+            let token = &line[i..end];
+            if token.parse::<f64>().is_ok_and(|v| v.is_infinite()) {
+                out.extend_from_slice(format!("\"out-of-range number {token}\"").as_bytes());
+            } else {
+                out.extend_from_slice(token.as_bytes());
+            }
+            i = end;
+            continue;
+        }
+        out.push(b);
+        i += 1;
+    }
+    // Only ASCII tokens were replaced, so the bytes stay UTF-8.
+    String::from_utf8(out).unwrap_or_else(|_| line.to_string())
+}
+
 fn read_line_limited<R: BufRead>(reader: &mut R, buf: &mut Vec<u8>, limit: usize) -> io::Result<Line> {
     buf.clear();
     let mut total: u64 = 0;
@@ -454,7 +496,8 @@ fn read_line_limited<R: BufRead>(reader: &mut R, buf: &mut Vec<u8>, limit: usize
             None => (chunk, None),
         };
         total += part.len() as u64;
-        if total as usize <= limit {
+        // One byte over the limit is kept: it may be the `\r` of a CRLF ending.
+        if total as usize <= limit + 1 {
             buf.extend_from_slice(part);
         } else {
             buf.clear();
@@ -465,8 +508,9 @@ fn read_line_limited<R: BufRead>(reader: &mut R, buf: &mut Vec<u8>, limit: usize
             break;
         }
     }
-    if buf.last() == Some(&b'\r') && total as usize <= limit {
+    if buf.last() == Some(&b'\r') && total as usize <= limit + 1 {
         buf.pop();
+        total -= 1;
     }
     if total as usize > limit {
         return Ok(Line::TooLong(total));

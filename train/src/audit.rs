@@ -161,6 +161,30 @@ fn coverage(flags: &[bool]) -> Coverage {
     }
 }
 
+/// The data contradict "P{w ∈ D} ≥ 1 − ε" when even the upper end of the
+/// coverage interval lies below 1 − ε.
+fn coverage_check(what: &str, c: &Coverage, epsilon: f64) -> Check {
+    let target = 1.0 - epsilon;
+    let contradicted = c.samples > 0 && c.ci_high < target;
+    check(
+        &format!("coverage of {what} does not contradict P >= 1 - epsilon"),
+        !contradicted,
+        format!(
+            "{}/{} inside, {:.0} % interval {:.4} .. {:.4} against {target:.4}{}",
+            c.inside,
+            c.samples,
+            100.0 * c.confidence,
+            c.ci_low,
+            c.ci_high,
+            if contradicted {
+                ": the data contradict the guarantee"
+            } else {
+                ""
+            }
+        ),
+    )
+}
+
 fn check(name: &str, ok: bool, detail: String) -> Check {
     Check {
         name: name.to_string(),
@@ -268,6 +292,8 @@ fn audit_set(
         ),
     ));
     let inside: Vec<bool> = w_season.iter().map(|u| set.score(u) <= set.theta).collect();
+    let cov = coverage(&inside);
+    checks.push(coverage_check("the set", &cov, set.epsilon));
     let mut prefixes = Vec::with_capacity(set.prefixes.len());
     for leads in 1..=set.prefixes.len() {
         let view = set.prefix_set(leads);
@@ -303,12 +329,18 @@ fn audit_set(
             ),
         ));
         let flags: Vec<bool> = w_season.iter().map(|u| view.score(&u[..leads]) <= view.theta).collect();
+        let c = coverage(&flags);
+        checks.push(coverage_check(
+            &format!("the lead-aware set of the first {leads} leads"),
+            &c,
+            set.epsilon,
+        ));
         prefixes.push(PrefixAudit {
             leads,
             theta: view.theta,
             order_statistic_k: k,
             max_score_rel_diff: max_rel,
-            coverage: coverage(&flags),
+            coverage: c,
         });
     }
     let audit = SetAudit {
@@ -323,7 +355,7 @@ fn audit_set(
         order_statistic_k: set.order_statistic_k,
         n_calib_needed: needed,
         max_score_rel_diff: max_rel,
-        coverage: coverage(&inside),
+        coverage: cov,
         guarantee: calibrate::guarantee_statement(name, set.n_calib, set.order_statistic_k, set.epsilon, set.beta),
         checks,
         prefixes,
@@ -466,6 +498,18 @@ impl std::fmt::Display for AuditReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn coverage_contradicts_only_when_the_whole_interval_is_below_target() {
+        // 90/100 inside: the 95 % interval is about 0.824 .. 0.951.
+        let c = coverage(&(0..100).map(|i| i < 90).collect::<Vec<_>>());
+        assert!(c.ci_high > 0.95 && c.ci_high < 0.96, "{c:?}");
+        assert!(coverage_check("x", &c, 0.05).ok);
+        assert!(!coverage_check("x", &c, 0.04).ok);
+        let all: Vec<bool> = vec![true; 45];
+        assert!(coverage_check("x", &coverage(&all), 0.05).ok);
+        assert!(coverage_check("x", &coverage(&[]), 0.05).ok);
+    }
 
     #[test]
     fn clopper_pearson_matches_closed_forms() {
