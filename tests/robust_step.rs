@@ -15,8 +15,8 @@ use std::process::Command;
 use ddrmpc_e2e::{binary, workspace_root};
 use ddrmpc_online::artifact::Artifact;
 use ddrmpc_online::lp::Formulation;
-use ddrmpc_online::step::{Controller, ControllerOptions, Mode, Status, StepInput};
-use ddrmpc_online::worst_case::{OracleSet, WorstCase, WorstCaseReport};
+use ddrmpc_online::step::{oracle_set, Controller, ControllerOptions, Mode, Status, StepInput};
+use ddrmpc_online::worst_case::{WorstCase, WorstCaseReport};
 use ddrmpc_train::samples::{error_samples, ErrorSamples};
 use ddrmpc_train::site::Site;
 
@@ -98,21 +98,7 @@ fn check_site(name: &str) {
     let mut oracles: Vec<WorstCase> = modes
         .iter()
         .map(|&m| {
-            let set = match m {
-                Mode::Ddrmpc => OracleSet::Svc {
-                    ambient: &art.sets.ambient,
-                    solar: &art.sets.solar,
-                },
-                Mode::DdrmpcLead => OracleSet::SvcLead {
-                    ambient: &art.sets.ambient,
-                    solar: &art.sets.solar,
-                },
-                Mode::Rmpc { omega } => OracleSet::Budget {
-                    sigma: &art.rmpc_sigma,
-                    omega,
-                },
-                Mode::Cempc => OracleSet::Nominal,
-            };
+            let set = oracle_set(&art, m);
             WorstCase::new(&art.model, h, art.site.ground_c, art.u_max_w, set, true).expect("oracle")
         })
         .collect();

@@ -270,6 +270,20 @@ impl SolvedLp {
     }
 }
 
+/// The set a mode's worst case is taken over, in physical units.
+pub fn oracle_set(artifact: &Artifact, mode: Mode) -> OracleSet<'_> {
+    let (ambient, solar) = (&artifact.sets.ambient, &artifact.sets.solar);
+    match mode {
+        Mode::Ddrmpc => OracleSet::Svc { ambient, solar },
+        Mode::DdrmpcLead => OracleSet::SvcLead { ambient, solar },
+        Mode::Rmpc { omega } => OracleSet::Budget {
+            sigma: &artifact.rmpc_sigma,
+            omega,
+        },
+        Mode::Cempc => OracleSet::Nominal,
+    }
+}
+
 /// A frozen controller: one artifact, one mode, LPs built once.
 pub struct Controller {
     mode: Mode,
@@ -414,21 +428,7 @@ impl Controller {
                 }),
             )?),
         };
-        let oracle = match mode {
-            Mode::Ddrmpc => OracleSet::Svc {
-                ambient: &artifact.sets.ambient,
-                solar: &artifact.sets.solar,
-            },
-            Mode::DdrmpcLead => OracleSet::SvcLead {
-                ambient: &artifact.sets.ambient,
-                solar: &artifact.sets.solar,
-            },
-            Mode::Rmpc { omega } => OracleSet::Budget {
-                sigma: &artifact.rmpc_sigma,
-                omega,
-            },
-            Mode::Cempc => OracleSet::Nominal,
-        };
+        let oracle = oracle_set(artifact, mode);
         let worst = WorstCase::with_method(
             &artifact.model,
             h,

@@ -11,8 +11,8 @@ use ddrmpc_online::lp::Formulation;
 use ddrmpc_online::model::{DiscreteModel, W_AMBIENT, W_SOLAR};
 use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::sets::{BudgetSet, SvcPolytope, WScale};
-use ddrmpc_online::step::{Controller, ControllerOptions, Mode, Status, StepInput};
-use ddrmpc_online::worst_case::{budget_support, svc_support, OracleSet, WorstCase, WorstCaseReport};
+use ddrmpc_online::step::{oracle_set, Controller, ControllerOptions, Mode, Status, StepInput};
+use ddrmpc_online::worst_case::{budget_support, svc_support, WorstCase, WorstCaseReport};
 
 /// SplitMix64: a seeded generator for test data.
 struct Rng(u64);
@@ -392,21 +392,7 @@ fn check_robust(art: &Artifact, mode: Mode, physical_bounds: bool, seed: u64) {
     let h = art.horizon;
     let opts = ControllerOptions { physical_bounds };
     let mut ctl = Controller::new(art, mode, opts).expect("controller");
-    let set = match mode {
-        Mode::Ddrmpc => OracleSet::Svc {
-            ambient: &art.sets.ambient,
-            solar: &art.sets.solar,
-        },
-        Mode::DdrmpcLead => OracleSet::SvcLead {
-            ambient: &art.sets.ambient,
-            solar: &art.sets.solar,
-        },
-        Mode::Rmpc { omega } => OracleSet::Budget {
-            sigma: &art.rmpc_sigma,
-            omega,
-        },
-        Mode::Cempc => OracleSet::Nominal,
-    };
+    let set = oracle_set(art, mode);
     let mut oracle =
         WorstCase::new(&art.model, h, art.site.ground_c, art.u_max_w, set, physical_bounds).expect("oracle");
     let mut rng = Rng(seed);

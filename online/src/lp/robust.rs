@@ -149,15 +149,7 @@ pub fn svc_plain(
             lp.push(row, mu + i * d + l, -c);
         }
     }
-    if let Some(pi) = pi {
-        for j in 0..d {
-            lp.nonneg(pi + j);
-            forecast.push(ForecastEntry {
-                handle: lp.push_tracked(row, pi + j, 0.0),
-                lead: j,
-            });
-        }
-    }
+    bound_multipliers(lp, row, pi, d, forecast);
 }
 
 /// Substituted form λ_i = η α_i 1 − μ_i with the aggregate ν = Σ_i μ_i.
@@ -190,39 +182,14 @@ pub fn svc_substituted(
             lp.push(r, mu + i * d + j, -1.0);
         }
     }
-    let sum_alpha: f64 = set.alpha.iter().sum();
-    for (j, bj) in b.iter().enumerate() {
-        let r = lp.eq_row(bj.constant);
-        let col_sum: f64 = (0..d).map(|l| set.q_at(l, j)).sum();
-        lp.push(r, eta, sum_alpha * col_sum);
-        for l in 0..d {
-            lp.push(r, nu + l, -2.0 * set.q_at(l, j));
-        }
-        if let Some(pi) = pi {
-            lp.push(r, pi + j, -1.0);
-        }
-        for &(var, coef) in &bj.terms {
-            lp.push(r, var, -coef);
-        }
-    }
-    let centre_sum: f64 = (0..n_sv)
-        .map(|i| set.alpha[i] * (0..d).map(|l| set.center(i, l)).sum::<f64>())
-        .sum();
-    lp.push(row, eta, set.theta + centre_sum);
+    aggregate_equalities(lp, set, b, eta, nu, pi);
+    lp.push(row, eta, eta_coefficient(set));
     for i in 0..n_sv {
         for l in 0..d {
             lp.push(row, mu + i * d + l, -2.0 * set.center(i, l));
         }
     }
-    if let Some(pi) = pi {
-        for j in 0..d {
-            lp.nonneg(pi + j);
-            forecast.push(ForecastEntry {
-                handle: lp.push_tracked(row, pi + j, 0.0),
-                lead: j,
-            });
-        }
-    }
+    bound_multipliers(lp, row, pi, d, forecast);
 }
 
 /// The pieces of one coordinate's knapsack term (module doc, knapsack form):
@@ -329,22 +296,7 @@ pub fn svc_knapsack(
         lp.push(r, nu + l, 1.0);
         lp.push(r, eta, -sum_alpha);
     }
-    let mut eq_rows = Vec::with_capacity(d);
-    for (j, bj) in b.iter().enumerate() {
-        let r = lp.eq_row(bj.constant);
-        eq_rows.push(r);
-        let col_sum: f64 = (0..d).map(|l| set.q_at(l, j)).sum();
-        lp.push(r, eta, sum_alpha * col_sum);
-        for l in 0..d {
-            lp.push(r, nu + l, -2.0 * set.q_at(l, j));
-        }
-        if let Some(pi) = pi {
-            lp.push(r, pi + j, -1.0);
-        }
-        for &(var, coef) in &bj.terms {
-            lp.push(r, var, -coef);
-        }
-    }
+    let eq_rows = aggregate_equalities(lp, set, b, eta, nu, pi);
     match rows {
         PieceRows::All => {
             for (l, pl) in pieces.iter().enumerate() {
@@ -381,13 +333,55 @@ pub fn svc_knapsack(
             }
         }
     }
-    let centre_sum: f64 = (0..set.n_sv())
-        .map(|i| set.alpha[i] * (0..d).map(|l| set.center(i, l)).sum::<f64>())
-        .sum();
-    lp.push(row, eta, set.theta + centre_sum);
+    lp.push(row, eta, eta_coefficient(set));
     for l in 0..d {
         lp.push(row, e + l, 1.0);
     }
+    bound_multipliers(lp, row, pi, d, forecast);
+    eq_rows
+}
+
+/// The d equality rows of the substituted and knapsack forms,
+/// (Σ_i α_i) η Qᵀ1 − 2 Qᵀν − π = b; returns them (rhs = b's constants).
+fn aggregate_equalities(
+    lp: &mut LpBuilder,
+    set: &SvcPolytope,
+    b: &[Affine],
+    eta: usize,
+    nu: usize,
+    pi: Option<usize>,
+) -> Vec<Row> {
+    let d = set.d;
+    let sum_alpha: f64 = set.alpha.iter().sum();
+    let mut eq_rows = Vec::with_capacity(d);
+    for (j, bj) in b.iter().enumerate() {
+        let r = lp.eq_row(bj.constant);
+        eq_rows.push(r);
+        let col_sum: f64 = (0..d).map(|l| set.q_at(l, j)).sum();
+        lp.push(r, eta, sum_alpha * col_sum);
+        for l in 0..d {
+            lp.push(r, nu + l, -2.0 * set.q_at(l, j));
+        }
+        if let Some(pi) = pi {
+            lp.push(r, pi + j, -1.0);
+        }
+        for &(var, coef) in &bj.terms {
+            lp.push(r, var, -coef);
+        }
+    }
+    eq_rows
+}
+
+/// η's coefficient in the robust row after the substitution: θ + Σ_i α_i 1ᵀ Q u⁽ⁱ⁾.
+fn eta_coefficient(set: &SvcPolytope) -> f64 {
+    let centre_sum: f64 = (0..set.n_sv())
+        .map(|i| set.alpha[i] * (0..set.d).map(|l| set.center(i, l)).sum::<f64>())
+        .sum();
+    set.theta + centre_sum
+}
+
+/// π ≥ 0 with its tracked coefficient v̂_j in the robust row (physical bound B).
+fn bound_multipliers(lp: &mut LpBuilder, row: Row, pi: Option<usize>, d: usize, forecast: &mut Vec<ForecastEntry>) {
     if let Some(pi) = pi {
         for j in 0..d {
             lp.nonneg(pi + j);
@@ -397,7 +391,6 @@ pub fn svc_knapsack(
             });
         }
     }
-    eq_rows
 }
 
 /// Budget set over all 2H components; `b` has length 2H (ambient then solar),
