@@ -1224,6 +1224,85 @@ fn closed_output_ends_the_process_cleanly() {
 }
 
 // ---------------------------------------------------------------------------
+// A retraining job killed while it runs.
+
+/// `ddrmpc-train fit` onto an existing artifact, SIGKILLed at points spread
+/// over its whole run (import, fit, calibration, the write itself): the
+/// artifact at the path is always the previous one or the new one, whole,
+/// and loads; the next fit completes normally.
+#[test]
+fn killed_retrain_leaves_the_previous_artifact_loadable() {
+    let f = fitted();
+    let old = std::fs::read(&f.path).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let site = workspace_root().join("data/sites/chicago-ohare.toml");
+    let fit = |seed: &str, work: &Path, out: &Path| {
+        let mut cmd = Command::new(binary("ddrmpc-train"));
+        cmd.arg("fit")
+            .arg("--site")
+            .arg(&site)
+            .args(["--max-train", "300", "--seed", seed, "--work"])
+            .arg(work)
+            .arg("-o")
+            .arg(out)
+            .current_dir(workspace_root())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null());
+        cmd
+    };
+    // The artifact the killed job would have written, and how long it takes.
+    let reference = dir.path().join("reference.ddrmpc");
+    let started = std::time::Instant::now();
+    // One work directory for every fit: the artifact records the path of the
+    // observations it was fitted on.
+    let work = dir.path().join("work");
+    let status = fit("8", &work, &reference).status().unwrap();
+    let full = started.elapsed();
+    assert!(status.success());
+    let new = std::fs::read(&reference).unwrap();
+    assert_ne!(old, new, "seed 8 must give another artifact than seed 7");
+
+    let target = dir.path().join("deployed.ddrmpc");
+    std::fs::write(&target, &old).unwrap();
+    let (mut killed, mut finished) = (0, 0);
+    for i in 0..12u32 {
+        // 0 %, 9 %, …, 100 % of a full run, then a little beyond.
+        let delay = full.mul_f64(f64::from(i) / 11.0 * 1.05);
+        let mut child = fit("8", &work, &target).spawn().unwrap();
+        std::thread::sleep(delay);
+        match child.try_wait().unwrap() {
+            Some(status) => {
+                assert!(status.success(), "the fit failed on its own: {status:?}");
+                finished += 1;
+            }
+            None => {
+                child.kill().unwrap();
+                child.wait().unwrap();
+                killed += 1;
+            }
+        }
+        let now = std::fs::read(&target).unwrap();
+        assert!(
+            now == old || now == new,
+            "kill {i} after {delay:?}: the artifact is neither the old nor the new one ({} bytes)",
+            now.len()
+        );
+        encoding::load(&target).unwrap_or_else(|e| panic!("kill {i} after {delay:?}: {e}"));
+        // Put the old one back for the next kill.
+        std::fs::write(&target, &old).unwrap();
+    }
+    assert!(
+        killed >= 6,
+        "only {killed} of 12 fits were killed before they ended (full run {full:?})"
+    );
+    // The job run again after the kills completes and replaces the artifact.
+    let status = fit("8", &work, &target).status().unwrap();
+    assert!(status.success());
+    assert_eq!(std::fs::read(&target).unwrap(), new);
+    eprintln!("killed retrain: {killed} killed, {finished} finished on their own, full run {full:?}");
+}
+
+// ---------------------------------------------------------------------------
 // Arguments.
 
 #[test]

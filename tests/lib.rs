@@ -2,6 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod soak;
+
 /// The workspace root (the parent of this package's directory).
 pub fn workspace_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

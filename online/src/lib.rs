@@ -7,6 +7,8 @@
 pub mod artifact;
 pub mod encoding;
 pub mod estimator;
+#[doc(hidden)]
+pub mod fuzz_checks;
 pub mod lp;
 pub mod model;
 pub mod protocol;

@@ -33,11 +33,19 @@ pub enum Mode {
 pub struct ControllerOptions {
     /// Intersect every robust set with B = {w_sol ≥ −v̂_sol} (DESIGN §4.4).
     pub physical_bounds: bool,
+    /// Compute `worst_case_air_c` after each solve (the deployed controller
+    /// always does). The closed-loop simulator, which only applies the
+    /// heating, turns it off: `worst_case_air_c` then repeats
+    /// `predicted_air_c` and `worst_case_ok` is false.
+    pub worst_case_report: bool,
 }
 
 impl Default for ControllerOptions {
     fn default() -> Self {
-        ControllerOptions { physical_bounds: true }
+        ControllerOptions {
+            physical_bounds: true,
+            worst_case_report: true,
+        }
     }
 }
 
@@ -296,6 +304,7 @@ pub struct Controller {
     /// The CEMPC LP the fallback of a robust mode uses.
     cempc: Option<SolvedLp>,
     worst: WorstCase,
+    worst_case_report: bool,
     free_air_c: Vec<f64>,
     solar_w_m2: Vec<f64>,
     report: WorstCaseReport,
@@ -448,6 +457,7 @@ impl Controller {
             main,
             cempc,
             worst,
+            worst_case_report: options.worst_case_report,
             free_air_c: vec![0.0; h],
             solar_w_m2: vec![0.0; h],
             report: WorstCaseReport {
@@ -556,6 +566,20 @@ impl Controller {
                         .sum::<f64>()
             })
             .collect();
+        if !self.worst_case_report {
+            return Ok(StepOutput {
+                heating_w: policy.h_w[0].clamp(0.0, self.u_max_w),
+                status,
+                worst_case_air_c: predicted_air_c.clone(),
+                predicted_air_c,
+                worst_case_ok: false,
+                solve_ms,
+                iterations,
+                max_slack_k,
+                objective_kwh: objective,
+                policy,
+            });
+        }
         let (worst_case_air_c, worst_case_ok) = match self.worst.evaluate(
             input.x0_c,
             input.forecast_ambient_c,

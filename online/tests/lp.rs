@@ -390,7 +390,10 @@ fn predicted_air_matches_model_simulation() {
 
 fn check_robust(art: &Artifact, mode: Mode, physical_bounds: bool, seed: u64) {
     let h = art.horizon;
-    let opts = ControllerOptions { physical_bounds };
+    let opts = ControllerOptions {
+        physical_bounds,
+        ..ControllerOptions::default()
+    };
     let mut ctl = Controller::new(art, mode, opts).expect("controller");
     let set = oracle_set(art, mode);
     let mut oracle =
@@ -543,7 +546,10 @@ fn every_formulation_has_the_plain_optimum() {
     let art = artifact(9, 5, 25);
     let mut rng = Rng(10);
     for pb in [true, false] {
-        let opts = ControllerOptions { physical_bounds: pb };
+        let opts = ControllerOptions {
+            physical_bounds: pb,
+            ..ControllerOptions::default()
+        };
         let build = |f| Controller::with_formulation(&art, Mode::Ddrmpc, opts, f).expect("controller");
         let mut plain = build(Formulation::Plain);
         let mut others = [
@@ -698,4 +704,38 @@ fn invalid_input_and_fallback_rule() {
         .expect("cempc")
         .step(&c.input());
     assert!((p.h_w[0] - cempc.heating_w).abs() <= 1e-3 * art.u_max_w);
+}
+
+#[test]
+fn switching_the_worst_case_report_off_changes_nothing_else() {
+    let art = artifact(31, 5, 40);
+    let mut rng = Rng(32);
+    let off = ControllerOptions {
+        worst_case_report: false,
+        ..ControllerOptions::default()
+    };
+    for mode in [Mode::Ddrmpc, Mode::DdrmpcLead, Mode::Rmpc { omega: 3.0 }, Mode::Cempc] {
+        let mut with = Controller::new(&art, mode, ControllerOptions::default()).unwrap();
+        let mut without = Controller::new(&art, mode, off).unwrap();
+        for _ in 0..4 {
+            let c = case(&mut rng, 5);
+            let (a, b) = (with.step(&c.input()), without.step(&c.input()));
+            assert_eq!(a.heating_w, b.heating_w, "{mode:?}");
+            assert_eq!(a.policy, b.policy, "{mode:?}");
+            assert_eq!(a.status, b.status, "{mode:?}");
+            assert_eq!(b.worst_case_air_c, b.predicted_air_c, "{mode:?}");
+            assert!(!b.worst_case_ok, "{mode:?}");
+            if mode != Mode::Cempc {
+                assert!(a.worst_case_ok, "{mode:?}");
+                // A robust plan's worst case is below its nominal prediction.
+                assert!(
+                    a.worst_case_air_c
+                        .iter()
+                        .zip(&a.predicted_air_c)
+                        .all(|(w, p)| *w <= p + 1e-9),
+                    "{mode:?}"
+                );
+            }
+        }
+    }
 }

@@ -8,7 +8,7 @@
 
 use std::fmt::Write as _;
 use std::fs;
-use std::io::{self, Write as _};
+use std::io;
 use std::path::{Path, PathBuf};
 
 use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
@@ -127,33 +127,11 @@ pub fn observations_csv_string(rows: &[ObservationRow]) -> String {
     out
 }
 
-/// Write `bytes` to `path` atomically: temporary file in the same directory,
-/// fsync, rename (a reader never sees a half-written file).
+/// Write `bytes` to `path` atomically (a reader sees the old file or the
+/// whole new one, never a half-written file): the controller crate's
+/// [`ddrmpc_online::encoding::write_atomic`], shared by every file `train` writes.
 pub fn write_file_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "path has no file name"))?;
-    let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
-    let result = (|| {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        drop(f);
-        fs::rename(&tmp, path)?;
-        // Persist the rename itself; not every platform can open a directory.
-        if let Ok(d) = fs::File::open(&dir) {
-            let _ = d.sync_all();
-        }
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    result
+    ddrmpc_online::encoding::write_atomic(path, bytes)
 }
 
 /// Write the observation file atomically. Rows must be sorted, unique, on the

@@ -24,6 +24,8 @@ use thiserror::Error;
 use crate::observations::ObservationRow;
 use crate::site::{IrradianceFormat, Season, Site, WeatherFormat};
 
+#[doc(hidden)]
+pub mod fuzz_checks;
 pub mod isd_lite;
 pub mod lcd;
 pub mod nsrdb;

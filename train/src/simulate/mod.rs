@@ -164,8 +164,10 @@ pub fn simulate(
     }
     let plant = build_plant(artifact, config)?;
     let list: Vec<Strategy> = strategies::strategies(&config.strategies, artifact, wide)?;
+    // The closed loop applies the heating only: no worst-case report.
     let options = ControllerOptions {
         physical_bounds: config.physical_bounds,
+        worst_case_report: false,
     };
     let done = AtomicUsize::new(0);
     let total = list.len() * weather.len();

@@ -1,0 +1,3 @@
+#![no_main]
+// Body: ddrmpc_online::fuzz_checks::artifact_bytes (also replayed by cargo test).
+libfuzzer_sys::fuzz_target!(|data: &[u8]| ddrmpc_online::fuzz_checks::artifact_bytes(data));
