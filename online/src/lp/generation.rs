@@ -16,13 +16,30 @@ use super::SlotGroup;
 /// Generation rounds before the caller falls back to the full piece LP.
 pub const MAX_ROUNDS: usize = 12;
 /// A piece is violated when it exceeds its epigraph variable by more than
-/// this, relative to max(1, |value|), in the row's units.
+/// max(PIECE_ABS_TOL, PIECE_TOL·|value|), in the row's units (K for a floor
+/// row, kW for an input row).
 pub const PIECE_TOL: f64 = 1e-8;
-/// A slot is free for a new piece when its slack exceeds this (relative).
+/// The absolute part of the violation test. Interior-point solutions leave
+/// multipliers of inactive blocks at ~1e-7 instead of 0; their pieces then
+/// differ by ~1e-8, which is solver noise, not a violation. 1e-7 K is ten
+/// times below the robustness tolerance the tests hold the controller to.
+pub const PIECE_ABS_TOL: f64 = 1e-7;
+/// Rounds in which a violated group with no free slot still takes the new
+/// piece in place of its slackest one. Dropping an active piece can undo
+/// progress, but a slot LP solve costs a tenth of the full piece LP: on
+/// real sets most such groups are multipliers at solver-noise level, whose
+/// pieces are all equal to ~1e-7, and one more round settles them.
+const FORCED_ROUNDS: usize = 6;
+/// A slot is free for a new piece when its slack exceeds
+/// max(PIECE_ABS_TOL, SLOT_FREE_TOL·|e|).
 const SLOT_FREE_TOL: f64 = 1e-6;
 
-fn rel(v: f64) -> f64 {
-    v.abs().max(1.0)
+fn violation_tol(v: f64) -> f64 {
+    (PIECE_TOL * v.abs()).max(PIECE_ABS_TOL)
+}
+
+fn free_tol(e: f64) -> f64 {
+    (SLOT_FREE_TOL * e.abs()).max(PIECE_ABS_TOL)
 }
 
 /// What a generated solve ended with.
@@ -113,7 +130,7 @@ impl Slots {
             if !solved || !sol.x.iter().all(|v| v.is_finite()) {
                 return Outcome::Incomplete;
             }
-            let overflow = self.separate(&sol.x);
+            let overflow = self.separate(&sol.x, self.rounds < FORCED_ROUNDS);
             if self.update_nz.is_empty() && !overflow {
                 return Outcome::Exact;
             }
@@ -133,8 +150,10 @@ impl Slots {
     }
 
     /// Put the most violated piece of each violated group into its slackest
-    /// slot, recording the updates; true when some violated group had no free slot.
-    fn separate(&mut self, x: &[f64]) -> bool {
+    /// slot, recording the updates. A group with no free slot (every slot's
+    /// piece active) has its slackest slot replaced all the same while
+    /// `force`; otherwise that is an overflow, and the result is true.
+    fn separate(&mut self, x: &[f64], force: bool) -> bool {
         let mut overflow = false;
         self.update_nz.clear();
         self.update_values.clear();
@@ -142,7 +161,7 @@ impl Slots {
             let (nu, eta, e) = (x[g.nu], x[g.eta], x[g.e]);
             let pl = &self.pieces[g.piece];
             let (p, v) = pl.argmax(nu, eta);
-            if v <= e + PIECE_TOL * rel(v) {
+            if v <= e + violation_tol(v) {
                 continue;
             }
             if slots.contains(&p) {
@@ -154,7 +173,7 @@ impl Slots {
                 .map(|(q, &sp)| (q, e - pl.value(sp, nu, eta)))
                 .max_by(|a, b| a.1.total_cmp(&b.1))
                 .expect("a group has slots");
-            if slack <= SLOT_FREE_TOL * rel(e) {
+            if slack <= free_tol(e) && !force {
                 overflow = true;
                 continue;
             }
