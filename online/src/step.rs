@@ -154,10 +154,17 @@ pub const SOLVE_TIME_LIMIT_S: f64 = 10.0;
 
 fn solver_settings() -> DefaultSettings<f64> {
     // Data updates need the problem as given: no presolve, explicit zeros kept.
+    // Iterative refinement of the KKT solves off: on these LPs it took 45 %
+    // of every solve (NYC season: 17.1 → 9.2 ms per DDRMPC step, RMPC
+    // 0.55 → 0.34 ms) for the same iteration counts and the same decisions.
+    // Convergence is judged on the true residuals of each iterate either
+    // way; the tests hold every formulation to the plain LP's optimum (1e-6
+    // relative) and every plan to the independent worst case (1e-6 K).
     DefaultSettingsBuilder::default()
         .verbose(false)
         .presolve_enable(false)
         .input_sparse_dropzeros(false)
+        .iterative_refinement_enable(false)
         .max_iter(200)
         .time_limit(SOLVE_TIME_LIMIT_S)
         .build()
