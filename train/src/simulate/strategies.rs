@@ -289,6 +289,16 @@ pub fn run_all(
     done: &AtomicUsize,
     mut on_tick: impl FnMut(),
 ) -> Result<Vec<Trajectory>, StrategyError> {
+    // Longest first (SVC modes, then RMPC, then the rest), so that no worker
+    // is left alone with a long strategy at the end; results stay in input order.
+    let cost = |s: &Strategy| match s.kind {
+        Kind::Mpc(Mode::Ddrmpc) => 0,
+        Kind::Mpc(Mode::DdrmpcLead) => 1,
+        Kind::Mpc(Mode::Rmpc { .. }) => 2,
+        _ => 3,
+    };
+    let mut order: Vec<usize> = (0..strategies.len()).collect();
+    order.sort_by_key(|&j| cost(&strategies[j]));
     let next = AtomicUsize::new(0);
     let workers = threads.clamp(1, strategies.len().max(1));
     let mut results: Vec<Option<Result<Trajectory, StrategyError>>> = (0..strategies.len()).map(|_| None).collect();
@@ -298,8 +308,10 @@ pub fn run_all(
                 scope.spawn(|| {
                     let mut mine = Vec::new();
                     loop {
-                        let j = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(s) = strategies.get(j) else { break };
+                        let Some(&j) = order.get(next.fetch_add(1, Ordering::Relaxed)) else {
+                            break;
+                        };
+                        let s = &strategies[j];
                         mine.push((j, run_strategy(s, plant, weather, options, done)));
                     }
                     mine
