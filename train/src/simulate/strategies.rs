@@ -307,12 +307,8 @@ pub fn run_all(
             .map(|_| {
                 scope.spawn(|| {
                     let mut mine = Vec::new();
-                    loop {
-                        let Some(&j) = order.get(next.fetch_add(1, Ordering::Relaxed)) else {
-                            break;
-                        };
-                        let s = &strategies[j];
-                        mine.push((j, run_strategy(s, plant, weather, options, done)));
+                    while let Some(&j) = order.get(next.fetch_add(1, Ordering::Relaxed)) {
+                        mine.push((j, run_strategy(&strategies[j], plant, weather, options, done)));
                     }
                     mine
                 })
