@@ -74,10 +74,13 @@ pub struct WorstCaseReport {
 }
 
 fn settings() -> DefaultSettings<f64> {
+    // No iterative refinement, as for the controller's LP (`step.rs`): the
+    // same iterations and answers at about half the time per solve.
     DefaultSettingsBuilder::default()
         .verbose(false)
         .presolve_enable(false)
         .input_sparse_dropzeros(false)
+        .iterative_refinement_enable(false)
         .max_iter(500)
         .build()
         .expect("valid clarabel settings")
@@ -393,6 +396,42 @@ enum Oracle {
         solar: Vec<SvcOracle>,
     },
     Budget(Box<SupportLp>),
+    /// The budget set by the greedy knapsack of [`budget_support_greedy`].
+    BudgetGreedy {
+        sigma: Vec<f64>,
+        omega: f64,
+        bound: bool,
+        /// −(lower bound) of each coordinate (∞ where unbounded).
+        room: Vec<f64>,
+        buf: Vec<(f64, f64)>,
+    },
+}
+
+/// min cᵀw over {Σ_m |w_m|/σ_m ≤ Ω, w_m = 0 where σ_m ≤ 0, w_m ≥ −room_m}
+/// (room_m ≥ 0, ∞ for no bound) in closed form: a continuous knapsack.
+/// Moving w_m against the sign of c_m lowers the objective by |c_m|σ_m per
+/// unit of budget, for at most room_m/σ_m units when that direction is
+/// negative; the budget goes to the best rates first. `buf` is scratch.
+pub fn budget_support_greedy(sigma: &[f64], omega: f64, c: &[f64], room: &[f64], buf: &mut Vec<(f64, f64)>) -> f64 {
+    buf.clear();
+    for m in 0..c.len() {
+        if sigma[m] <= 0.0 || c[m] == 0.0 {
+            continue;
+        }
+        let capacity = if c[m] > 0.0 { room[m] / sigma[m] } else { f64::INFINITY };
+        buf.push((c[m].abs() * sigma[m], capacity));
+    }
+    buf.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let (mut left, mut value) = (omega, 0.0);
+    for &(rate, capacity) in buf.iter() {
+        if left <= 0.0 {
+            break;
+        }
+        let used = capacity.min(left);
+        value -= rate * used;
+        left -= used;
+    }
+    value
 }
 
 /// Worst-case evaluator for one model, horizon and set; LPs built once.
@@ -460,6 +499,13 @@ impl WorstCase {
                     solar: build("solar lead-aware sets", solar, physical_bounds)?,
                 }
             }
+            OracleSet::Budget { sigma, omega } if method == Method::Knapsack => Oracle::BudgetGreedy {
+                sigma: sigma.to_vec(),
+                omega,
+                bound: physical_bounds,
+                room: vec![f64::INFINITY; sigma.len()],
+                buf: Vec::with_capacity(sigma.len()),
+            },
             OracleSet::Budget { sigma, omega } => Oracle::Budget(Box::new(budget_lp(sigma, omega, physical_bounds)?)),
         };
         let n = model.n_states();
@@ -497,6 +543,13 @@ impl WorstCase {
                     ambient[leads - 1].min(&self.coef[..leads])? + solar[leads - 1].min(&self.coef[h..h + leads])?
                 }
                 Oracle::Budget(lp) => lp.min(&self.coef)?,
+                Oracle::BudgetGreedy {
+                    sigma,
+                    omega,
+                    room,
+                    buf,
+                    ..
+                } => budget_support_greedy(sigma, *omega, &self.coef, room, buf),
             })
     }
 
@@ -521,6 +574,13 @@ impl WorstCase {
                 }
             }
             Oracle::Budget(lp) => lp.set_bound(forecast_solar_w_m2)?,
+            Oracle::BudgetGreedy { bound, room, .. } => {
+                if *bound {
+                    for (r, s) in room[h..].iter_mut().zip(forecast_solar_w_m2) {
+                        *r = s.max(0.0);
+                    }
+                }
+            }
         }
         report.air_min_c.resize(h, 0.0);
         report.u_min_w.resize(h, 0.0);

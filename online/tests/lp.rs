@@ -739,3 +739,103 @@ fn switching_the_worst_case_report_off_changes_nothing_else() {
         }
     }
 }
+
+#[test]
+fn greedy_budget_support_matches_the_budget_lp() {
+    use ddrmpc_online::worst_case::budget_support_greedy;
+    let mut rng = Rng(41);
+    let mut buf = Vec::new();
+    for case in 0..200 {
+        let h = 1 + case % 6;
+        let sigma: Vec<f64> = (0..2 * h)
+            .map(|_| {
+                if rng.uniform() < 0.15 {
+                    0.0
+                } else {
+                    0.1 + 3.0 * rng.uniform()
+                }
+            })
+            .collect();
+        let omega = if case % 10 == 0 { 0.0 } else { 6.0 * rng.uniform() };
+        let c: Vec<f64> = (0..2 * h)
+            .map(|_| if rng.uniform() < 0.2 { 0.0 } else { rng.normal() })
+            .collect();
+        let bounded = case % 2 == 0;
+        let lower: Vec<f64> = (0..h).map(|_| -2.0 * rng.uniform()).collect();
+        let mut room = vec![f64::INFINITY; 2 * h];
+        if bounded {
+            for t in 0..h {
+                room[h + t] = -lower[t];
+            }
+        }
+        let greedy = budget_support_greedy(&sigma, omega, &c, &room, &mut buf);
+        let neg: Vec<f64> = c.iter().map(|v| -v).collect();
+        let lp = -budget_support(&sigma, omega, &neg, bounded.then_some(&lower[..])).unwrap();
+        assert!(
+            rel_diff(greedy, lp) <= 1e-6,
+            "case {case}: greedy {greedy} against the LP {lp} (σ {sigma:?}, Ω {omega}, c {c:?})"
+        );
+    }
+}
+
+#[test]
+fn rmpc_report_by_greedy_equals_the_primal_oracle() {
+    use ddrmpc_online::worst_case::Method;
+    let art = artifact(43, 5, 30);
+    let mut rng = Rng(44);
+    for omega in [0.0, 1.5, 6.0] {
+        let mode = Mode::Rmpc { omega };
+        let mut ctl = Controller::new(&art, mode, ControllerOptions::default()).unwrap();
+        let mut oracles: Vec<WorstCase> = [Method::Primal, Method::Knapsack]
+            .into_iter()
+            .map(|m| {
+                WorstCase::with_method(
+                    &art.model,
+                    5,
+                    art.site.ground_c,
+                    art.u_max_w,
+                    oracle_set(&art, mode),
+                    true,
+                    m,
+                )
+                .unwrap()
+            })
+            .collect();
+        for _ in 0..6 {
+            let c = case(&mut rng, 5);
+            let out = ctl.step(&c.input());
+            let mut reports: Vec<WorstCaseReport> = (0..2)
+                .map(|_| WorstCaseReport {
+                    air_min_c: vec![],
+                    u_min_w: vec![],
+                    u_max_w: vec![],
+                })
+                .collect();
+            for (o, r) in oracles.iter_mut().zip(reports.iter_mut()) {
+                o.evaluate(&c.x0, &c.amb, &c.sol, &out.policy, true, r).unwrap();
+            }
+            for k in 0..5 {
+                assert!(
+                    (reports[0].air_min_c[k] - reports[1].air_min_c[k]).abs() <= 1e-6,
+                    "Ω {omega} k {k}: primal {} greedy {}",
+                    reports[0].air_min_c[k],
+                    reports[1].air_min_c[k]
+                );
+                let tol_w = 1e-7 * art.u_max_w;
+                assert!(
+                    (reports[0].u_min_w[k] - reports[1].u_min_w[k]).abs() <= tol_w,
+                    "Ω {omega} k {k}"
+                );
+                assert!(
+                    (reports[0].u_max_w[k] - reports[1].u_max_w[k]).abs() <= tol_w,
+                    "Ω {omega} k {k}"
+                );
+                // The controller's own report is the greedy one.
+                assert!(
+                    (out.worst_case_air_c[k] - reports[1].air_min_c[k]).abs() <= 1e-9,
+                    "Ω {omega} k {k}"
+                );
+            }
+        }
+    }
+}
