@@ -10,21 +10,21 @@ for t in artifact protocol isd_lite lcd nsrdb; do
     [ -d "seeds/$t" ] && cp -n seeds/"$t"/* "corpus/$t/" 2>/dev/null || true
     [ -d "regressions/$t" ] && cp -n regressions/"$t"/* "corpus/$t/" 2>/dev/null || true
 done
-gzip -dc ../data/noaa/725300-2016.gz | head -n 200 > corpus/isd_lite/chicago-2016-head
-gzip -dc ../data/noaa/725300-2017.gz | tail -n 200 > corpus/isd_lite/chicago-2017-tail
+{ gzip -dc ../data/noaa/725300-2016.gz || true; } | head -n 200 > corpus/isd_lite/chicago-2016-head
+{ gzip -dc ../data/noaa/725300-2017.gz || true; } | tail -n 200 > corpus/isd_lite/chicago-2017-tail
 nyc=../../shared/data/nyc
 if [ -d "$nyc" ]; then
     # lcd_bytes: the first byte picks offset and unit (8: UTC−5, none;
     # 35: UTC−5, celsius; 62: UTC−5, fahrenheit).
     for b in 8 35 62; do
-        { printf "\\$(printf %03o "$b")"; head -n 120 "$nyc/jfk-lcd-2017-2018-jan-jun.csv"; } > "corpus/lcd/jfk-head-$b"
+        { printf "\\$(printf %03o "$b")"; head -n 120 "$nyc/jfk-lcd-2017-2018-jan-jun.csv" || true; } > "corpus/lcd/jfk-head-$b"
     done
     head -n 120 "$nyc/nsrdb-1245973-2017.csv" > corpus/nsrdb/nsrdb-2017-head
     head -n 3 "$nyc/nsrdb-1245973-2018.csv" > corpus/nsrdb/nsrdb-2018-header
 fi
 # A real fitted artifact, if one has been written by `ddrmpc-train run`.
-for a in ../artifacts/*.ddrmpc; do
+for a in ../artifacts/*/artifact.ddrmpc; do
     [ -f "$a" ] || continue
-    { printf '\001'; cat "$a"; } > "corpus/artifact/$(basename "$a").file"
+    { printf '\001'; cat "$a"; } > "corpus/artifact/$(basename "$(dirname "$a")").file"
 done
 ls corpus/* | head -50

@@ -8,8 +8,9 @@
 //! The season comes from the work directory of `ddrmpc-train fit --work DIR`
 //! (`observations.csv`, `forecasts.csv`). The plant is the artifact's own
 //! model driven by the observed weather and the answered heating. Each pass
-//! through the season is shifted 364 days later than the one before (whole
-//! weeks; the sun at the same hour moves by a day), so time never goes back.
+//! through the replayed hours is shifted later than the one before by the
+//! smallest multiple of 364 days (whole weeks) beyond their span, so time
+//! never goes back; the sun at the same hour moves by a day or two.
 
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader, Write};
@@ -21,8 +22,11 @@ use ddrmpc_online::artifact::Artifact;
 use ddrmpc_online::time::{format_utc, parse_utc};
 use serde_json::{json, Value};
 
-/// Shift between passes through the season [s]: 52 weeks.
-const PASS_SHIFT_S: i64 = 364 * 86_400;
+/// Air temperature the vents hold the replayed greenhouse under [°C]: the
+/// data run through summer, when an unvented house would pass 70 °C.
+const VENT_C: f64 = 35.0;
+/// Passes through the season are shifted by multiples of this [s]: 52 weeks.
+const PASS_UNIT_S: i64 = 364 * 86_400;
 
 #[derive(Debug, Clone)]
 pub struct SoakOptions {
@@ -40,6 +44,8 @@ pub struct SoakOptions {
     pub modes: Vec<String>,
     /// Resident memory is sampled every this many lines.
     pub rss_every: usize,
+    /// Replay only the first N hours of the work directory's data (0: all).
+    pub season_hours: usize,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -62,6 +68,10 @@ pub struct SoakReport {
     pub latency_max_ms: f64,
     pub wall_s: f64,
     pub exit_ok: bool,
+    /// Complete passes through the replayed hours.
+    pub passes: i64,
+    /// The first error answer to a valid line, if any.
+    pub first_error: Option<String>,
 }
 
 impl std::fmt::Display for SoakReport {
@@ -76,6 +86,9 @@ impl std::fmt::Display for SoakReport {
             "answers {}; valid lines answered with an error {}; malformed lines answered without one {}",
             self.answered, self.errors_for_valid, self.answers_for_malformed
         )?;
+        if let Some(e) = &self.first_error {
+            writeln!(f, "first error for a valid line: {e}")?;
+        }
         let mut st: Vec<_> = self.statuses.iter().collect();
         st.sort();
         writeln!(f, "statuses {st:?}")?;
@@ -86,7 +99,8 @@ impl std::fmt::Display for SoakReport {
         )?;
         write!(
             f,
-            "latency median {:.3} ms, p99 {:.3} ms, max {:.3} ms; exit {}",
+            "{} passes; latency median {:.3} ms, p99 {:.3} ms, max {:.3} ms; exit {}",
+            self.passes,
             self.latency_median_ms,
             self.latency_p99_ms,
             self.latency_max_ms,
@@ -243,7 +257,12 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 pub fn run_soak(opts: &SoakOptions) -> Result<SoakReport, String> {
     let art = ddrmpc_online::encoding::load(&opts.artifact).map_err(|e| e.to_string())?;
     let h = art.horizon;
-    let hours = season(&opts.work, h)?;
+    let mut hours = season(&opts.work, h)?;
+    if opts.season_hours > 0 {
+        hours.truncate(opts.season_hours);
+    }
+    let span_s = hours.last().map_or(0, |l| l.t_utc) - hours[0].t_utc + 3600;
+    let pass_shift_s = (span_s + PASS_UNIT_S - 1) / PASS_UNIT_S * PASS_UNIT_S;
     let mut child = Command::new(&opts.online)
         .arg("--artifact")
         .arg(&opts.artifact)
@@ -275,12 +294,14 @@ pub fn run_soak(opts: &SoakOptions) -> Result<SoakReport, String> {
         latency_max_ms: f64::NAN,
         wall_s: 0.0,
         exit_ok: false,
+        passes: 0,
+        first_error: None,
     };
     let mut answer = String::new();
     let (mut hour_i, mut pass) = (0usize, 0i64);
     for line_no in 0..opts.requests {
         let s = &hours[hour_i];
-        let t = s.t_utc + pass * PASS_SHIFT_S;
+        let t = s.t_utc + pass * pass_shift_s;
         let bad = opts.malformed_every > 0 && line_no % opts.malformed_every == opts.malformed_every - 1;
         let mut bytes = if bad {
             malformed(line_no / opts.malformed_every, t, h)
@@ -325,19 +346,26 @@ pub fn run_soak(opts: &SoakOptions) -> Result<SoakReport, String> {
             report.answers_for_malformed += usize::from(!is_error);
         } else {
             report.valid += 1;
-            if is_error {
+            let heating = if is_error {
                 report.errors_for_valid += 1;
+                if report.first_error.is_none() {
+                    report.first_error = Some(format!("line {}: {}", line_no + 1, answer.trim()));
+                }
+                // The hour goes by all the same, unheated.
+                0.0
             } else {
                 let status = v["status"].as_str().unwrap_or("?").to_string();
                 *report.statuses.entry(status).or_default() += 1;
-                let heating = v["heating_w"].as_f64().unwrap_or(0.0);
-                x = plant_step(&art, &x, heating, s.observed_ghi_w_m2, s.observed_temp_c);
-                hour_i += 1;
-                if hour_i == hours.len() {
-                    hour_i = 0;
-                    pass += 1;
-                    x = vec![20.0; art.model.n_states()];
-                }
+                v["heating_w"].as_f64().unwrap_or(0.0)
+            };
+            x = plant_step(&art, &x, heating, s.observed_ghi_w_m2, s.observed_temp_c);
+            // Vents hold the air at or below VENT_C (DESIGN §8's plant).
+            x[0] = x[0].min(VENT_C);
+            hour_i += 1;
+            if hour_i == hours.len() {
+                hour_i = 0;
+                pass += 1;
+                x = vec![20.0; art.model.n_states()];
             }
         }
         if line_no == 0 {
@@ -359,6 +387,7 @@ pub fn run_soak(opts: &SoakOptions) -> Result<SoakReport, String> {
         return Err(format!("answers beyond the last request: {rest:?}"));
     }
     report.exit_ok = child.wait().map(|s| s.success()).unwrap_or(false);
+    report.passes = pass;
     report.wall_s = start.elapsed().as_secs_f64();
     latencies.sort_by(f64::total_cmp);
     report.latency_median_ms = percentile(&latencies, 0.5);

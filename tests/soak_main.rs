@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! ddrmpc-soak --artifact FILE --work DIR [--requests N] [--malformed-every K]
-//!             [--modes ddrmpc,rmpc:3,...] [--online BIN] [--json]
+//!             [--modes ddrmpc,rmpc:3,...] [--season-hours N] [--online BIN] [--json]
 //! ```
 //! `--online` defaults to the `ddrmpc-online` beside this binary (the same
 //! profile directory). Exit 0 when every valid line was answered, every
@@ -15,7 +15,7 @@ use std::process::ExitCode;
 use ddrmpc_e2e::soak::{run_soak, SoakOptions};
 
 const USAGE: &str = "usage: ddrmpc-soak --artifact FILE --work DIR [--requests N] [--malformed-every K] \
-                     [--modes ddrmpc,rmpc:3,...] [--online BIN] [--json]";
+                     [--modes ddrmpc,rmpc:3,...] [--season-hours N] [--online BIN] [--json]";
 
 fn parse() -> Result<(SoakOptions, bool), String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
@@ -27,6 +27,7 @@ fn parse() -> Result<(SoakOptions, bool), String> {
         malformed_every: 100,
         modes: Vec::new(),
         rss_every: 1000,
+        season_hours: 0,
     };
     let mut json = false;
     let mut args = std::env::args().skip(1);
@@ -41,6 +42,11 @@ fn parse() -> Result<(SoakOptions, bool), String> {
                 opts.malformed_every = value("--malformed-every")?
                     .parse()
                     .map_err(|e| format!("--malformed-every: {e}"))?
+            }
+            "--season-hours" => {
+                opts.season_hours = value("--season-hours")?
+                    .parse()
+                    .map_err(|e| format!("--season-hours: {e}"))?
             }
             "--modes" => opts.modes = value("--modes")?.split(',').map(String::from).collect(),
             "--json" => json = true,

@@ -1,6 +1,7 @@
 //! A short soak (the long one is `ddrmpc-soak`, README "Reliability"): a
-//! fitted Chicago artifact, 1500 lines of a real season replayed in closed
-//! loop through the debug `ddrmpc-online`, 1 % malformed, every mode in turn.
+//! fitted Chicago artifact, the first 400 hours of a real season replayed in
+//! closed loop through the debug `ddrmpc-online` for 1500 lines (three passes),
+//! 1 % malformed, every mode in turn.
 
 use std::process::Command;
 
@@ -45,6 +46,9 @@ fn short_soak_answers_every_line_with_flat_memory() {
             .map(|s| s.to_string())
             .collect(),
         rss_every: 50,
+        // 400 hours replayed in a loop: the 1500 lines wrap around three
+        // times, as the long soak does.
+        season_hours: 400,
     };
     let r = run_soak(&opts).expect("the soak runs");
     eprintln!("{r}");
@@ -52,7 +56,8 @@ fn short_soak_answers_every_line_with_flat_memory() {
     assert_eq!(r.malformed, 15);
     assert_eq!(r.valid, 1485);
     assert_eq!(r.answered, r.requests, "one answer per line");
-    assert_eq!(r.errors_for_valid, 0, "a valid line got an error");
+    assert!(r.passes >= 3, "{} passes", r.passes);
+    assert_eq!(r.errors_for_valid, 0, "a valid line got an error: {:?}", r.first_error);
     assert_eq!(r.answers_for_malformed, 0, "a malformed line was served");
     assert!(r.exit_ok, "the controller did not exit 0 at EOF");
     assert_eq!(r.statuses.get("fallback"), None, "{:?}", r.statuses);
