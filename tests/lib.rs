@@ -1,4 +1,5 @@
 //! Helpers for the end-to-end tests: paths of the workspace and its binaries.
+#![forbid(unsafe_code)]
 
 use std::path::{Path, PathBuf};
 

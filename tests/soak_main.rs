@@ -8,6 +8,7 @@
 //! profile directory). Exit 0 when every valid line was answered, every
 //! malformed line got an error and the controller exited 0; 1 otherwise;
 //! 2 for bad arguments.
+#![forbid(unsafe_code)]
 
 use std::path::PathBuf;
 use std::process::ExitCode;

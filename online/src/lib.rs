@@ -3,6 +3,7 @@
 //! heating power by solving a robust MPC step as an LP on clarabel.
 //!
 //! Nothing here knows about CSV, polars, plotting or training.
+#![forbid(unsafe_code)]
 
 pub mod artifact;
 pub mod encoding;

@@ -5,6 +5,7 @@
 //! Exit codes: 0 at end of input or when stdout is closed (broken pipe);
 //! 1 an I/O error on stdin/stdout; 2 bad arguments; 10–20 an unusable
 //! artifact (the refusal's code, `ddrmpc_online::encoding`).
+#![forbid(unsafe_code)]
 
 use std::io::{self, BufReader};
 use std::path::PathBuf;

@@ -3,6 +3,7 @@
 //! SVC-WGIK uncertainty sets and their calibration, the artifact writer, the
 //! audit, and the closed-loop evaluation. Uses `ddrmpc-online` as a library,
 //! so the simulated controller is the deployed controller.
+#![forbid(unsafe_code)]
 
 pub mod audit;
 pub mod calibrate;
