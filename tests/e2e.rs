@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
+use ddrmpc_e2e::soak::plant_step;
 use ddrmpc_e2e::{binary, run_with_timeout, wait_or_kill, workspace_root};
 use ddrmpc_online::artifact::{Artifact, FORMAT_VERSION};
 use ddrmpc_online::encoding::{self, HEADER_BYTES, MAX_PAYLOAD_BYTES};
@@ -154,28 +155,6 @@ fn floor_c(t_utc: i64) -> f64 {
     } else {
         NIGHT_FLOOR_C
     }
-}
-
-/// x⁺ = A x + B_u u + B_v v written out here, v in the model's named order.
-fn plant_step(art: &Artifact, x: &[f64], heating_w: f64, solar_w_m2: f64, ambient_c: f64) -> Vec<f64> {
-    let m = &art.model;
-    let v: Vec<f64> = m
-        .disturbances
-        .iter()
-        .map(|name| match name.as_str() {
-            "solar" => solar_w_m2,
-            "ambient" => ambient_c,
-            "ground" => art.site.ground_c,
-            other => panic!("unknown disturbance {other}"),
-        })
-        .collect();
-    (0..x.len())
-        .map(|i| {
-            let ax: f64 = m.a[i].iter().zip(x).map(|(a, x)| a * x).sum();
-            let bv: f64 = m.b_v[i].iter().zip(&v).map(|(b, v)| b * v).sum();
-            ax + m.b_u[i] * heating_w + bv
-        })
-        .collect()
 }
 
 // ---------------------------------------------------------------------------

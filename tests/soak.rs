@@ -181,7 +181,8 @@ fn season(work: &Path, h: usize) -> Result<Vec<SeasonHour>, String> {
     Ok(out)
 }
 
-/// x⁺ = A x + B_u u + B_v v, v in the model's named order.
+/// x⁺ = A x + B_u u + B_v v written out from the artifact's matrices, v in
+/// the model's named order (the ground at the site's ground temperature).
 pub fn plant_step(art: &Artifact, x: &[f64], heating_w: f64, solar_w_m2: f64, ambient_c: f64) -> Vec<f64> {
     let m = &art.model;
     let v: Vec<f64> = m
