@@ -93,3 +93,28 @@ pub fn wait_or_kill(child: &mut std::process::Child, timeout: std::time::Duratio
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
 }
+
+/// `ddrmpc-train fit --site SITE --max-train 300 --seed 7 --work DIR/work -o DIR/fitted.ddrmpc`
+/// (the quick real fit the end-to-end tests share); returns (artifact path, work dir).
+/// Panics with fit's stderr when it fails.
+pub fn fit_quick(site: &Path, dir: &Path) -> (PathBuf, PathBuf) {
+    let work = dir.join("work");
+    let out = dir.join("fitted.ddrmpc");
+    let run = std::process::Command::new(binary("ddrmpc-train"))
+        .arg("fit")
+        .arg("--site")
+        .arg(site)
+        .args(["--max-train", "300", "--seed", "7", "--work"])
+        .arg(&work)
+        .arg("-o")
+        .arg(&out)
+        .current_dir(workspace_root())
+        .output()
+        .expect("run ddrmpc-train fit");
+    assert!(
+        run.status.success(),
+        "fit failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    (out, work)
+}

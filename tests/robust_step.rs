@@ -10,9 +10,8 @@
 //! looser effective solver accuracy) are held to 1e-5.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-use ddrmpc_e2e::{binary, workspace_root};
+use ddrmpc_e2e::{fit_quick, workspace_root};
 use ddrmpc_online::artifact::Artifact;
 use ddrmpc_online::lp::Formulation;
 use ddrmpc_online::step::{oracle_set, Controller, ControllerOptions, Mode, Status, StepInput};
@@ -26,30 +25,7 @@ fn site_file(name: &str) -> PathBuf {
 
 /// Fit an artifact into `dir`; returns it with the evaluation-season samples.
 fn fitted(dir: &Path, site_path: PathBuf) -> (Artifact, ErrorSamples, Site) {
-    let work = dir.join("work");
-    let out = dir.join("fitted.ddrmpc");
-    let status = Command::new(binary("ddrmpc-train"))
-        .args([
-            "fit",
-            "--site",
-            site_path.to_str().unwrap(),
-            "--max-train",
-            "300",
-            "--seed",
-            "7",
-        ])
-        .arg("--work")
-        .arg(&work)
-        .arg("-o")
-        .arg(&out)
-        .current_dir(workspace_root())
-        .output()
-        .expect("run ddrmpc-train fit");
-    assert!(
-        status.status.success(),
-        "fit failed: {}",
-        String::from_utf8_lossy(&status.stderr)
-    );
+    let (out, work) = fit_quick(&site_path, dir);
     let artifact = ddrmpc_online::encoding::load(&out).expect("load the fitted artifact");
     let site = Site::load(&site_path).expect("site file");
     let samples = error_samples(

@@ -3,38 +3,13 @@
 //! closed loop through the debug `ddrmpc-online` for 1500 lines (three passes),
 //! 1 % malformed, every mode in turn.
 
-use std::process::Command;
-
 use ddrmpc_e2e::soak::{run_soak, SoakOptions};
-use ddrmpc_e2e::{binary, workspace_root};
+use ddrmpc_e2e::{binary, fit_quick, workspace_root};
 
 #[test]
 fn short_soak_answers_every_line_with_flat_memory() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let artifact = dir.path().join("chicago.ddrmpc");
-    let work = dir.path().join("work");
-    let fit = Command::new(binary("ddrmpc-train"))
-        .args([
-            "fit",
-            "--site",
-            "data/sites/chicago-ohare.toml",
-            "--max-train",
-            "300",
-            "--seed",
-            "7",
-        ])
-        .arg("--work")
-        .arg(&work)
-        .arg("-o")
-        .arg(&artifact)
-        .current_dir(workspace_root())
-        .output()
-        .expect("run ddrmpc-train fit");
-    assert!(
-        fit.status.success(),
-        "fit failed: {}",
-        String::from_utf8_lossy(&fit.stderr)
-    );
+    let (artifact, work) = fit_quick(&workspace_root().join("data/sites/chicago-ohare.toml"), dir.path());
     let opts = SoakOptions {
         online: binary("ddrmpc-online"),
         artifact,

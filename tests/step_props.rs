@@ -7,9 +7,8 @@
 //! floor to 1e-6 K.
 
 use std::cell::RefCell;
-use std::process::Command;
 
-use ddrmpc_e2e::{binary, workspace_root};
+use ddrmpc_e2e::{fit_quick, workspace_root};
 use ddrmpc_online::artifact::Artifact;
 use ddrmpc_online::step::{oracle_set, Controller, ControllerOptions, Mode, Status, StepInput};
 use ddrmpc_online::worst_case::{WorstCase, WorstCaseReport};
@@ -19,29 +18,7 @@ use proptest::test_runner::{Config, TestRunner};
 const FLOOR_TOL_K: f64 = 1e-6;
 
 fn fitted_chicago(dir: &std::path::Path) -> Artifact {
-    let out = dir.join("chicago.ddrmpc");
-    let run = Command::new(binary("ddrmpc-train"))
-        .args([
-            "fit",
-            "--site",
-            "data/sites/chicago-ohare.toml",
-            "--max-train",
-            "300",
-            "--seed",
-            "7",
-        ])
-        .arg("--work")
-        .arg(dir.join("work"))
-        .arg("-o")
-        .arg(&out)
-        .current_dir(workspace_root())
-        .output()
-        .expect("run ddrmpc-train fit");
-    assert!(
-        run.status.success(),
-        "fit failed: {}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    let (out, _) = fit_quick(&workspace_root().join("data/sites/chicago-ohare.toml"), dir);
     ddrmpc_online::encoding::load(&out).expect("the fitted artifact loads")
 }
 
