@@ -98,13 +98,20 @@ pub fn wait_or_kill(child: &mut std::process::Child, timeout: std::time::Duratio
 /// (the quick real fit the end-to-end tests share); returns (artifact path, work dir).
 /// Panics with fit's stderr when it fails.
 pub fn fit_quick(site: &Path, dir: &Path) -> (PathBuf, PathBuf) {
+    fit_with(site, dir, &["--max-train", "300", "--seed", "7"])
+}
+
+/// `ddrmpc-train fit --site SITE ARGS --work DIR/work -o DIR/fitted.ddrmpc`
+/// (no ARGS: the defaults `run` fits with); returns (artifact path, work dir).
+pub fn fit_with(site: &Path, dir: &Path, args: &[&str]) -> (PathBuf, PathBuf) {
     let work = dir.join("work");
     let out = dir.join("fitted.ddrmpc");
     let run = std::process::Command::new(binary("ddrmpc-train"))
         .arg("fit")
         .arg("--site")
         .arg(site)
-        .args(["--max-train", "300", "--seed", "7", "--work"])
+        .args(args)
+        .arg("--work")
         .arg(&work)
         .arg("-o")
         .arg(&out)

@@ -33,6 +33,8 @@ const FORCED_ROUNDS: usize = 6;
 /// A slot is free for a new piece when its slack exceeds
 /// max(PIECE_ABS_TOL, SLOT_FREE_TOL·|e|).
 const SLOT_FREE_TOL: f64 = 1e-6;
+/// Most slots a group may have (the separation's scratch space).
+pub const MAX_SLOTS: usize = 8;
 
 fn violation_tol(v: f64) -> f64 {
     (PIECE_TOL * v.abs()).max(PIECE_ABS_TOL)
@@ -40,6 +42,11 @@ fn violation_tol(v: f64) -> f64 {
 
 fn free_tol(e: f64) -> f64 {
     (SLOT_FREE_TOL * e.abs()).max(PIECE_ABS_TOL)
+}
+
+/// Slot q of k spread evenly over n pieces.
+fn spread_piece(q: usize, k: usize, n: usize) -> usize {
+    ((2 * q + 1) * n / (2 * k)).min(n - 1)
 }
 
 /// What a generated solve ended with.
@@ -77,7 +84,7 @@ impl Slots {
         for g in &groups {
             let pl = &pieces[g.piece];
             let (n, k) = (pl.coef.len(), g.slots.len());
-            let chosen: Vec<usize> = (0..k).map(|q| ((2 * q + 1) * n / (2 * k)).min(n - 1)).collect();
+            let chosen: Vec<usize> = (0..k).map(|q| spread_piece(q, k, n)).collect();
             for (&(nz_nu, nz_eta), &p) in g.slots.iter().zip(&chosen) {
                 nzval[nz_nu] = pl.coef[p].0;
                 nzval[nz_eta] = pl.coef[p].1;
@@ -105,27 +112,27 @@ impl Slots {
     pub fn solve(&mut self, solver: &mut DefaultSolver<f64>) -> Outcome {
         self.rounds = 0;
         self.iterations = 0;
-        if self.stale {
-            self.update_nz.clear();
-            self.update_values.clear();
-            for (g, slots) in self.groups.iter().zip(&self.slot_piece) {
-                let pl = &self.pieces[g.piece];
-                for (&(nz_nu, nz_eta), &p) in g.slots.iter().zip(slots) {
-                    self.update_nz.extend([nz_nu, nz_eta]);
-                    self.update_values.extend([pl.coef[p].0, pl.coef[p].1]);
-                }
-            }
-            let update = std::iter::zip(self.update_nz.iter(), self.update_values.iter());
-            if solver.update_A(&update).is_err() {
-                return Outcome::Incomplete;
-            }
-            self.stale = false;
+        if self.stale && !self.rewrite(solver) {
+            return Outcome::Incomplete;
         }
+        let mut respread = false;
         for _ in 0..MAX_ROUNDS {
             solver.solve();
             self.rounds += 1;
             let sol = &solver.solution;
             self.iterations += sol.iterations;
+            if sol.status == SolverStatus::DualInfeasible && !respread {
+                // Unbounded slot LP: the slots, gathered where the last
+                // solutions were, underestimate the knapsack terms so much
+                // elsewhere that a robust row became vacuous along a ray.
+                // Spread them over the breakpoints again and solve once more.
+                respread = true;
+                self.spread();
+                if !self.rewrite(solver) {
+                    return Outcome::Incomplete;
+                }
+                continue;
+            }
             let solved = matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
             if !solved || !sol.x.iter().all(|v| v.is_finite()) {
                 return Outcome::Incomplete;
@@ -149,10 +156,47 @@ impl Slots {
         Outcome::Incomplete
     }
 
+    /// Every group's slots spread evenly over its breakpoints (the layout of [`Slots::new`]).
+    fn spread(&mut self) {
+        for (g, slots) in self.groups.iter().zip(self.slot_piece.iter_mut()) {
+            let n = self.pieces[g.piece].coef.len();
+            let k = slots.len();
+            for (q, s) in slots.iter_mut().enumerate() {
+                *s = spread_piece(q, k, n);
+            }
+        }
+        self.stale = true;
+    }
+
+    /// Write every slot's coefficients into the solver; false if clarabel refused.
+    fn rewrite(&mut self, solver: &mut DefaultSolver<f64>) -> bool {
+        self.update_nz.clear();
+        self.update_values.clear();
+        for (g, slots) in self.groups.iter().zip(&self.slot_piece) {
+            let pl = &self.pieces[g.piece];
+            for (&(nz_nu, nz_eta), &p) in g.slots.iter().zip(slots) {
+                self.update_nz.extend([nz_nu, nz_eta]);
+                self.update_values.extend([pl.coef[p].0, pl.coef[p].1]);
+            }
+        }
+        let update = std::iter::zip(self.update_nz.iter(), self.update_values.iter());
+        if solver.update_A(&update).is_err() {
+            return false;
+        }
+        self.stale = false;
+        true
+    }
+
     /// Put the most violated piece of each violated group into its slackest
     /// slot, recording the updates. A group with no free slot (every slot's
     /// piece active) has its slackest slot replaced all the same while
     /// `force`; otherwise that is an overflow, and the result is true.
+    ///
+    /// With a second free slot the group also takes the piece halfway (in
+    /// breakpoint order) between the new piece and its most active slot:
+    /// the LP's ratio ν/η then walks to its final segment by bisection
+    /// rather than one segment per round (Chicago sets: 5.4 → 2.9 slot
+    /// solves per step).
     fn separate(&mut self, x: &[f64], force: bool) -> bool {
         let mut overflow = false;
         self.update_nz.clear();
@@ -167,20 +211,34 @@ impl Slots {
             if slots.contains(&p) {
                 continue;
             }
-            let (q, slack) = slots
-                .iter()
-                .enumerate()
-                .map(|(q, &sp)| (q, e - pl.value(sp, nu, eta)))
-                .max_by(|a, b| a.1.total_cmp(&b.1))
-                .expect("a group has slots");
+            // Slots from the slackest to the most active.
+            let mut order = [(0usize, 0.0f64); MAX_SLOTS];
+            let k = slots.len().min(MAX_SLOTS);
+            for (q, o) in order.iter_mut().enumerate().take(k) {
+                *o = (q, e - pl.value(slots[q], nu, eta));
+            }
+            let order = &mut order[..k];
+            order.sort_by(|a, b| b.1.total_cmp(&a.1));
+            let (q, slack) = order[0];
             if slack <= free_tol(e) && !force {
                 overflow = true;
                 continue;
             }
-            slots[q] = p;
-            let (nz_nu, nz_eta) = g.slots[q];
-            self.update_nz.extend([nz_nu, nz_eta]);
-            self.update_values.extend([pl.coef[p].0, pl.coef[p].1]);
+            let mut put = |slots: &mut Vec<usize>, q: usize, piece: usize| {
+                slots[q] = piece;
+                let (nz_nu, nz_eta) = g.slots[q];
+                self.update_nz.extend([nz_nu, nz_eta]);
+                self.update_values.extend([pl.coef[piece].0, pl.coef[piece].1]);
+            };
+            put(slots, q, p);
+            if k >= 3 {
+                let active = slots[order[k - 1].0];
+                let mid = (p + active) / 2;
+                let (q2, slack2) = order[1];
+                if mid != p && mid != active && !slots.contains(&mid) && slack2 > free_tol(e) {
+                    put(slots, q2, mid);
+                }
+            }
         }
         overflow
     }

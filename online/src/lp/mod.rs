@@ -44,8 +44,11 @@ pub enum Formulation {
 
 /// Piece slots per (robust row, block, coordinate) of [`Formulation::Generated`]:
 /// at an LP vertex ν_l/η sits on one segment or at a kink between two, so
-/// two slots are active and the others take new pieces.
-pub const GENERATED_SLOTS: usize = 4;
+/// two slots are active and the others take new pieces (each violated
+/// group takes up to two per round, [`generation`]). On the Chicago sets
+/// 3, 4, 5, 6 slots took 93, 77, 58, 52 interior-point iterations per step;
+/// 5 was the fastest per step (6 makes every iteration dearer).
+pub const GENERATED_SLOTS: usize = 5;
 
 /// Piece slots of one (row, block, coordinate), as indices in A.nzval.
 #[derive(Debug, Clone)]
