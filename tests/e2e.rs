@@ -39,8 +39,13 @@ const UTC_OFFSET_H: i64 = -6;
 /// Worst-case air may sit this far under its floor on an `optimal` step
 /// (the LP's feasibility tolerance) [K].
 const FLOOR_TOL_K: f64 = 1e-6;
-/// Heating of the same request answered twice [W].
-const SAME_HEATING_TOL_W: f64 = 1e-6;
+/// Heating of the same request answered twice [W]: both answers are exact
+/// optima of the same LP, but the controller starts each hour's piece
+/// generation from the slots its last hour left, so the interior point may
+/// end at another point of the optimal face; 1 mW is 7·10⁻⁹ of these
+/// answers (clarabel's tolerances are 10⁻⁸ relative), and any state leaking
+/// between modes or hours would move them by watts or more.
+const SAME_HEATING_TOL_W: f64 = 1e-3;
 
 #[test]
 fn binaries_build_and_answer_version() {
@@ -1433,7 +1438,12 @@ fn air_only_requests_after_a_gap_reinitialise() {
         "{}",
         text(&out)
     );
-    assert_eq!(got[1]["heating_w"], got[2]["heating_w"]);
+    assert!(
+        (num(&got[1], "heating_w") - num(&got[2], "heating_w")).abs() <= SAME_HEATING_TOL_W,
+        "the repeated hour: {} vs {}",
+        got[1],
+        got[2]
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         stderr.contains(&format!(

@@ -74,6 +74,9 @@ pub struct Slots {
     pub iterations: u32,
     /// A slot update was refused: rewrite every slot before the next solve.
     stale: bool,
+    /// The two most active pieces of each group at the last exact solution.
+    active: Vec<[usize; 2]>,
+    has_active: bool,
 }
 
 impl Slots {
@@ -92,6 +95,7 @@ impl Slots {
             slot_piece.push(chosen);
         }
         let capacity = 2 * groups.iter().map(|g| g.slots.len()).sum::<usize>();
+        let n_groups = groups.len();
         Slots {
             groups,
             pieces,
@@ -101,6 +105,8 @@ impl Slots {
             rounds: 0,
             iterations: 0,
             stale: false,
+            active: vec![[0, 0]; n_groups],
+            has_active: false,
         }
     }
 
@@ -114,6 +120,12 @@ impl Slots {
         self.iterations = 0;
         if self.stale && !self.rewrite(solver) {
             return Outcome::Incomplete;
+        }
+        if self.has_active {
+            self.reseed();
+            if !self.rewrite(solver) {
+                return Outcome::Incomplete;
+            }
         }
         let mut respread = false;
         for _ in 0..MAX_ROUNDS {
@@ -139,6 +151,7 @@ impl Slots {
             }
             let overflow = self.separate(&sol.x, self.rounds < FORCED_ROUNDS);
             if self.update_nz.is_empty() && !overflow {
+                self.record_active(&sol.x);
                 return Outcome::Exact;
             }
             // Apply what was recorded even on overflow: the slot list must
@@ -154,6 +167,53 @@ impl Slots {
             }
         }
         Outcome::Incomplete
+    }
+
+    /// Remember each group's two tightest slots at an exact solution `x`.
+    fn record_active(&mut self, x: &[f64]) {
+        for ((g, slots), act) in self.groups.iter().zip(&self.slot_piece).zip(self.active.iter_mut()) {
+            let pl = &self.pieces[g.piece];
+            let (nu, eta, e) = (x[g.nu], x[g.eta], x[g.e]);
+            let (mut best, mut second) = ((f64::INFINITY, slots[0]), (f64::INFINITY, slots[0]));
+            for &p in slots {
+                let slack = e - pl.value(p, nu, eta);
+                if slack < best.0 {
+                    second = best;
+                    best = (slack, p);
+                } else if slack < second.0 {
+                    second = (slack, p);
+                }
+            }
+            *act = [best.1, second.1];
+        }
+        self.has_active = true;
+    }
+
+    /// Start a step from the last exact solution's two tightest pieces per
+    /// group, the other slots spread evenly over the breakpoints. Slots left
+    /// where the last solve's rounds put them sit close together; spread,
+    /// they cover the pieces a new hour may move to (Chicago, 600
+    /// closed-loop hours: 60.5 → 56.0 interior-point iterations per step
+    /// at ε = 0.05, 59.1 → 50.5 at ε = 0.2; keeping only the tightest
+    /// piece made it worse, 64.5 and 77.1).
+    fn reseed(&mut self) {
+        for ((g, slots), act) in self.groups.iter().zip(self.slot_piece.iter_mut()).zip(&self.active) {
+            let n = self.pieces[g.piece].coef.len();
+            let k = slots.len();
+            let mut fresh = [0usize; MAX_SLOTS];
+            let mut len = 0;
+            for p in act.iter().copied().chain((0..k).map(|q| spread_piece(q, k, n))) {
+                if len < k && !fresh[..len].contains(&p) {
+                    fresh[len] = p;
+                    len += 1;
+                }
+            }
+            // Fewer distinct pieces than slots: repeat the tightest.
+            for f in fresh.iter_mut().take(k).skip(len) {
+                *f = act[0];
+            }
+            slots.copy_from_slice(&fresh[..k]);
+        }
     }
 
     /// Every group's slots spread evenly over its breakpoints (the layout of [`Slots::new`]).

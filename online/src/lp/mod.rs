@@ -49,6 +49,7 @@ pub enum Formulation {
 /// 3, 4, 5, 6 slots took 93, 77, 58, 52 interior-point iterations per step;
 /// 5 was the fastest per step (6 makes every iteration dearer).
 pub const GENERATED_SLOTS: usize = 5;
+const _: () = assert!(GENERATED_SLOTS >= 1 && GENERATED_SLOTS <= generation::MAX_SLOTS);
 
 /// Piece slots of one (row, block, coordinate), as indices in A.nzval.
 #[derive(Debug, Clone)]
