@@ -165,16 +165,16 @@ fn check_site(name: &str) {
 }
 
 /// Small sets (the ε = 0.2 frontier point, recalibrated from the stored
-/// scores) in a closed loop over consecutive hours: the slots gathered by one
-/// hour can leave the next hour's slot LP unbounded (a robust row made
-/// vacuous along a ray of growing η). Piece generation must recover by
-/// spreading its slots again instead of handing most hours to the all-pieces
-/// LP, and must still give that LP's optimum.
+/// scores) in a closed loop over consecutive hours. Slots gathered by one
+/// hour could leave the next hour's slot LP unbounded (a robust row made
+/// vacuous along a ray of growing η): before the per-hour reseed and the
+/// re-spread on an unbounded solve, the all-pieces LP decided 20 of these
+/// 72 hours. Each mechanism alone must keep generation exact, and every
+/// answer must be the all-pieces LP's optimum.
 #[test]
 fn piece_generation_stays_exact_with_small_sets_over_consecutive_hours() {
     let dir = tempfile::tempdir().expect("temp dir");
-    // The default fit (`run`'s): without the re-spread the all-pieces LP
-    // decided 20 of these 72 hours (89 of the first 300).
+    // The default fit (`run`'s).
     let site = site_file("chicago-ohare.toml");
     let (out, work) = fit_with(&site, dir.path(), &[]);
     let (art, samples, _site) = loaded(out, work, site);
@@ -183,45 +183,48 @@ fn piece_generation_stays_exact_with_small_sets_over_consecutive_hours() {
         worst_case_report: false,
         ..ControllerOptions::default()
     };
-    let mut generated = Controller::new(&art, Mode::Ddrmpc, opts).expect("controller");
     let mut all_pieces =
         Controller::with_formulation(&art, Mode::Ddrmpc, opts, Formulation::Knapsack).expect("all-pieces LP");
-    let n = art.model.n_states();
-    let mut x = vec![20.0; n];
-    let (mut full, mut steps) = (0, 0);
-    for s in 0..72 {
-        let t = samples.decision_hours_utc[s];
-        let (amb, sol) = (&samples.forecast_ambient_c[s], &samples.forecast_solar_w_m2[s]);
-        let fl = floors(&art, t);
-        let input = StepInput {
-            x0_c: &x,
-            forecast_ambient_c: amb,
-            forecast_solar_w_m2: sol,
-            floors_c: &fl,
-        };
-        let out = generated.step(&input);
-        assert!(out.status != Status::Fallback, "fell back at {t}");
-        let reference = all_pieces.step(&input);
-        let tol = if out.status == Status::Optimal { 1e-6 } else { 1e-5 };
-        let rel = (reference.objective_kwh - out.objective_kwh).abs() / out.objective_kwh.abs().max(1.0);
+    for reseed in [true, false] {
+        let mut generated = Controller::new(&art, Mode::Ddrmpc, opts).expect("controller");
+        generated.set_piece_reseed(reseed);
+        let n = art.model.n_states();
+        let mut x = vec![20.0; n];
+        let (mut full, mut steps) = (0, 0);
+        for s in 0..72 {
+            let t = samples.decision_hours_utc[s];
+            let (amb, sol) = (&samples.forecast_ambient_c[s], &samples.forecast_solar_w_m2[s]);
+            let fl = floors(&art, t);
+            let input = StepInput {
+                x0_c: &x,
+                forecast_ambient_c: amb,
+                forecast_solar_w_m2: sol,
+                floors_c: &fl,
+            };
+            let out = generated.step(&input);
+            assert!(out.status != Status::Fallback, "fell back at {t}");
+            let reference = all_pieces.step(&input);
+            let tol = if out.status == Status::Optimal { 1e-6 } else { 1e-5 };
+            let rel = (reference.objective_kwh - out.objective_kwh).abs() / out.objective_kwh.abs().max(1.0);
+            assert!(
+                rel <= tol,
+                "reseed {reseed}, t={t}: all pieces {} vs generated {}",
+                reference.objective_kwh,
+                out.objective_kwh
+            );
+            let (_, used_full) = generated.piece_generation().expect("generated form");
+            full += usize::from(used_full);
+            steps += 1;
+            let v = [
+                sol[0] + samples.solar[s][0],
+                amb[0] + samples.ambient[s][0],
+                art.site.ground_c,
+            ];
+            x = art.model.step(&x, out.heating_w, &v);
+        }
         assert!(
-            rel <= tol,
-            "t={t}: all pieces {} vs generated {}",
-            reference.objective_kwh,
-            out.objective_kwh
+            full <= steps / 20,
+            "reseed {reseed}: the all-pieces LP decided {full} of {steps} consecutive hours"
         );
-        let (_, used_full) = generated.piece_generation().expect("generated form");
-        full += usize::from(used_full);
-        steps += 1;
-        let v = [
-            sol[0] + samples.solar[s][0],
-            amb[0] + samples.ambient[s][0],
-            art.site.ground_c,
-        ];
-        x = art.model.step(&x, out.heating_w, &v);
     }
-    assert!(
-        full <= steps / 20,
-        "the all-pieces LP decided {full} of {steps} consecutive hours"
-    );
 }

@@ -494,6 +494,13 @@ impl Controller {
         (!self.main.slots.is_empty()).then_some((self.main.slots.rounds, self.main.used_full))
     }
 
+    /// Turn the per-hour slot reseed of piece generation off or on (on by
+    /// default); for tests that exercise the other recovery paths.
+    #[doc(hidden)]
+    pub fn set_piece_reseed(&mut self, on: bool) {
+        self.main.slots.reseed = on;
+    }
+
     fn check_input(&self, input: &StepInput) -> Result<(), StepError> {
         let fields: [(&'static str, &[f64], usize); 4] = [
             ("x0_c", input.x0_c, self.n),

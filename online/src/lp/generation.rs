@@ -77,6 +77,9 @@ pub struct Slots {
     /// The two most active pieces of each group at the last exact solution.
     active: Vec<[usize; 2]>,
     has_active: bool,
+    /// Start each solve from [`Slots::reseed`]'s layout (on by default; the
+    /// tests turn it off to exercise the re-spread on its own).
+    pub reseed: bool,
 }
 
 impl Slots {
@@ -107,6 +110,7 @@ impl Slots {
             stale: false,
             active: vec![[0, 0]; n_groups],
             has_active: false,
+            reseed: true,
         }
     }
 
@@ -121,7 +125,7 @@ impl Slots {
         if self.stale && !self.rewrite(solver) {
             return Outcome::Incomplete;
         }
-        if self.has_active {
+        if self.has_active && self.reseed {
             self.reseed();
             if !self.rewrite(solver) {
                 return Outcome::Incomplete;
