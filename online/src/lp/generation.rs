@@ -80,6 +80,8 @@ pub struct Slots {
     /// Start each solve from [`Slots::reseed`]'s layout (on by default; the
     /// tests turn it off to exercise the re-spread on its own).
     pub reseed: bool,
+    /// Slot LP solves of the solve before the last (`rounds` of the previous step).
+    last_rounds: usize,
 }
 
 impl Slots {
@@ -111,6 +113,7 @@ impl Slots {
             active: vec![[0, 0]; n_groups],
             has_active: false,
             reseed: true,
+            last_rounds: 0,
         }
     }
 
@@ -120,12 +123,13 @@ impl Slots {
 
     /// Solve with generation; the solver's data (b, other A entries) is already loaded.
     pub fn solve(&mut self, solver: &mut DefaultSolver<f64>) -> Outcome {
+        self.last_rounds = self.rounds;
         self.rounds = 0;
         self.iterations = 0;
         if self.stale && !self.rewrite(solver) {
             return Outcome::Incomplete;
         }
-        if self.has_active && self.reseed {
+        if self.has_active && self.reseed && self.last_rounds > 1 {
             self.reseed();
             if !self.rewrite(solver) {
                 return Outcome::Incomplete;
@@ -194,12 +198,16 @@ impl Slots {
     }
 
     /// Start a step from the last exact solution's two tightest pieces per
-    /// group, the other slots spread evenly over the breakpoints. Slots left
-    /// where the last solve's rounds put them sit close together; spread,
-    /// they cover the pieces a new hour may move to (Chicago, 600
-    /// closed-loop hours: 60.5 → 56.0 interior-point iterations per step
-    /// at ε = 0.05, 59.1 → 50.5 at ε = 0.2; keeping only the tightest
-    /// piece made it worse, 64.5 and 77.1).
+    /// group, the other slots spread evenly over the breakpoints; done when
+    /// the last step needed more than one slot LP solve, whose rounds leave
+    /// the slots bunched where the search went (a step exact at once keeps
+    /// its slots). Spread, they cover the pieces a new hour may move to.
+    /// 600 closed-loop hours, interior-point iterations per step without →
+    /// with: Chicago 60.5 → 55.9 (ε = 0.05), 59.1 → 50.2 (ε = 0.2); NYC
+    /// 49.0 → 46.6, lead-aware 48.4 → 41.2. Reseeding every step did the
+    /// same in closed loop but cost iterations on unrelated hours (the
+    /// benchmark's: synthetic sets 20 → 34); keeping only the tightest
+    /// piece was worse than not reseeding (Chicago 64.5 and 77.1).
     fn reseed(&mut self) {
         for ((g, slots), act) in self.groups.iter().zip(self.slot_piece.iter_mut()).zip(&self.active) {
             let n = self.pieces[g.piece].coef.len();
