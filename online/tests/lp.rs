@@ -839,3 +839,80 @@ fn rmpc_report_by_greedy_equals_the_primal_oracle() {
         }
     }
 }
+
+#[test]
+fn svc_report_in_closed_form_equals_the_primal_oracle() {
+    // Without the physical bound both blocks take the separable closed form
+    // (`Method::Knapsack`); with it the ambient block does and the solar
+    // block keeps the knapsack LP. Both against the primal lifted LPs.
+    use ddrmpc_online::worst_case::Method;
+    let art = artifact(45, 5, 30);
+    let mut rng = Rng(46);
+    for bound in [false, true] {
+        let opts = ControllerOptions {
+            physical_bounds: bound,
+            ..ControllerOptions::default()
+        };
+        let mut ctl = Controller::new(&art, Mode::Ddrmpc, opts).unwrap();
+        let mut oracles: Vec<WorstCase> = [Method::Primal, Method::Knapsack]
+            .into_iter()
+            .map(|m| {
+                WorstCase::with_method(
+                    &art.model,
+                    5,
+                    art.site.ground_c,
+                    art.u_max_w,
+                    oracle_set(&art, Mode::Ddrmpc),
+                    bound,
+                    m,
+                )
+                .unwrap()
+            })
+            .collect();
+        for _ in 0..6 {
+            let c = case(&mut rng, 5);
+            let out = ctl.step(&c.input());
+            let mut reports: Vec<WorstCaseReport> = (0..2)
+                .map(|_| WorstCaseReport {
+                    air_min_c: vec![],
+                    u_min_w: vec![],
+                    u_max_w: vec![],
+                })
+                .collect();
+            for (o, r) in oracles.iter_mut().zip(reports.iter_mut()) {
+                o.evaluate(&c.x0, &c.amb, &c.sol, &out.policy, true, r).unwrap();
+            }
+            let tol_w = 1e-7 * art.u_max_w;
+            for k in 0..5 {
+                assert!(
+                    (reports[0].air_min_c[k] - reports[1].air_min_c[k]).abs() <= 1e-6,
+                    "bound {bound} k {k}: primal {} closed form {}",
+                    reports[0].air_min_c[k],
+                    reports[1].air_min_c[k]
+                );
+                assert!(
+                    (reports[0].u_min_w[k] - reports[1].u_min_w[k]).abs() <= tol_w,
+                    "bound {bound} k {k}: u min {} vs {}",
+                    reports[0].u_min_w[k],
+                    reports[1].u_min_w[k]
+                );
+                assert!(
+                    (reports[0].u_max_w[k] - reports[1].u_max_w[k]).abs() <= tol_w,
+                    "bound {bound} k {k}: u max {} vs {}",
+                    reports[0].u_max_w[k],
+                    reports[1].u_max_w[k]
+                );
+                // The controller's own report: the same closed form, exactly,
+                // without the bound; with it the solar knapsack LP, whose slots
+                // keep each oracle's history (solver accuracy).
+                let tol = if bound { 1e-7 } else { 1e-9 };
+                assert!(
+                    (out.worst_case_air_c[k] - reports[1].air_min_c[k]).abs() <= tol,
+                    "bound {bound} k {k}: {} vs {}",
+                    out.worst_case_air_c[k],
+                    reports[1].air_min_c[k]
+                );
+            }
+        }
+    }
+}
