@@ -43,6 +43,17 @@ fn loaded(out: PathBuf, work: PathBuf, site_path: PathBuf) -> (Artifact, ErrorSa
     (artifact, samples, site)
 }
 
+/// The state after decision hour `s` under the observed weather
+/// (forecast + error) with `heating_w` applied.
+fn observed_step(art: &Artifact, samples: &ErrorSamples, s: usize, x: &[f64], heating_w: f64) -> Vec<f64> {
+    let v = [
+        samples.forecast_solar_w_m2[s][0] + samples.solar[s][0],
+        samples.forecast_ambient_c[s][0] + samples.ambient[s][0],
+        art.site.ground_c,
+    ];
+    art.model.step(x, heating_w, &v)
+}
+
 fn floors(art: &Artifact, t_utc: i64) -> Vec<f64> {
     (1..=art.horizon as i64)
         .map(|k| art.schedule.floor_c(t_utc + 3600 * k))
@@ -154,12 +165,7 @@ fn check_site(name: &str) {
             checked += 1;
         }
         // Plant: the true disturbance is forecast + error.
-        let v = [
-            sol[0] + samples.solar[s][0],
-            amb[0] + samples.ambient[s][0],
-            art.site.ground_c,
-        ];
-        x = art.model.step(&x, applied, &v);
+        x = observed_step(&art, &samples, s, &x, applied);
     }
     assert_eq!(checked, modes.len() * picks.len());
 }
@@ -215,12 +221,7 @@ fn piece_generation_stays_exact_with_small_sets_over_consecutive_hours() {
             let (_, used_full) = generated.piece_generation().expect("generated form");
             full += usize::from(used_full);
             steps += 1;
-            let v = [
-                sol[0] + samples.solar[s][0],
-                amb[0] + samples.ambient[s][0],
-                art.site.ground_c,
-            ];
-            x = art.model.step(&x, out.heating_w, &v);
+            x = observed_step(&art, &samples, s, &x, out.heating_w);
         }
         assert!(
             full <= steps / 20,

@@ -373,6 +373,8 @@ struct SeparableSupport {
     sorted: Vec<Vec<(f64, f64)>>,
     /// Per coordinate: index of the weighted median in `sorted`.
     median: Vec<usize>,
+    /// Per coordinate: α mass strictly left of the median in `sorted`.
+    left_of_median: Vec<f64>,
     /// θ − Σ_l F_l(m_l) (≥ 0: the set is not empty).
     budget: f64,
     sum_alpha: f64,
@@ -392,6 +394,7 @@ impl SeparableSupport {
         }
         let mut sorted = Vec::with_capacity(d);
         let mut median = Vec::with_capacity(d);
+        let mut left_of_median = Vec::with_capacity(d);
         let mut base = 0.0;
         for l in 0..d {
             let mut c: Vec<(f64, f64)> = (0..poly.n_sv()).map(|i| (poly.center(i, l), poly.alpha[i])).collect();
@@ -407,6 +410,7 @@ impl SeparableSupport {
             }
             let m = c[k_med].0;
             base += c.iter().map(|&(x, a)| a * (m - x).abs()).sum::<f64>();
+            left_of_median.push(c[..k_med].iter().map(|p| p.1).sum());
             sorted.push(c);
             median.push(k_med);
         }
@@ -420,6 +424,7 @@ impl SeparableSupport {
             q_inv,
             sorted,
             median,
+            left_of_median,
             budget,
             sum_alpha,
             g_tilde: vec![0.0; d],
@@ -442,8 +447,7 @@ impl SeparableSupport {
                 continue;
             }
             let abs_g = gl.abs();
-            // Mass strictly left of the median point.
-            let left_of_median: f64 = c[..km].iter().map(|p| p.1).sum();
+            let left_of_median = self.left_of_median[l];
             if gl > 0.0 {
                 let mut left = left_of_median + c[km].1;
                 for k in km..c.len() - 1 {
@@ -471,7 +475,8 @@ impl SeparableSupport {
             }
             self.segments.push((abs_g / a_tot, f64::INFINITY, a_tot, abs_g));
         }
-        self.segments.sort_by(|a, b| b.0.total_cmp(&a.0));
+        // Unstable sort: no allocation on the step's path; ties are equal rates.
+        self.segments.sort_unstable_by(|a, b| b.0.total_cmp(&a.0));
         let mut left = self.budget;
         let mut gain = free_gain;
         for &(_, len, slope, abs_g) in &self.segments {

@@ -11,7 +11,7 @@ use ddrmpc_online::lp::Formulation;
 use ddrmpc_online::model::{DiscreteModel, W_AMBIENT, W_SOLAR};
 use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::sets::{BudgetSet, SvcPolytope, WScale};
-use ddrmpc_online::step::{oracle_set, Controller, ControllerOptions, Mode, Status, StepInput};
+use ddrmpc_online::step::{oracle_set, Controller, ControllerOptions, Mode, Policy, Status, StepInput};
 use ddrmpc_online::worst_case::{budget_support, svc_support, WorstCase, WorstCaseReport};
 
 /// SplitMix64: a seeded generator for test data.
@@ -778,42 +778,55 @@ fn greedy_budget_support_matches_the_budget_lp() {
     }
 }
 
+/// The worst-case evaluator of `mode` with the primal lifted LPs and with the
+/// controller's method (closed forms, knapsack duals), in that order.
+fn primal_and_fast_oracles(art: &Artifact, mode: Mode, bound: bool) -> Vec<WorstCase> {
+    use ddrmpc_online::worst_case::Method;
+    [Method::Primal, Method::Knapsack]
+        .into_iter()
+        .map(|m| {
+            WorstCase::with_method(
+                &art.model,
+                5,
+                art.site.ground_c,
+                art.u_max_w,
+                oracle_set(art, mode),
+                bound,
+                m,
+            )
+            .unwrap()
+        })
+        .collect()
+}
+
+/// Every oracle's report (inputs included) for one policy at one case.
+fn evaluate_all(oracles: &mut [WorstCase], c: &Case, policy: &Policy) -> Vec<WorstCaseReport> {
+    oracles
+        .iter_mut()
+        .map(|o| {
+            let mut r = WorstCaseReport {
+                air_min_c: vec![],
+                u_min_w: vec![],
+                u_max_w: vec![],
+            };
+            o.evaluate(&c.x0, &c.amb, &c.sol, policy, true, &mut r).unwrap();
+            r
+        })
+        .collect()
+}
+
 #[test]
 fn rmpc_report_by_greedy_equals_the_primal_oracle() {
-    use ddrmpc_online::worst_case::Method;
     let art = artifact(43, 5, 30);
     let mut rng = Rng(44);
     for omega in [0.0, 1.5, 6.0] {
         let mode = Mode::Rmpc { omega };
         let mut ctl = Controller::new(&art, mode, ControllerOptions::default()).unwrap();
-        let mut oracles: Vec<WorstCase> = [Method::Primal, Method::Knapsack]
-            .into_iter()
-            .map(|m| {
-                WorstCase::with_method(
-                    &art.model,
-                    5,
-                    art.site.ground_c,
-                    art.u_max_w,
-                    oracle_set(&art, mode),
-                    true,
-                    m,
-                )
-                .unwrap()
-            })
-            .collect();
+        let mut oracles = primal_and_fast_oracles(&art, mode, true);
         for _ in 0..6 {
             let c = case(&mut rng, 5);
             let out = ctl.step(&c.input());
-            let mut reports: Vec<WorstCaseReport> = (0..2)
-                .map(|_| WorstCaseReport {
-                    air_min_c: vec![],
-                    u_min_w: vec![],
-                    u_max_w: vec![],
-                })
-                .collect();
-            for (o, r) in oracles.iter_mut().zip(reports.iter_mut()) {
-                o.evaluate(&c.x0, &c.amb, &c.sol, &out.policy, true, r).unwrap();
-            }
+            let reports = evaluate_all(&mut oracles, &c, &out.policy);
             for k in 0..5 {
                 assert!(
                     (reports[0].air_min_c[k] - reports[1].air_min_c[k]).abs() <= 1e-6,
@@ -845,7 +858,6 @@ fn svc_report_in_closed_form_equals_the_primal_oracle() {
     // Without the physical bound both blocks take the separable closed form
     // (`Method::Knapsack`); with it the ambient block does and the solar
     // block keeps the knapsack LP. Both against the primal lifted LPs.
-    use ddrmpc_online::worst_case::Method;
     let art = artifact(45, 5, 30);
     let mut rng = Rng(46);
     for bound in [false, true] {
@@ -854,34 +866,11 @@ fn svc_report_in_closed_form_equals_the_primal_oracle() {
             ..ControllerOptions::default()
         };
         let mut ctl = Controller::new(&art, Mode::Ddrmpc, opts).unwrap();
-        let mut oracles: Vec<WorstCase> = [Method::Primal, Method::Knapsack]
-            .into_iter()
-            .map(|m| {
-                WorstCase::with_method(
-                    &art.model,
-                    5,
-                    art.site.ground_c,
-                    art.u_max_w,
-                    oracle_set(&art, Mode::Ddrmpc),
-                    bound,
-                    m,
-                )
-                .unwrap()
-            })
-            .collect();
+        let mut oracles = primal_and_fast_oracles(&art, Mode::Ddrmpc, bound);
         for _ in 0..6 {
             let c = case(&mut rng, 5);
             let out = ctl.step(&c.input());
-            let mut reports: Vec<WorstCaseReport> = (0..2)
-                .map(|_| WorstCaseReport {
-                    air_min_c: vec![],
-                    u_min_w: vec![],
-                    u_max_w: vec![],
-                })
-                .collect();
-            for (o, r) in oracles.iter_mut().zip(reports.iter_mut()) {
-                o.evaluate(&c.x0, &c.amb, &c.sol, &out.policy, true, r).unwrap();
-            }
+            let reports = evaluate_all(&mut oracles, &c, &out.policy);
             let tol_w = 1e-7 * art.u_max_w;
             for k in 0..5 {
                 assert!(

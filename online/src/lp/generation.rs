@@ -126,14 +126,12 @@ impl Slots {
         self.last_rounds = self.rounds;
         self.rounds = 0;
         self.iterations = 0;
-        if self.stale && !self.rewrite(solver) {
-            return Outcome::Incomplete;
-        }
-        if self.has_active && self.reseed && self.last_rounds > 1 {
+        let reseed = self.has_active && self.reseed && self.last_rounds > 1;
+        if reseed {
             self.reseed();
-            if !self.rewrite(solver) {
-                return Outcome::Incomplete;
-            }
+        }
+        if (self.stale || reseed) && !self.rewrite(solver) {
+            return Outcome::Incomplete;
         }
         let mut respread = false;
         for _ in 0..MAX_ROUNDS {
