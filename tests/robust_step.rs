@@ -110,6 +110,7 @@ fn check_site(name: &str) {
         let sol = &samples.forecast_solar_w_m2[s];
         let fl = floors(&art, t);
         let input = StepInput {
+            time_utc: t,
             x0_c: &x,
             forecast_ambient_c: amb,
             forecast_solar_w_m2: sol,
@@ -202,6 +203,7 @@ fn piece_generation_stays_exact_with_small_sets_over_consecutive_hours() {
             let (amb, sol) = (&samples.forecast_ambient_c[s], &samples.forecast_solar_w_m2[s]);
             let fl = floors(&art, t);
             let input = StepInput {
+                time_utc: t,
                 x0_c: &x,
                 forecast_ambient_c: amb,
                 forecast_solar_w_m2: sol,

@@ -92,6 +92,8 @@ fn random_hours_give_bounded_heating_and_robust_optimal_plans() {
     runner
         .run(&hour(n, h), |hr| {
             let input = StepInput {
+                // 2018-01-15T17:00:00Z: the generated hours are winter hours.
+                time_utc: 1_516_035_600,
                 x0_c: &hr.x0_c,
                 forecast_ambient_c: &hr.ambient_c,
                 forecast_solar_w_m2: &hr.solar_w_m2,

@@ -98,7 +98,11 @@ fn artifact() -> Artifact {
             ground_c: 18.0,
         },
         cost: Cost { penalty_kwh_per_k: 3e5 },
-        sets: Sets { ambient, solar },
+        sets: Sets {
+            ambient,
+            solar,
+            solar_clear_sky: None,
+        },
         rmpc_sigma: sa.into_iter().chain(ss).collect(),
         estimator: Estimator {
             gain: vec![0.0; 2],
@@ -152,6 +156,9 @@ fn hours(n: usize, n_states: usize) -> Vec<Hour> {
 
 fn input(h: &Hour) -> StepInput<'_> {
     StepInput {
+        // A January midday at the example site: the synthetic hours are
+        // winter hours with some sun.
+        time_utc: 1_516_035_600,
         x0_c: &h.x0,
         forecast_ambient_c: &h.amb,
         forecast_solar_w_m2: &h.sol,

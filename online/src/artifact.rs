@@ -11,7 +11,7 @@ use crate::model::DiscreteModel;
 use crate::schedule::Schedule;
 
 /// Version of the artifact layout; bump on any change of the types below.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Artifact {
@@ -56,6 +56,28 @@ pub struct Cost {
 pub struct Sets {
     pub ambient: SvcSet,
     pub solar: SvcSet,
+    /// The solar set in clear-sky units (`None` when not fitted), for mode
+    /// `ddrmpc-lead-cs`.
+    pub solar_clear_sky: Option<ClearSkySet>,
+}
+
+/// A solar set fitted on errors in clear-sky units: the error of lead k at
+/// decision hour t is w_k = n_k(t) · r_k with n_k(t) =
+/// max(R0(t + k), `floor_w_m2`), R0 the clear-sky irradiance of that hour
+/// ([`crate::solar::clear_sky_normaliser_w_m2`]). The set holds r, so in
+/// irradiance it is diag(n(t)) D_r: as wide as the sun can make the error at
+/// that hour, and nearly nothing at night. n(t) is a known function of the
+/// decision hour, so calibrating the score of r on the calibration samples
+/// gives the same guarantee as any other score (DESIGN §4.2), per prefix.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClearSkySet {
+    /// Smallest normaliser [W/m²] (twilight and night hours).
+    pub floor_w_m2: f64,
+    /// Standard deviation of r per lead on the training samples (the LP's
+    /// coordinate scale), length H.
+    pub scale: Vec<f64>,
+    /// The set of r, with its lead-aware prefixes.
+    pub set: SvcSet,
 }
 
 /// One SVC-WGIK uncertainty set D = {u ∈ R^d : f(u) ≤ θ},

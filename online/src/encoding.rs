@@ -443,6 +443,33 @@ pub fn validate(a: &Artifact) -> Result<(), ArtifactError> {
     }
     check_set("sets.ambient", &a.sets.ambient, h)?;
     check_set("sets.solar", &a.sets.solar, h)?;
+    if let Some(cs) = &a.sets.solar_clear_sky {
+        check_set("sets.solar_clear_sky.set", &cs.set, h)?;
+        if cs.floor_w_m2 <= 0.0 {
+            return bad(format!(
+                "sets.solar_clear_sky.floor_w_m2 = {} is not positive",
+                cs.floor_w_m2
+            ));
+        }
+        if cs.scale.len() != h {
+            return bad(format!(
+                "sets.solar_clear_sky.scale has {} entries, expected horizon = {h}",
+                cs.scale.len()
+            ));
+        }
+        if let Some(i) = cs.scale.iter().position(|&s| s <= 0.0) {
+            return bad(format!(
+                "sets.solar_clear_sky.scale[{i}] = {} is not positive",
+                cs.scale[i]
+            ));
+        }
+        if cs.set.prefixes.len() != h {
+            return bad(format!(
+                "sets.solar_clear_sky.set.prefixes has {} entries, expected horizon = {h}",
+                cs.set.prefixes.len()
+            ));
+        }
+    }
     if a.rmpc_sigma.len() != 2 * h {
         return bad(format!(
             "rmpc_sigma has {} entries, expected 2·horizon = {}",
@@ -597,7 +624,13 @@ fn check_finite(a: &Artifact) -> Result<(), ArtifactError> {
     walk.scalar("site.longitude_deg", a.site.longitude_deg);
     walk.scalar("site.ground_c", a.site.ground_c);
     walk.scalar("cost.penalty_kwh_per_k", a.cost.penalty_kwh_per_k);
-    for (name, s) in [("sets.ambient", &a.sets.ambient), ("sets.solar", &a.sets.solar)] {
+    let mut sets = vec![("sets.ambient", &a.sets.ambient), ("sets.solar", &a.sets.solar)];
+    if let Some(cs) = &a.sets.solar_clear_sky {
+        walk.scalar("sets.solar_clear_sky.floor_w_m2", cs.floor_w_m2);
+        walk.vector("sets.solar_clear_sky.scale", &cs.scale);
+        sets.push(("sets.solar_clear_sky.set", &cs.set));
+    }
+    for (name, s) in sets {
         walk.matrix(&format!("{name}.q"), &s.q);
         walk.matrix(&format!("{name}.support_vectors"), &s.support_vectors);
         walk.vector(&format!("{name}.alpha"), &s.alpha);
@@ -658,7 +691,8 @@ impl FiniteWalk {
 /// makes those from real data.
 pub mod fixture {
     use crate::artifact::{
-        Artifact, Cost, Estimator, InputFile, PrefixSet, Provenance, Sets, SiteInfo, SvcSet, FORMAT_VERSION,
+        Artifact, ClearSkySet, Cost, Estimator, InputFile, PrefixSet, Provenance, Sets, SiteInfo, SvcSet,
+        FORMAT_VERSION,
     };
     use crate::model::DiscreteModel;
     use crate::schedule::Schedule;
@@ -676,6 +710,12 @@ pub mod fixture {
         let mut rng = Lcg(0x5eed_0001);
         let ambient = svc_set(&ambient_sigma, n_train, &mut rng);
         let solar = svc_set(&solar_sigma, n_train, &mut rng);
+        let clear_sky_sigma: Vec<f64> = (0..horizon).map(|k| 0.2 + 0.02 * k as f64).collect();
+        let solar_clear_sky = ClearSkySet {
+            floor_w_m2: 50.0,
+            set: svc_set(&clear_sky_sigma, n_train, &mut rng),
+            scale: clear_sky_sigma,
+        };
         let process_noise_k2 = vec![0.05, 0.01, 0.2, 0.2];
         let measurement_noise_k2 = 0.01;
         let gain = crate::estimator::steady_state_gain(&model, &process_noise_k2, measurement_noise_k2);
@@ -699,7 +739,11 @@ pub mod fixture {
                 // 1e3 · u_max · Δt per K, in kWh (DESIGN §5).
                 penalty_kwh_per_k: 1e3 * 300.0,
             },
-            sets: Sets { ambient, solar },
+            sets: Sets {
+                ambient,
+                solar,
+                solar_clear_sky: Some(solar_clear_sky),
+            },
             rmpc_sigma: ambient_sigma.iter().chain(&solar_sigma).copied().collect(),
             estimator: Estimator {
                 gain,

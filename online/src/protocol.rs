@@ -103,6 +103,7 @@ pub struct ServeStats {
 enum ModeKey {
     Ddrmpc,
     DdrmpcLead,
+    DdrmpcLeadCs,
     Cempc,
     Rmpc(u64),
 }
@@ -112,6 +113,7 @@ impl ModeKey {
         match mode {
             Mode::Ddrmpc => ModeKey::Ddrmpc,
             Mode::DdrmpcLead => ModeKey::DdrmpcLead,
+            Mode::DdrmpcLeadCs => ModeKey::DdrmpcLeadCs,
             Mode::Cempc => ModeKey::Cempc,
             Mode::Rmpc { omega } => ModeKey::Rmpc(omega.to_bits()),
         }
@@ -250,6 +252,7 @@ impl Server {
             .map(|k| self.artifact.schedule.floor_c(req.time_utc + k * self.step_s))
             .collect();
         let input = StepInput {
+            time_utc: req.time_utc,
             x0_c: &x0_c,
             forecast_ambient_c: &req.forecast_ambient_c,
             forecast_solar_w_m2: &req.forecast_solar_w_m2,
@@ -374,6 +377,7 @@ fn mode_name(mode: Mode) -> String {
     match mode {
         Mode::Ddrmpc => "ddrmpc".into(),
         Mode::DdrmpcLead => "ddrmpc-lead".into(),
+        Mode::DdrmpcLeadCs => "ddrmpc-lead-cs".into(),
         Mode::Cempc => "cempc".into(),
         Mode::Rmpc { omega } => format!("rmpc (omega {omega})"),
     }
@@ -558,11 +562,12 @@ fn parse_request(value: &Value, artifact: &Artifact) -> Result<Request, String> 
     };
     let omega = obj.get("omega");
     let mode = match mode_text {
-        "ddrmpc" | "ddrmpc-lead" | "cempc" if omega.is_some() => {
+        "ddrmpc" | "ddrmpc-lead" | "ddrmpc-lead-cs" | "cempc" if omega.is_some() => {
             return Err(format!("omega is only used with mode \"rmpc\", not {mode_text:?}"))
         }
         "ddrmpc" => Mode::Ddrmpc,
         "ddrmpc-lead" => Mode::DdrmpcLead,
+        "ddrmpc-lead-cs" => Mode::DdrmpcLeadCs,
         "cempc" => Mode::Cempc,
         "rmpc" => match omega {
             Some(o) => Mode::Rmpc {
@@ -572,7 +577,7 @@ fn parse_request(value: &Value, artifact: &Artifact) -> Result<Request, String> 
         },
         other => {
             return Err(format!(
-                "mode {other:?} is not one of \"ddrmpc\", \"ddrmpc-lead\", \"cempc\", \"rmpc\""
+                "mode {other:?} is not one of \"ddrmpc\", \"ddrmpc-lead\", \"ddrmpc-lead-cs\", \"cempc\", \"rmpc\""
             ))
         }
     };

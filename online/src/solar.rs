@@ -68,6 +68,13 @@ pub fn ghi_from_cloud_w_m2(hour_start_utc: i64, okta: f64, latitude_deg: f64, lo
     clear_sky_w_m2(hour_mean_elevation_deg(hour_start_utc, latitude_deg, longitude_deg)) * cloud_factor(okta)
 }
 
+/// Normaliser n [W/m²] of the solar error of the hour starting at
+/// `hour_start_utc` for clear-sky-unit sets ([`crate::artifact::ClearSkySet`]):
+/// max(R0, `floor_w_m2`) with R0 the clear-sky irradiance of that hour.
+pub fn clear_sky_normaliser_w_m2(hour_start_utc: i64, latitude_deg: f64, longitude_deg: f64, floor_w_m2: f64) -> f64 {
+    clear_sky_w_m2(hour_mean_elevation_deg(hour_start_utc, latitude_deg, longitude_deg)).max(floor_w_m2)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

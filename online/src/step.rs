@@ -23,6 +23,10 @@ pub enum Mode {
     /// is robust over the calibrated sets of the first k leads
     /// (`SvcSet::prefixes`) instead of the projection of the joint set.
     DdrmpcLead,
+    /// Lead-aware sets with the solar sets in clear-sky units
+    /// (`Sets::solar_clear_sky`): the solar error a row faces scales with
+    /// the clear-sky irradiance of each lead's hour (nearly nothing at night).
+    DdrmpcLeadCs,
     /// Certainty equivalence: w ≡ 0.
     Cempc,
     /// Budget set W_Ω = {Σ_m |w_m|/σ_m ≤ Ω}, DESIGN §4.3.
@@ -52,6 +56,8 @@ impl Default for ControllerOptions {
 /// One hour's data. All slices have length H except `x0_c` (n states).
 #[derive(Debug, Clone, Copy)]
 pub struct StepInput<'a> {
+    /// Decision hour t (Unix seconds, UTC); lead k is the hour t + k·Δt.
+    pub time_utc: i64,
     /// State at the start of the decision hour [°C], air first.
     pub x0_c: &'a [f64],
     /// Forecast ambient temperature for hours t..t+H−1 [°C].
@@ -277,6 +283,14 @@ impl SolvedLp {
         }
     }
 
+    /// This step's solar scale, for this LP and its all-pieces twin.
+    fn set_solar_scale(&mut self, s: &[f64]) {
+        self.lp.set_solar_scale(s);
+        if let Some(full) = self.full.as_deref_mut() {
+            full.set_solar_scale(s);
+        }
+    }
+
     fn x(&self) -> &[f64] {
         match (&self.full, self.used_full) {
             (Some(full), true) => full.x(),
@@ -291,11 +305,44 @@ pub fn oracle_set(artifact: &Artifact, mode: Mode) -> OracleSet<'_> {
     match mode {
         Mode::Ddrmpc => OracleSet::Svc { ambient, solar },
         Mode::DdrmpcLead => OracleSet::SvcLead { ambient, solar },
+        // In clear-sky units: the worst case scales the solar block per step
+        // (`WorstCase::set_solar_gain`). Without the set the controller refuses
+        // the mode; the pooled set is the harmless stand-in here.
+        Mode::DdrmpcLeadCs => OracleSet::SvcLead {
+            ambient,
+            solar: artifact.sets.solar_clear_sky.as_ref().map_or(solar, |c| &c.set),
+        },
         Mode::Rmpc { omega } => OracleSet::Budget {
             sigma: &artifact.rmpc_sigma,
             omega,
         },
         Mode::Cempc => OracleSet::Nominal,
+    }
+}
+
+/// Per-step solar scale of clear-sky-unit sets: w_sol,k = n_k(t) r_k and the
+/// LP's w̃_k = r_k / σ_r,k, so s_k(t) = n_k(t) σ_r,k.
+#[derive(Debug, Clone)]
+struct ClearSkyScale {
+    latitude_deg: f64,
+    longitude_deg: f64,
+    floor_w_m2: f64,
+    dt_s: i64,
+    sigma_r: Vec<f64>,
+    /// n_k(t) of the last step [W/m² per unit of r].
+    normaliser: Vec<f64>,
+}
+
+impl ClearSkyScale {
+    fn update(&mut self, time_utc: i64) {
+        for (k, n) in self.normaliser.iter_mut().enumerate() {
+            *n = crate::solar::clear_sky_normaliser_w_m2(
+                time_utc + k as i64 * self.dt_s,
+                self.latitude_deg,
+                self.longitude_deg,
+                self.floor_w_m2,
+            );
+        }
     }
 }
 
@@ -307,6 +354,9 @@ pub struct Controller {
     u_max_w: f64,
     horizon: Horizon,
     scale: WScale,
+    /// Mode `ddrmpc-lead-cs`: what turns the decision hour into this step's
+    /// solar scale.
+    clear_sky: Option<ClearSkyScale>,
     main: SolvedLp,
     /// The CEMPC LP the fallback of a robust mode uses.
     cempc: Option<SolvedLp>,
@@ -356,10 +406,46 @@ impl Controller {
             }
         }
         let sigma_ok = artifact.rmpc_sigma.len() == 2 * h;
-        let scale = if sigma_ok {
+        let mut scale = if sigma_ok {
             WScale::from_sigma(&artifact.rmpc_sigma)
         } else {
             WScale::unit(2 * h)
+        };
+        let clear_sky = match (mode, &artifact.sets.solar_clear_sky) {
+            (Mode::DdrmpcLeadCs, None) => {
+                return Err(artifact_error(
+                    "sets.solar_clear_sky",
+                    "is absent: the artifact has no clear-sky-unit solar set (refit to use ddrmpc-lead-cs)",
+                ))
+            }
+            (Mode::DdrmpcLeadCs, Some(cs)) => {
+                if cs.scale.len() != h || cs.scale.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                    return Err(artifact_error(
+                        "sets.solar_clear_sky.scale",
+                        format!("needs {h} positive finite entries"),
+                    ));
+                }
+                if !(cs.floor_w_m2.is_finite() && cs.floor_w_m2 > 0.0) {
+                    return Err(artifact_error(
+                        "sets.solar_clear_sky.floor_w_m2",
+                        "is not a positive number",
+                    ));
+                }
+                let mut c = ClearSkyScale {
+                    latitude_deg: artifact.site.latitude_deg,
+                    longitude_deg: artifact.site.longitude_deg,
+                    floor_w_m2: cs.floor_w_m2,
+                    dt_s: artifact.model.dt_s.round() as i64,
+                    sigma_r: cs.scale.clone(),
+                    normaliser: vec![cs.floor_w_m2; h],
+                };
+                c.update(0);
+                for k in 0..h {
+                    scale.s[h + k] = c.normaliser[k] * c.sigma_r[k];
+                }
+                Some(c)
+            }
+            _ => None,
         };
         let horizon = Horizon::new(&artifact.model, h, artifact.site.ground_c);
         let set_error = |e: SetError| artifact_error("sets", e.to_string());
@@ -370,10 +456,14 @@ impl Controller {
                 let s = SvcPolytope::new("sets.solar", &artifact.sets.solar, &scale.s[h..]).map_err(set_error)?;
                 (Some((a, s)), None)
             }
-            Mode::DdrmpcLead => {
-                for (name, set, first, out) in [
-                    ("sets.ambient", &artifact.sets.ambient, 0, &mut lead.0),
-                    ("sets.solar", &artifact.sets.solar, h, &mut lead.1),
+            Mode::DdrmpcLead | Mode::DdrmpcLeadCs => {
+                let (solar_name, solar_set, solar_scale) = match &artifact.sets.solar_clear_sky {
+                    Some(cs) if mode == Mode::DdrmpcLeadCs => ("sets.solar_clear_sky.set", &cs.set, &cs.scale[..]),
+                    _ => ("sets.solar", &artifact.sets.solar, &scale.s[h..]),
+                };
+                for (name, set, lp_scale, out) in [
+                    ("sets.ambient", &artifact.sets.ambient, &scale.s[..h], &mut lead.0),
+                    (solar_name, solar_set, solar_scale, &mut lead.1),
                 ] {
                     if set.prefixes.len() != h {
                         return Err(artifact_error(
@@ -386,8 +476,7 @@ impl Controller {
                     }
                     for k in 1..=h {
                         let field = format!("{name}.prefixes[{}]", k - 1);
-                        let poly = SvcPolytope::new(&field, &set.prefix_set(k), &scale.s[first..first + k])
-                            .map_err(set_error)?;
+                        let poly = SvcPolytope::new(&field, &set.prefix_set(k), &lp_scale[..k]).map_err(set_error)?;
                         out.push(poly);
                     }
                 }
@@ -410,7 +499,7 @@ impl Controller {
         let set = match (&svc, &budget) {
             (Some((a, s)), _) => LpSet::Svc { ambient: a, solar: s },
             (_, Some(b)) => LpSet::Budget(b),
-            _ if mode == Mode::DdrmpcLead => LpSet::SvcLead {
+            _ if matches!(mode, Mode::DdrmpcLead | Mode::DdrmpcLeadCs) => LpSet::SvcLead {
                 ambient: &lead.0,
                 solar: &lead.1,
             },
@@ -425,6 +514,7 @@ impl Controller {
             physical_bounds: options.physical_bounds,
             scale: &scale,
             formulation,
+            solar_scale_per_step: clear_sky.is_some(),
         };
         let mut main = SolvedLp::new("MPC", MpcLp::build(&spec))?;
         if !main.slots.is_empty() {
@@ -440,6 +530,7 @@ impl Controller {
                 "CEMPC fallback",
                 MpcLp::build(&LpSpec {
                     set: LpSet::Nominal,
+                    solar_scale_per_step: false,
                     ..spec
                 }),
             )?),
@@ -461,6 +552,7 @@ impl Controller {
             u_max_w: artifact.u_max_w,
             horizon,
             scale,
+            clear_sky,
             main,
             cempc,
             worst,
@@ -552,6 +644,14 @@ impl Controller {
             &mut self.free_air_c,
         );
         let start = Instant::now();
+        if let Some(cs) = self.clear_sky.as_mut() {
+            cs.update(input.time_utc);
+            for k in 0..h {
+                self.scale.s[h + k] = cs.normaliser[k] * cs.sigma_r[k];
+            }
+            self.main.set_solar_scale(&self.scale.s[h..]);
+            self.worst.set_solar_gain(&cs.normaliser);
+        }
         let res = self.main.solve(&self.free_air_c, input.floors_c, &self.solar_w_m2);
         let (policy, status, iterations, max_slack_k, objective) = if res.ok {
             let (policy, slack) = self.extract_policy(&self.main);

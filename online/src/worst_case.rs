@@ -648,6 +648,13 @@ pub struct WorstCase {
     xlin_next: Vec<f64>,
     ulin: Vec<f64>,
     coef: Vec<f64>,
+    /// g_k of w_sol,k = g_k r_k: the solar set is a set of r (clear-sky
+    /// units, [`WorstCase::set_solar_gain`]); 1 otherwise.
+    solar_gain: Vec<f64>,
+    /// `coef` with its solar part times g.
+    coef_r: Vec<f64>,
+    /// v̂_sol,k / g_k.
+    bound_r: Vec<f64>,
 }
 
 impl WorstCase {
@@ -722,7 +729,17 @@ impl WorstCase {
             xlin_next: vec![0.0; n * w],
             ulin: vec![0.0; w],
             coef: vec![0.0; w],
+            solar_gain: vec![1.0; horizon],
+            coef_r: vec![0.0; w],
+            bound_r: vec![0.0; horizon],
         })
+    }
+
+    /// The solar set holds r with w_sol,k = g_k r_k from the next
+    /// [`evaluate`](Self::evaluate) on (clear-sky-unit sets: g = n(t)); all
+    /// g_k must be positive.
+    pub fn set_solar_gain(&mut self, g: &[f64]) {
+        self.solar_gain.copy_from_slice(g);
     }
 
     pub fn u_max_w(&self) -> f64 {
@@ -733,22 +750,28 @@ impl WorstCase {
     /// depends on the first `leads` leads only.
     fn min_affine(&mut self, e0: f64, leads: usize) -> Result<f64, WorstCaseError> {
         let h = self.h;
+        // eᵀw = e_aᵀw_a + (g ⊙ e_s)ᵀ r.
+        self.coef_r.copy_from_slice(&self.coef);
+        for (c, g) in self.coef_r[h..].iter_mut().zip(&self.solar_gain) {
+            *c *= g;
+        }
+        let coef = &self.coef_r;
         Ok(e0
             + match &mut self.oracle {
                 Oracle::Nominal => 0.0,
-                Oracle::Svc { ambient, solar } => ambient.min(&self.coef[..h])? + solar.min(&self.coef[h..])?,
+                Oracle::Svc { ambient, solar } => ambient.min(&coef[..h])? + solar.min(&coef[h..])?,
                 Oracle::SvcLead { .. } if leads == 0 => 0.0,
                 Oracle::SvcLead { ambient, solar } => {
-                    ambient[leads - 1].min(&self.coef[..leads])? + solar[leads - 1].min(&self.coef[h..h + leads])?
+                    ambient[leads - 1].min(&coef[..leads])? + solar[leads - 1].min(&coef[h..h + leads])?
                 }
-                Oracle::Budget(lp) => lp.min(&self.coef)?,
+                Oracle::Budget(lp) => lp.min(coef)?,
                 Oracle::BudgetGreedy {
                     sigma,
                     omega,
                     room,
                     buf,
                     ..
-                } => budget_support_greedy(sigma, *omega, &self.coef, room, buf),
+                } => budget_support_greedy(sigma, *omega, coef, room, buf),
             })
     }
 
@@ -764,18 +787,23 @@ impl WorstCase {
         report: &mut WorstCaseReport,
     ) -> Result<(), WorstCaseError> {
         let (h, n, w) = (self.h, self.n, 2 * self.h);
+        // −w_sol ≤ v̂ is −r ≤ v̂/g in the set's units.
+        for ((b, v), g) in self.bound_r.iter_mut().zip(forecast_solar_w_m2).zip(&self.solar_gain) {
+            *b = v / g;
+        }
+        let bound_r = &self.bound_r;
         match &mut self.oracle {
             Oracle::Nominal => {}
-            Oracle::Svc { solar, .. } => solar.set_bound(forecast_solar_w_m2)?,
+            Oracle::Svc { solar, .. } => solar.set_bound(bound_r)?,
             Oracle::SvcLead { solar, .. } => {
                 for (k, o) in solar.iter_mut().enumerate() {
-                    o.set_bound(&forecast_solar_w_m2[..=k])?;
+                    o.set_bound(&bound_r[..=k])?;
                 }
             }
-            Oracle::Budget(lp) => lp.set_bound(forecast_solar_w_m2)?,
+            Oracle::Budget(lp) => lp.set_bound(bound_r)?,
             Oracle::BudgetGreedy { bound, room, .. } => {
                 if *bound {
-                    for (r, s) in room[h..].iter_mut().zip(forecast_solar_w_m2) {
+                    for (r, s) in room[h..].iter_mut().zip(bound_r) {
                         *r = s.max(0.0);
                     }
                 }

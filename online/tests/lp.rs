@@ -146,6 +146,7 @@ fn artifact(seed: u64, h: usize, n_sv: usize) -> Artifact {
         sets: Sets {
             ambient: svc_set(&amb, &amb_cal, &sig_amb),
             solar: svc_set(&sol, &sol_cal, &sig_sol),
+            solar_clear_sky: None,
         },
         rmpc_sigma: sig_amb.iter().chain(&sig_sol).copied().collect(),
         estimator: Estimator {
@@ -176,6 +177,9 @@ struct Case {
 impl Case {
     fn input(&self) -> StepInput<'_> {
         StepInput {
+            // 2018-01-15T17:00:00Z, a January midday at the example site
+            // (the cases are winter hours with some sun).
+            time_utc: 1_516_035_600,
             x0_c: &self.x0,
             forecast_ambient_c: &self.amb,
             forecast_solar_w_m2: &self.sol,

@@ -106,6 +106,8 @@ pub struct AuditReport {
     pub season_utc: [String; 2],
     pub ambient: SetAudit,
     pub solar: SetAudit,
+    /// The solar set in clear-sky units, when the artifact has one.
+    pub solar_clear_sky: Option<SetAudit>,
     pub joint: Coverage,
     pub joint_guarantee: String,
     pub checks: Vec<Check>,
@@ -396,6 +398,19 @@ pub fn audit(
         &measured.ambient,
     );
     let (solar, sol_in) = audit_set("solar", &artifact.sets.solar, h, &train, &train.solar, &measured.solar);
+    let solar_clear_sky = artifact.sets.solar_clear_sky.as_ref().map(|cs| {
+        let units = |samples: &ErrorSamples| {
+            crate::fit::clear_sky_units(
+                &samples.solar,
+                &samples.decision_hours_utc,
+                artifact.site.latitude_deg,
+                artifact.site.longitude_deg,
+                cs.floor_w_m2,
+            )
+        };
+        let (r_train, r_season) = (units(&train), units(measured));
+        audit_set("solar (clear-sky units)", &cs.set, h, &train, &r_train, &r_season).0
+    });
     let joint_flags: Vec<bool> = amb_in.iter().zip(&sol_in).map(|(a, b)| *a && *b).collect();
     let mut checks = vec![check(
         "artifact site matches the site file",
@@ -411,7 +426,19 @@ pub fn audit(
             artifact.sets.ambient.n_calib, artifact.sets.solar.n_calib
         ),
     ));
-    let passed = checks.iter().chain(&ambient.checks).chain(&solar.checks).all(|c| c.ok);
+    if let Some(cs) = &artifact.sets.solar_clear_sky {
+        checks.push(check(
+            "the clear-sky-unit solar set calibrated on the same decision hours",
+            cs.set.calib_hours_utc == artifact.sets.solar.calib_hours_utc,
+            format!("{} and {} hours", cs.set.n_calib, artifact.sets.solar.n_calib),
+        ));
+    }
+    let passed = checks
+        .iter()
+        .chain(&ambient.checks)
+        .chain(&solar.checks)
+        .chain(solar_clear_sky.iter().flat_map(|s| &s.checks))
+        .all(|c| c.ok);
     let (a, s) = (&artifact.sets.ambient, &artifact.sets.solar);
     Ok(AuditReport {
         site: site.name.clone(),
@@ -421,6 +448,7 @@ pub fn audit(
         joint_guarantee: calibrate::joint_guarantee_statement(a.epsilon, s.epsilon, a.beta, s.beta),
         ambient,
         solar,
+        solar_clear_sky,
         checks,
         passed,
     })
@@ -437,7 +465,7 @@ impl std::fmt::Display for AuditReport {
         for c in &self.checks {
             writeln!(f, "  [{}] {}: {}", mark(c.ok), c.name, c.detail)?;
         }
-        for s in [&self.ambient, &self.solar] {
+        for s in [&self.ambient, &self.solar].into_iter().chain(&self.solar_clear_sky) {
             writeln!(
                 f,
                 "\n{}: N_train {}, SV {}, BSV {}, N_calib {}, k* {}, theta {:.6}",

@@ -14,7 +14,7 @@
 use std::path::{Path, PathBuf};
 
 use ddrmpc_online::artifact::{
-    Artifact, Cost, InputFile, PrefixSet, Provenance, Sets, SiteInfo, SvcSet, FORMAT_VERSION,
+    Artifact, ClearSkySet, Cost, InputFile, PrefixSet, Provenance, Sets, SiteInfo, SvcSet, FORMAT_VERSION,
 };
 use ddrmpc_online::encoding::{hex, sha256};
 use ddrmpc_online::schedule::Schedule;
@@ -48,6 +48,10 @@ pub struct FitOptions {
     pub created_at_utc: Option<i64>,
     pub smo: SmoSettings,
     pub noise: NoiseAssumptions,
+    /// Smallest normaliser of the clear-sky-unit solar set [W/m²] (default 50:
+    /// above the twilight irradiance measured while the clear-sky model
+    /// still says 0, up to 37 W/m² in the NYC NSRDB files).
+    pub clear_sky_floor_w_m2: f64,
     /// Also solve each training QP with clarabel and report the objective
     /// difference (slow for large N: P is dense).
     pub check_solver: bool,
@@ -66,6 +70,7 @@ impl Default for FitOptions {
             created_at_utc: None,
             smo: SmoSettings::default(),
             noise: NoiseAssumptions::default(),
+            clear_sky_floor_w_m2: 50.0,
             check_solver: false,
         }
     }
@@ -131,6 +136,13 @@ impl FitOptions {
         if !(self.beta > 0.0 && self.beta < 1.0) {
             return bad("beta", self.beta.to_string(), "must lie in (0, 1)");
         }
+        if !(self.clear_sky_floor_w_m2.is_finite() && self.clear_sky_floor_w_m2 > 0.0) {
+            return bad(
+                "clear_sky_floor_w_m2",
+                self.clear_sky_floor_w_m2.to_string(),
+                "must be a positive number",
+            );
+        }
         if self.horizon == 0 || self.horizon > 24 {
             return bad("horizon", self.horizon.to_string(), "must lie in [1, 24]");
         }
@@ -167,6 +179,35 @@ pub struct Fitted {
     pub samples: usize,
     pub ambient: SetSummary,
     pub solar: SetSummary,
+    pub solar_clear_sky: SetSummary,
+}
+
+/// The solar errors in clear-sky units, r_k = w_k / n_k(t) with n_k(t) =
+/// max(R0(t + k), `floor_w_m2`) ([`ClearSkySet`]), for each decision hour t.
+pub fn clear_sky_units(
+    solar: &[Vec<f64>],
+    decision_hours_utc: &[i64],
+    latitude_deg: f64,
+    longitude_deg: f64,
+    floor_w_m2: f64,
+) -> Vec<Vec<f64>> {
+    solar
+        .iter()
+        .zip(decision_hours_utc)
+        .map(|(w, &t)| {
+            w.iter()
+                .enumerate()
+                .map(|(k, v)| {
+                    v / ddrmpc_online::solar::clear_sky_normaliser_w_m2(
+                        t + k as i64 * 3600,
+                        latitude_deg,
+                        longitude_deg,
+                        floor_w_m2,
+                    )
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// Fit one set on the training rows of `w` and calibrate it on the calibration rows.
@@ -319,6 +360,14 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
     let split = calibrate::split(hours, options.calibration, h, options.max_train, options.seed)?;
     let (ambient, ambient_summary) = fit_set("ambient", &samples.ambient, hours, &split, options)?;
     let (solar, solar_summary) = fit_set("solar", &samples.solar, hours, &split, options)?;
+    let floor = options.clear_sky_floor_w_m2;
+    let r = clear_sky_units(&samples.solar, hours, site.latitude_deg, site.longitude_deg, floor);
+    let (cs_set, cs_summary) = fit_set("solar (clear-sky units)", &r, hours, &split, options)?;
+    let solar_clear_sky = ClearSkySet {
+        floor_w_m2: floor,
+        scale: column_std(&r, &split.train, "solar (clear-sky units)")?,
+        set: cs_set,
+    };
 
     let gm = greenhouse_model(&inputs.spec, NodeResolution::PerElement)?;
     let model = gm.discrete;
@@ -363,6 +412,7 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         ("wgik_offset_margin".into(), svc::wgik::OFFSET_MARGIN.to_string()),
         ("alpha_tol".into(), svc::ALPHA_TOL.to_string()),
         ("node_resolution".into(), "per-element".into()),
+        ("clear_sky_floor_w_m2".into(), floor.to_string()),
         (
             "kalman_process_std_air_k".into(),
             options.noise.process_std_air_k.to_string(),
@@ -397,7 +447,11 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         cost: Cost {
             penalty_kwh_per_k: 1e3 * (u_max_w / 1e3) * (dt_s / 3600.0),
         },
-        sets: Sets { ambient, solar },
+        sets: Sets {
+            ambient,
+            solar,
+            solar_clear_sky: Some(solar_clear_sky),
+        },
         rmpc_sigma,
         estimator,
         provenance: Provenance {
@@ -419,5 +473,6 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         samples: samples.len(),
         ambient: ambient_summary,
         solar: solar_summary,
+        solar_clear_sky: cs_summary,
     })
 }

@@ -360,10 +360,85 @@ fn audit_coverage_equals_a_direct_count() {
         AuditSeason::Eval,
     )
     .expect("audit");
-    assert!(report.passed, "{report}");
+    // Every recomputation and rule check passes. A coverage check may fail
+    // (each of the 15 set and prefix statements holds with confidence 1 − β
+    // = 0.9 on its own); its verdict is checked against the direct count below.
+    let cs_report = report
+        .solar_clear_sky
+        .as_ref()
+        .expect("the fit writes the clear-sky-unit set");
+    for c in report
+        .checks
+        .iter()
+        .chain(&report.ambient.checks)
+        .chain(&report.solar.checks)
+        .chain(&cs_report.checks)
+    {
+        assert!(
+            c.ok || c.name.starts_with("coverage of"),
+            "{}: {}\n{report}",
+            c.name,
+            c.detail
+        );
+    }
+    let all_ok = report
+        .checks
+        .iter()
+        .chain(&report.ambient.checks)
+        .chain(&report.solar.checks)
+        .chain(&cs_report.checks)
+        .all(|c| c.ok);
+    assert_eq!(report.passed, all_ok);
     let n = f.eval.len();
+    // The clear-sky-unit samples written out here: r_k = w_k / max(R0, floor).
+    let cs = f.fitted.artifact.sets.solar_clear_sky.as_ref().unwrap();
+    let (lat, lon) = (f.site.latitude_deg, f.site.longitude_deg);
+    let r_eval: Vec<Vec<f64>> = f
+        .eval
+        .solar
+        .iter()
+        .zip(&f.eval.decision_hours_utc)
+        .map(|(w, &t)| {
+            (0..w.len())
+                .map(|k| {
+                    let hour = t + 3600 * k as i64;
+                    let elev = 0.5
+                        * (ddrmpc_online::solar::elevation_deg(hour, lat, lon)
+                            + ddrmpc_online::solar::elevation_deg(hour + 3600, lat, lon));
+                    let r0 = (990.0 * elev.to_radians().sin() - 30.0).max(0.0);
+                    w[k] / r0.max(cs.floor_w_m2)
+                })
+                .collect()
+        })
+        .collect();
+    for leads in 1..=cs.set.prefixes.len() {
+        let view = cs.set.prefix_set(leads);
+        let inside = r_eval
+            .iter()
+            .filter(|r| f_direct(&view, &r[..leads]) <= view.theta)
+            .count();
+        let c = &cs_report.prefixes[leads - 1].coverage;
+        assert_eq!(
+            (c.samples, c.inside),
+            (n, inside),
+            "clear-sky units, first {leads} leads"
+        );
+        let verdict = cs_report
+            .checks
+            .iter()
+            .find(|c| c.name.contains(&format!("first {leads} leads")) && c.name.starts_with("coverage of"))
+            .map(|c| c.ok);
+        if let Some(ok) = verdict {
+            assert_eq!(ok, c.ci_high >= 1.0 - cs.set.epsilon, "verdict of prefix {leads}");
+        }
+        println!(
+            "clear-sky units, first {leads} leads: audit {}/{n}, direct {inside}/{n}",
+            c.inside
+        );
+    }
     let mut joint = vec![true; n];
-    for ((name, set, _, w_eval), reported) in sets(f).into_iter().zip([&report.ambient, &report.solar]) {
+    let named = sets(f);
+    for ((name, set, _, w_eval), reported) in named.into_iter().zip([&report.ambient, &report.solar]) {
         assert_eq!(w_eval.len(), n);
         let mut inside = 0;
         let mut closest = f64::INFINITY;

@@ -17,7 +17,7 @@ const HOURS: usize = 3;
 /// Decision hours of the `simulate` run with PB, RBC, CEMPC and RMPC_6 (a day: both floors).
 const SIM_HOURS: usize = 24;
 
-const STRATEGIES: [&str; 19] = [
+const STRATEGIES: [&str; 25] = [
     "PB",
     "RBC",
     "CEMPC",
@@ -37,6 +37,12 @@ const STRATEGIES: [&str; 19] = [
     "DDRMPC_lead_e10",
     "DDRMPC_lead_e20",
     "DDRMPC_lead_e30",
+    "DDRMPC_lead_wide",
+    "DDRMPC_lcs",
+    "DDRMPC_lcs_e10",
+    "DDRMPC_lcs_e20",
+    "DDRMPC_lcs_e30",
+    "DDRMPC_lcs_wide",
 ];
 
 fn root() -> PathBuf {

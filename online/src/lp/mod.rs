@@ -90,6 +90,10 @@ pub struct LpSpec<'a> {
     pub physical_bounds: bool,
     pub scale: &'a WScale,
     pub formulation: Formulation,
+    /// The solar scale s_k changes every step ([`MpcLp::set_solar_scale`]):
+    /// clear-sky-unit sets, where w_sol,k = s_k(t) w̃_sol,k. Knapsack and
+    /// generated formulations only.
+    pub solar_scale_per_step: bool,
 }
 
 /// Variable indices of the plan.
@@ -128,8 +132,11 @@ pub struct MpcLp {
     /// (index in A.nzval, solar lead) of each physical-bound entry.
     pub forecast_nz: Vec<usize>,
     forecast_lead: Vec<usize>,
-    /// s_k of the solar leads.
+    /// s_k of the solar leads (this step's with `solar_scale_per_step`).
     solar_scale: Vec<f64>,
+    /// (index in b, solar lead, −d_k,i): floor-row equalities whose
+    /// right-hand side is −d_k,i · s_i, rewritten when the scale moves.
+    solar_rhs: Vec<(usize, usize, f64)>,
     /// [`Formulation::Generated`] only: the slot groups and the piece list
     /// (see [`piece_offset`]).
     pub groups: Vec<SlotGroup>,
@@ -171,6 +178,7 @@ impl MpcLp {
         };
         let mut groups: Vec<PieceGroup> = Vec::new();
         let mut floor_rows = Vec::with_capacity(h);
+        let mut solar_rhs: Vec<(Row, usize, f64)> = Vec::new();
         let scale = &spec.scale.s;
         // Floor rows: −Σ g h − s_k + b(z)ᵀw̃ ≤ c_k − floor_k with
         // b = −(d̃ + Σ_j g M̃) the negated air response to w̃.
@@ -193,7 +201,13 @@ impl MpcLp {
                         }
                     }
                 }
-                add_robust(&mut lp, row, spec, &b, k, &pieces, &mut forecast, &mut groups);
+                let solar_rows = add_robust(&mut lp, row, spec, &b, k, &pieces, &mut forecast, &mut groups);
+                if spec.solar_scale_per_step {
+                    assert!(knapsack, "a per-step solar scale needs the knapsack or generated form");
+                    for (i, &r) in solar_rows.iter().enumerate().take(k) {
+                        solar_rhs.push((r, i, -hz.dist_gain(k, i, 1)));
+                    }
+                }
             }
         }
         // Input rows.
@@ -218,6 +232,10 @@ impl MpcLp {
         let forecast_nz = forecast.iter().map(|f| problem.nz_index(f.handle)).collect();
         let forecast_lead = forecast.iter().map(|f| f.lead).collect();
         let groups = resolve_groups(&problem, groups);
+        let solar_rhs = solar_rhs
+            .into_iter()
+            .map(|(r, lead, g)| (problem.row_index(r), lead, g))
+            .collect();
         MpcLp {
             problem,
             layout,
@@ -225,6 +243,7 @@ impl MpcLp {
             forecast_nz,
             forecast_lead,
             solar_scale: scale[h..].to_vec(),
+            solar_rhs,
             groups,
             pieces,
         }
@@ -237,6 +256,19 @@ impl MpcLp {
         for (k, &r) in self.floor_rows.iter().enumerate() {
             b[r] = free_air_c[k] - floors_c[k];
         }
+        for &(r, lead, g) in &self.solar_rhs {
+            b[r] = g * self.solar_scale[lead];
+        }
+    }
+
+    /// This step's solar scale s_k (LPs built with `solar_scale_per_step`).
+    pub fn set_solar_scale(&mut self, s: &[f64]) {
+        self.solar_scale.copy_from_slice(s);
+    }
+
+    /// The solar scale s_k in use.
+    pub fn solar_scale(&self) -> &[f64] {
+        &self.solar_scale
     }
 
     /// Values of the physical-bound entries (parallel to `forecast_nz`).
@@ -282,7 +314,8 @@ pub fn piece_offset(h: usize, block: usize, leads: Option<usize>) -> usize {
 
 /// The robust counterpart of `row` over the mode's set; `leads` is the number
 /// of leads the row depends on (floor k: k, input j: j), which picks the
-/// lead-aware set.
+/// lead-aware set. Returns the solar block's equality rows (one per lead)
+/// in the knapsack and generated forms, else nothing.
 #[allow(clippy::too_many_arguments)]
 fn add_robust(
     lp: &mut LpBuilder,
@@ -293,19 +326,20 @@ fn add_robust(
     pieces: &[Pieces],
     forecast: &mut Vec<ForecastEntry>,
     groups: &mut Vec<PieceGroup>,
-) {
+) -> Vec<Row> {
     let h = spec.horizon.h;
     let (ambient, solar, prefix) = match spec.set {
-        LpSet::Nominal => return,
+        LpSet::Nominal => return Vec::new(),
         LpSet::Budget(set) => {
             robust::budget(lp, row, set, b, spec.physical_bounds, forecast);
-            return;
+            return Vec::new();
         }
         LpSet::Svc { ambient, solar } => (ambient, solar, None),
         LpSet::SvcLead { ambient, solar } => (&ambient[leads - 1], &solar[leads - 1], Some(leads)),
     };
     let d = prefix.unwrap_or(h);
     let blocks = [(ambient, &b[..d], false), (solar, &b[h..h + d], spec.physical_bounds)];
+    let mut solar_rows = Vec::new();
     for (block, (set, bb, bound)) in blocks.into_iter().enumerate() {
         let mut none = Vec::new();
         let fc = if bound { &mut *forecast } else { &mut none };
@@ -314,10 +348,11 @@ fn add_robust(
             Formulation::Plain => robust::svc_plain(lp, row, set, bb, bound, fc),
             Formulation::Substituted => robust::svc_substituted(lp, row, set, bb, bound, fc),
             Formulation::Knapsack => {
-                robust::svc_knapsack(lp, row, set, &pieces[first..first + d], bb, bound, fc, PieceRows::All);
+                solar_rows =
+                    robust::svc_knapsack(lp, row, set, &pieces[first..first + d], bb, bound, fc, PieceRows::All);
             }
             Formulation::Generated => {
-                robust::svc_knapsack(
+                solar_rows = robust::svc_knapsack(
                     lp,
                     row,
                     set,
@@ -334,4 +369,5 @@ fn add_robust(
             }
         }
     }
+    solar_rows
 }

@@ -162,6 +162,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     println!("{}", summary_line(&fitted.ambient));
     println!("{}", summary_line(&fitted.solar));
+    println!("{}", summary_line(&fitted.solar_clear_sky));
     for (name, s) in [("ambient", &a.sets.ambient), ("solar", &a.sets.solar)] {
         println!(
             "{}",

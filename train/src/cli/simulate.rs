@@ -99,7 +99,7 @@ pub fn strategy_names(given: &[String], have_wide: bool) -> Vec<String> {
     if given.is_empty() || given.iter().any(|s| s == "all") {
         all_names()
             .into_iter()
-            .filter(|n| have_wide || n != "DDRMPC_wide")
+            .filter(|n| have_wide || !crate::simulate::strategies::needs_wide(n))
             .collect()
     } else {
         given

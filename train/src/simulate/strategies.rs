@@ -49,7 +49,16 @@ pub fn all_names() -> Vec<String> {
             .iter()
             .map(|(_, n)| n.replace("DDRMPC", "DDRMPC_lead")),
     );
+    v.push("DDRMPC_lead_wide".into());
+    v.push("DDRMPC_lcs".into());
+    v.extend(FRONTIER_EPSILONS.iter().map(|(_, n)| n.replace("DDRMPC", "DDRMPC_lcs")));
+    v.push("DDRMPC_lcs_wide".into());
     v
+}
+
+/// Strategies that need the daily-calibration artifact.
+pub fn needs_wide(name: &str) -> bool {
+    name.ends_with("_wide")
 }
 
 /// How a strategy decides.
@@ -75,7 +84,7 @@ pub struct Strategy {
 pub enum StrategyError {
     #[error("unknown strategy `{0}` (known: {known})", known = all_names().join(", "))]
     Unknown(String),
-    #[error("strategy DDRMPC_wide needs --artifact-wide (an artifact fitted with daily calibration)")]
+    #[error("strategies DDRMPC_wide, DDRMPC_lead_wide and DDRMPC_lcs_wide need --artifact-wide (an artifact fitted with daily calibration)")]
     NoWideArtifact,
     #[error("{set} set: {reason}")]
     Theta { set: &'static str, reason: String },
@@ -114,6 +123,9 @@ pub fn with_epsilon(artifact: &Artifact, epsilon: f64) -> Result<Artifact, Strat
     let mut a = artifact.clone();
     retheta(&mut a.sets.ambient, "ambient", epsilon)?;
     retheta(&mut a.sets.solar, "solar", epsilon)?;
+    if let Some(cs) = a.sets.solar_clear_sky.as_mut() {
+        retheta(&mut cs.set, "solar (clear-sky units)", epsilon)?;
+    }
     Ok(a)
 }
 
@@ -143,6 +155,12 @@ pub fn strategies(
             "DDRMPC" => mk(Kind::Mpc(Mode::Ddrmpc), artifact),
             "DDRMPC_wide" => mk(Kind::Mpc(Mode::Ddrmpc), wide.ok_or(StrategyError::NoWideArtifact)?),
             "DDRMPC_lead" => mk(Kind::Mpc(Mode::DdrmpcLead), artifact),
+            "DDRMPC_lead_wide" => mk(Kind::Mpc(Mode::DdrmpcLead), wide.ok_or(StrategyError::NoWideArtifact)?),
+            "DDRMPC_lcs" => mk(Kind::Mpc(Mode::DdrmpcLeadCs), artifact),
+            "DDRMPC_lcs_wide" => mk(
+                Kind::Mpc(Mode::DdrmpcLeadCs),
+                wide.ok_or(StrategyError::NoWideArtifact)?,
+            ),
             other => {
                 if let Some(omega) = other.strip_prefix("RMPC_").and_then(|o| o.parse::<u32>().ok()) {
                     mk(Kind::Mpc(Mode::Rmpc { omega: omega as f64 }), artifact)
@@ -153,6 +171,11 @@ pub fn strategies(
                     .find(|(_, n)| n.replace("DDRMPC", "DDRMPC_lead") == other)
                 {
                     mk(Kind::Mpc(Mode::DdrmpcLead), &Arc::new(with_epsilon(artifact, eps)?))
+                } else if let Some(&(eps, _)) = FRONTIER_EPSILONS
+                    .iter()
+                    .find(|(_, n)| n.replace("DDRMPC", "DDRMPC_lcs") == other)
+                {
+                    mk(Kind::Mpc(Mode::DdrmpcLeadCs), &Arc::new(with_epsilon(artifact, eps)?))
                 } else {
                     return Err(StrategyError::Unknown(other.to_string()));
                 }
@@ -251,6 +274,7 @@ pub fn run_strategy(
                     )
                 };
                 let out = c.step(&StepInput {
+                    time_utc: t,
                     x0_c: &xc,
                     forecast_ambient_c: amb,
                     forecast_solar_w_m2: sol,
@@ -293,7 +317,7 @@ pub fn run_all(
     // is left alone with a long strategy at the end; results stay in input order.
     let cost = |s: &Strategy| match s.kind {
         Kind::Mpc(Mode::Ddrmpc) => 0,
-        Kind::Mpc(Mode::DdrmpcLead) => 1,
+        Kind::Mpc(Mode::DdrmpcLead | Mode::DdrmpcLeadCs) => 1,
         Kind::Mpc(Mode::Rmpc { .. }) => 2,
         _ => 3,
     };
@@ -394,11 +418,16 @@ mod tests {
     #[test]
     fn names_are_the_summary_keys() {
         let n = all_names();
-        assert_eq!(n.len(), 19);
+        assert_eq!(n.len(), 25);
         assert_eq!(n[3], "RMPC_0");
         assert_eq!(n[9], "RMPC_6");
         assert_eq!(n[14], "DDRMPC_wide");
         assert_eq!(n[15], "DDRMPC_lead");
         assert_eq!(n[18], "DDRMPC_lead_e30");
+        assert_eq!(n[19], "DDRMPC_lead_wide");
+        assert_eq!(n[20], "DDRMPC_lcs");
+        assert_eq!(n[23], "DDRMPC_lcs_e30");
+        assert_eq!(n[24], "DDRMPC_lcs_wide");
+        assert!(n.iter().filter(|s| needs_wide(s)).count() == 3);
     }
 }
