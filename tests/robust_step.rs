@@ -231,3 +231,121 @@ fn piece_generation_stays_exact_with_small_sets_over_consecutive_hours() {
         );
     }
 }
+
+/// The solar set in irradiance units at decision hour `t`: the artifact's
+/// clear-sky-unit set mapped by w = diag(n(t)) r (support vectors times n,
+/// every Q's columns over n, θ unchanged), as the pooled solar set of a
+/// plain artifact.
+fn clear_sky_set_at_hour(art: &Artifact, t: i64) -> Artifact {
+    let cs = art.sets.solar_clear_sky.as_ref().expect("clear-sky-unit set");
+    let (lat, lon) = (art.site.latitude_deg, art.site.longitude_deg);
+    let n: Vec<f64> = (0..art.horizon as i64)
+        .map(|k| ddrmpc_online::solar::clear_sky_normaliser_w_m2(t + 3600 * k, lat, lon, cs.floor_w_m2))
+        .collect();
+    let mut set = cs.set.clone();
+    for sv in set.support_vectors.iter_mut() {
+        for (v, nk) in sv.iter_mut().zip(&n) {
+            *v *= nk;
+        }
+    }
+    let over_n = |q: &mut Vec<Vec<f64>>| {
+        for row in q.iter_mut() {
+            for (v, nk) in row.iter_mut().zip(&n) {
+                *v /= nk;
+            }
+        }
+    };
+    over_n(&mut set.q);
+    for p in set.prefixes.iter_mut() {
+        over_n(&mut p.q);
+    }
+    let mut out = art.clone();
+    out.sets.solar = set;
+    out.sets.solar_clear_sky = None;
+    out
+}
+
+/// Mode `ddrmpc-lead-cs` rewrites its LP's solar scale every hour; the same
+/// hour posed as a static lead-aware LP over the set mapped to irradiance
+/// (a fresh controller per hour, all pieces written) must have the same
+/// optimum, and the independent worst case over the mapped sets must equal
+/// the controller's own report and meet every floor and input bound. NYC
+/// (NSRDB irradiance), 40 consecutive January hours: two sunrises and sunsets.
+#[test]
+fn clear_sky_sets_equal_static_sets_mapped_to_the_hour() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let (art, samples, _site) = fitted(dir.path(), site_file("nyc-jfk.toml"));
+    let h = art.horizon;
+    let opts = ControllerOptions::default();
+    let mut cs = Controller::new(&art, Mode::DdrmpcLeadCs, opts).expect("clear-sky controller");
+    let n = art.model.n_states();
+    let mut x = vec![20.0; n];
+    let mut report = WorstCaseReport {
+        air_min_c: vec![],
+        u_min_w: vec![],
+        u_max_w: vec![],
+    };
+    let (mut sunlit, mut with_feedback) = (0, 0);
+    for s in 0..40 {
+        let t = samples.decision_hours_utc[s];
+        let (amb, sol) = (&samples.forecast_ambient_c[s], &samples.forecast_solar_w_m2[s]);
+        let fl = floors(&art, t);
+        let input = StepInput {
+            time_utc: t,
+            x0_c: &x,
+            forecast_ambient_c: amb,
+            forecast_solar_w_m2: sol,
+            floors_c: &fl,
+        };
+        let out = cs.step(&input);
+        assert!(out.status != Status::Fallback, "fell back at {t}");
+        let mapped = clear_sky_set_at_hour(&art, t);
+        let reference = Controller::with_formulation(&mapped, Mode::DdrmpcLead, opts, Formulation::Knapsack)
+            .expect("static controller")
+            .step(&input);
+        let tol = if out.status == Status::Optimal { 1e-6 } else { 1e-5 };
+        let rel = (reference.objective_kwh - out.objective_kwh).abs() / out.objective_kwh.abs().max(1.0);
+        assert!(
+            rel <= tol,
+            "t={t}: static {} vs per-step scale {}",
+            reference.objective_kwh,
+            out.objective_kwh
+        );
+        let mut oracle = WorstCase::new(
+            &mapped.model,
+            h,
+            mapped.site.ground_c,
+            mapped.u_max_w,
+            oracle_set(&mapped, Mode::DdrmpcLead),
+            true,
+        )
+        .expect("oracle");
+        oracle
+            .evaluate(&x, amb, sol, &out.policy, true, &mut report)
+            .expect("worst case");
+        assert!(out.worst_case_ok, "t={t}: no report");
+        for k in 0..h {
+            assert!(
+                (report.air_min_c[k] - out.worst_case_air_c[k]).abs() <= 1e-6,
+                "t={t}, k={k}: mapped oracle {} vs the controller's report {}",
+                report.air_min_c[k],
+                out.worst_case_air_c[k]
+            );
+            assert!(
+                report.air_min_c[k] >= fl[k] - out.max_slack_k - 1e-6,
+                "t={t}, k={k}: {} below the floor {}",
+                report.air_min_c[k],
+                fl[k]
+            );
+            assert!(report.u_min_w[k] >= -1e-6 * art.u_max_w && report.u_max_w[k] <= art.u_max_w * (1.0 + 1e-6));
+        }
+        sunlit += usize::from(sol.iter().any(|&v| v > 0.0));
+        with_feedback += usize::from(out.policy.m.iter().flatten().any(|v| v.abs() > 1e-9));
+        x = observed_step(&art, &samples, s, &x, out.heating_w);
+    }
+    assert!(sunlit >= 10, "only {sunlit} hours with forecast sun");
+    assert!(
+        with_feedback >= 10,
+        "only {with_feedback} hours used disturbance feedback"
+    );
+}

@@ -80,6 +80,25 @@ mod tests {
     use super::*;
     use crate::time::parse_utc;
 
+    /// By hand: on 2017-06-21 in New York (φ = 40.73°, δ = 23.44°, noon
+    /// 16:57 UTC) cos z = sin φ sin δ + cos φ cos δ cos H gives 71.8° at
+    /// 16:30 (H = 6.75°) and 71.4° at 17:30 (H = 8.25°), so the hour's mean
+    /// elevation is 71.6° and R0 = 990 · sin 71.6° − 30 ≈ 909.4 W/m²; local
+    /// midnight is dark, so the floor.
+    #[test]
+    fn clear_sky_normaliser_by_hand() {
+        let noon_hour = parse_utc("2017-06-21T16:30:00Z").unwrap();
+        let n = clear_sky_normaliser_w_m2(noon_hour, 40.73, -73.98, 50.0);
+        assert!((n - 909.4).abs() < 1.0, "{n}");
+        let midnight = parse_utc("2017-06-21T04:00:00Z").unwrap();
+        assert_eq!(clear_sky_normaliser_w_m2(midnight, 40.73, -73.98, 50.0), 50.0);
+        // Low sun: R0 below the floor gives the floor.
+        let dawn = parse_utc("2017-12-21T12:00:00Z").unwrap();
+        let r0 = clear_sky_w_m2(hour_mean_elevation_deg(dawn, 40.73, -73.98));
+        assert!(r0 < 50.0, "{r0}");
+        assert_eq!(clear_sky_normaliser_w_m2(dawn, 40.73, -73.98, 50.0), 50.0);
+    }
+
     // Reference values from the NOAA Solar Calculator (esrl.noaa.gov/gmd/grad/solcalc)
     // for New York (40.73 N, 73.98 W): solar noon on 2017-06-21 is 12:57 EDT
     // (16:57 UTC) with elevation 72.7°; at the winter solstice 2017-12-21

@@ -70,6 +70,12 @@ pub fn to_json(a: &Artifact, file: &FileInfo) -> Value {
         s["calib_hours_utc"] = iso_hours(&set.calib_hours_utc);
         s["n_sv"] = json!(set.support_vectors.len());
     }
+    if let Some(cs) = &a.sets.solar_clear_sky {
+        let s = &mut v["sets"]["solar_clear_sky"]["set"];
+        s["train_hours_utc"] = iso_hours(&cs.set.train_hours_utc);
+        s["calib_hours_utc"] = iso_hours(&cs.set.calib_hours_utc);
+        s["n_sv"] = json!(cs.set.support_vectors.len());
+    }
     let settings: serde_json::Map<String, Value> = a
         .provenance
         .settings
@@ -141,6 +147,22 @@ pub fn to_text(a: &Artifact, file: &FileInfo) -> String {
     );
     for (name, set) in [("ambient [K]", &a.sets.ambient), ("solar [W/m²]", &a.sets.solar)] {
         svc_set(w, name, set);
+    }
+    match &a.sets.solar_clear_sky {
+        Some(cs) => {
+            svc_set(
+                w,
+                &format!(
+                    "solar in clear-sky units [1]: w_k = max(R0(t + k), {} W/m²) · r_k",
+                    g(cs.floor_w_m2)
+                ),
+                &cs.set,
+            );
+            vector(w, "  scale σ_r", &cs.scale);
+        }
+        None => {
+            let _ = writeln!(w, "  solar in clear-sky units: not fitted");
+        }
     }
     let h = a.horizon.min(a.rmpc_sigma.len());
     vector(w, "RMPC σ ambient [K]", &a.rmpc_sigma[..h]);

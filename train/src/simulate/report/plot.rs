@@ -40,6 +40,7 @@ const CEMPC_COLOR: RGBColor = RGBColor(0xd6, 0x27, 0x28);
 const RMPC_COLOR: RGBColor = RGBColor(0x1f, 0x77, 0xb4);
 const DDRMPC_COLOR: RGBColor = RGBColor(0x94, 0x67, 0xbd);
 const DDRMPC_LEAD_COLOR: RGBColor = RGBColor(0x8c, 0x56, 0x4b);
+const DDRMPC_LCS_COLOR: RGBColor = RGBColor(0x17, 0xa0, 0xb0);
 const FLOOR_COLOR: RGBColor = RGBColor(0x33, 0x33, 0x33);
 
 #[derive(Debug, thiserror::Error)]
@@ -88,6 +89,8 @@ pub struct Tradeoff {
     pub ddrmpc: Vec<TradeoffPoint>,
     /// The `DDRMPC_lead` family (ε points), drawn as a third curve when it ran.
     pub ddrmpc_lead: Vec<TradeoffPoint>,
+    /// The `DDRMPC_lcs` family (lead-aware, solar in clear-sky units).
+    pub ddrmpc_lcs: Vec<TradeoffPoint>,
     /// RBC, CEMPC, PB (those present) with their colours.
     pub singles: Vec<(TradeoffPoint, RGBColor)>,
 }
@@ -393,6 +396,14 @@ pub fn tradeoff_data(site: &str, metrics: &[StrategyMetrics]) -> Option<Tradeoff
         ("DDRMPC_lead_e20", "ε=0.20"),
         ("DDRMPC_lead_e10", "ε=0.10"),
         ("DDRMPC_lead", "ε=0.05"),
+        ("DDRMPC_lead_wide", "wide"),
+    ]);
+    let ddrmpc_lcs = frontier(&[
+        ("DDRMPC_lcs_e30", "ε=0.30"),
+        ("DDRMPC_lcs_e20", "ε=0.20"),
+        ("DDRMPC_lcs_e10", "ε=0.10"),
+        ("DDRMPC_lcs", "ε=0.05"),
+        ("DDRMPC_lcs_wide", "wide"),
     ]);
     let singles = [("RBC", RBC_COLOR), ("CEMPC", CEMPC_COLOR), ("PB", PB_COLOR)]
         .iter()
@@ -406,6 +417,7 @@ pub fn tradeoff_data(site: &str, metrics: &[StrategyMetrics]) -> Option<Tradeoff
         rmpc,
         ddrmpc,
         ddrmpc_lead,
+        ddrmpc_lcs,
         singles,
     })
 }
@@ -448,6 +460,7 @@ fn draw_tradeoff<DB: DrawingBackend>(
         .iter()
         .chain(&t.ddrmpc)
         .chain(&t.ddrmpc_lead)
+        .chain(&t.ddrmpc_lcs)
         .chain(t.singles.iter().map(|(p, _)| p))
         .collect();
     let x_hi = all.iter().map(|p| symlog_x(p.violation_pct)).fold(0.0f64, f64::max);
@@ -500,7 +513,14 @@ fn draw_tradeoff<DB: DrawingBackend>(
         (
             &t.ddrmpc_lead,
             DDRMPC_LEAD_COLOR,
-            "DDRMPC_lead frontier (ε)",
+            "DDRMPC_lead frontier (ε, wide)",
+            HPos::Left,
+            8,
+        ),
+        (
+            &t.ddrmpc_lcs,
+            DDRMPC_LCS_COLOR,
+            "DDRMPC_lcs frontier (ε, wide)",
             HPos::Left,
             8,
         ),
@@ -818,7 +838,7 @@ mod tests {
         for label in [
             "RMPC Ω sweep (Ω = 0 … 6)",
             "DDRMPC frontier (ε, wide)",
-            "DDRMPC_lead frontier (ε)",
+            "DDRMPC_lead frontier (ε, wide)",
             "RBC",
             "CEMPC",
             "PB",

@@ -290,6 +290,7 @@ pub fn table_frontier(points: &[FrontierPoint]) -> Table {
         "extra_energy_pct",
         "rmpc_extra_energy_pct_at_same_violation",
         "ddrmpc_minus_rmpc_pct",
+        "ratio_to_rmpc",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -300,6 +301,7 @@ pub fn table_frontier(points: &[FrontierPoint]) -> Table {
         "extra over PB [%]",
         "RMPC extra at same violation [%]",
         "DDRMPC − RMPC [points]",
+        "ratio to RMPC",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -316,12 +318,23 @@ pub fn table_frontier(points: &[FrontierPoint]) -> Table {
             ),
             None => ("not reached".into(), String::new(), String::new(), String::new()),
         };
+        // Extra energy over RMPC's at the same violation share (the 0.8 goal);
+        // only where RMPC's extra is positive, else the ratio says nothing.
+        let ratio = p
+            .rmpc_extra_energy_pct
+            .filter(|&r| r > 0.0)
+            .map(|r| p.extra_energy_pct / r);
+        let (q_md, q_csv) = match ratio {
+            Some(q) => (format!("{q:.2}"), format!("{q:.6}")),
+            None => (String::new(), String::new()),
+        };
         md_rows.push(vec![
             p.name.clone(),
             format!("{:.3}", p.violation_pct),
             format!("{:+.1}", p.extra_energy_pct),
             r_md,
             d_md,
+            q_md,
         ]);
         csv_rows.push(vec![
             p.name.clone(),
@@ -329,6 +342,7 @@ pub fn table_frontier(points: &[FrontierPoint]) -> Table {
             format!("{:.6}", p.extra_energy_pct),
             r_csv,
             d_csv,
+            q_csv,
         ]);
     }
     Table {
