@@ -324,18 +324,16 @@ fn clear_sky_sets_equal_static_sets_mapped_to_the_hour() {
             .evaluate(&x, amb, sol, &out.policy, true, &mut report)
             .expect("worst case");
         assert!(out.worst_case_ok, "t={t}: no report");
-        for k in 0..h {
+        for (k, &floor) in fl.iter().enumerate() {
+            let air = report.air_min_c[k];
             assert!(
-                (report.air_min_c[k] - out.worst_case_air_c[k]).abs() <= 1e-6,
-                "t={t}, k={k}: mapped oracle {} vs the controller's report {}",
-                report.air_min_c[k],
+                (air - out.worst_case_air_c[k]).abs() <= 1e-6,
+                "t={t}, k={k}: mapped oracle {air} vs the controller's report {}",
                 out.worst_case_air_c[k]
             );
             assert!(
-                report.air_min_c[k] >= fl[k] - out.max_slack_k - 1e-6,
-                "t={t}, k={k}: {} below the floor {}",
-                report.air_min_c[k],
-                fl[k]
+                air >= floor - out.max_slack_k - 1e-6,
+                "t={t}, k={k}: {air} below the floor {floor}"
             );
             assert!(report.u_min_w[k] >= -1e-6 * art.u_max_w && report.u_max_w[k] <= art.u_max_w * (1.0 + 1e-6));
         }

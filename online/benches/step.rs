@@ -204,7 +204,10 @@ fn run(art: &Artifact, mode: Mode, formulation: Formulation, fresh: bool, hs: &[
             full += usize::from(f);
         }
     }
-    if !fresh && formulation == Formulation::Generated && matches!(mode, Mode::Ddrmpc | Mode::DdrmpcLead) {
+    if !fresh
+        && formulation == Formulation::Generated
+        && matches!(mode, Mode::Ddrmpc | Mode::DdrmpcLead | Mode::DdrmpcLeadCs)
+    {
         println!(
             "  piece generation: {:.2} slot solves per step, full piece LP in {full} of {} steps",
             rounds as f64 / hs.len() as f64,
@@ -248,7 +251,15 @@ fn main() {
             .lp_dims();
         println!("DDRMPC {name:<12} LP: {v} variables, {r} rows, {nnz} nonzeros");
     }
-    for (name, m) in [("RMPC", Mode::Rmpc { omega: 3.0 }), ("CEMPC", Mode::Cempc)] {
+    let modes_cs = modes_lead && art.sets.solar_clear_sky.is_some();
+    let mut dims = vec![("RMPC", Mode::Rmpc { omega: 3.0 }), ("CEMPC", Mode::Cempc)];
+    if modes_lead {
+        dims.push(("DDRMPC-lead", Mode::DdrmpcLead));
+    }
+    if modes_cs {
+        dims.push(("DDRMPC-lead-cs", Mode::DdrmpcLeadCs));
+    }
+    for (name, m) in dims {
         let (v, r, nnz) = Controller::new(&art, m, opts).expect("controller").lp_dims();
         println!("{name:<19} LP: {v} variables, {r} rows, {nnz} nonzeros");
     }
@@ -265,6 +276,14 @@ fn main() {
         cases.push((
             "DDRMPC-lead generated, warm".into(),
             Mode::DdrmpcLead,
+            Formulation::Generated,
+            false,
+        ));
+    }
+    if modes_cs {
+        cases.push((
+            "DDRMPC-lead-cs generated, warm".into(),
+            Mode::DdrmpcLeadCs,
             Formulation::Generated,
             false,
         ));

@@ -129,30 +129,6 @@ pub fn with_epsilon(artifact: &Artifact, epsilon: f64) -> Result<Artifact, Strat
     Ok(a)
 }
 
-/// The artifact with every lead-aware prefix of k ≥ 2 leads recalibrated to
-/// `epsilon` (the first lead's sets and the joint sets keep theirs). The
-/// first floor row, the only one the next hour's state depends on, keeps
-/// the artifact's level; the later rows only shape the plan.
-pub fn with_later_epsilon(artifact: &Artifact, epsilon: f64) -> Result<Artifact, StrategyError> {
-    let mut a = artifact.clone();
-    let mut sets: Vec<(&mut SvcSet, &'static str)> =
-        vec![(&mut a.sets.ambient, "ambient"), (&mut a.sets.solar, "solar")];
-    if let Some(cs) = a.sets.solar_clear_sky.as_mut() {
-        sets.push((&mut cs.set, "solar (clear-sky units)"));
-    }
-    for (set, name) in sets {
-        for (i, p) in set.prefixes.iter_mut().enumerate().skip(1) {
-            let (theta, k) = theta_for(&p.calibration_scores, epsilon, set.beta).map_err(|e| StrategyError::Theta {
-                set: name,
-                reason: format!("prefix {}: {e}", i + 1),
-            })?;
-            p.theta = theta;
-            p.order_statistic_k = k;
-        }
-    }
-    Ok(a)
-}
-
 /// The named strategies. `wide` is the daily-calibration artifact.
 pub fn strategies(
     names: &[String],
@@ -200,16 +176,6 @@ pub fn strategies(
                     .find(|(_, n)| n.replace("DDRMPC", "DDRMPC_lcs") == other)
                 {
                     mk(Kind::Mpc(Mode::DdrmpcLeadCs), &Arc::new(with_epsilon(artifact, eps)?))
-                } else if let Some(eps) = other
-                    .strip_prefix("DDRMPC_lcs_later")
-                    .and_then(|e| e.parse::<u32>().ok())
-                    .filter(|&e| (1..100).contains(&e))
-                {
-                    let eps = f64::from(eps) / 100.0;
-                    mk(
-                        Kind::Mpc(Mode::DdrmpcLeadCs),
-                        &Arc::new(with_later_epsilon(artifact, eps)?),
-                    )
                 } else {
                     return Err(StrategyError::Unknown(other.to_string()));
                 }
