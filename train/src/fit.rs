@@ -50,7 +50,8 @@ pub struct FitOptions {
     pub noise: NoiseAssumptions,
     /// Smallest normaliser of the clear-sky-unit solar set [W/m²] (default 50:
     /// above the twilight irradiance measured while the clear-sky model
-    /// still says 0, up to 37 W/m² in the NYC NSRDB files).
+    /// still says 0, up to 34 W/m² in the NYC NSRDB file of the 2017 training
+    /// season).
     pub clear_sky_floor_w_m2: f64,
     /// Also solve each training QP with clarabel and report the objective
     /// difference (slow for large N: P is dense).
