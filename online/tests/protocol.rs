@@ -63,14 +63,12 @@ fn floats(v: &Value) -> Vec<f64> {
 fn answers_every_mode_and_the_plan_matches_the_model() {
     let a = artifact();
     let mut server = explaining();
-    let lines: Vec<String> = ["ddrmpc", "cempc", "rmpc"]
-        .iter()
-        .map(|m| request(t0(), m).to_string())
-        .collect();
+    let modes = ["ddrmpc", "cempc", "rmpc", "ddrmpc-lead", "ddrmpc-lead-cs"];
+    let lines: Vec<String> = modes.iter().map(|m| request(t0(), m).to_string()).collect();
     let answers = run(&mut server, &lines);
-    assert_eq!(answers.len(), 3);
+    assert_eq!(answers.len(), modes.len());
     let mut energy = Vec::new();
-    for (mode, ans) in ["ddrmpc", "cempc", "rmpc"].iter().zip(&answers) {
+    for (mode, ans) in modes.iter().zip(&answers) {
         assert!(ans.get("error").is_none(), "{mode}: {ans}");
         assert_eq!(ans["status"], "optimal", "{mode}: {ans}");
         let heating_w = ans["heating_w"].as_f64().unwrap();
@@ -110,10 +108,7 @@ fn answers_every_mode_and_the_plan_matches_the_model() {
         energy.push(h.iter().sum::<f64>());
     }
     // w = 0 lies in every robust set, so the CE plan needs no more energy.
-    assert!(
-        energy[1] <= energy[0] + 1e-3 && energy[1] <= energy[2] + 1e-3,
-        "{energy:?}"
-    );
+    assert!(energy.iter().all(|&e| energy[1] <= e + 1e-3), "{energy:?}");
     let cempc_worst = floats(&answers[1]["worst_case_air_c"]);
     let cempc_pred = floats(&answers[1]["predicted_air_c"]);
     assert!(cempc_worst.iter().zip(&cempc_pred).all(|(w, p)| (w - p).abs() < 1e-6));
@@ -406,4 +401,24 @@ fn a_closed_output_ends_serving_cleanly() {
     let (end, stats) = serve(&mut server, Cursor::new(input.into_bytes()), ClosedPipe).unwrap();
     assert_eq!(end, ServeEnd::OutputClosed);
     assert_eq!(stats.answered, 1);
+}
+
+#[test]
+fn clear_sky_mode_without_the_set_is_an_error_naming_it() {
+    let mut a = artifact();
+    a.sets.solar_clear_sky = None;
+    let mut server = Server::new(a, ServeOptions::default());
+    let lines = [
+        request(t0(), "ddrmpc-lead-cs").to_string(),
+        request(t0() + 3600, "ddrmpc-lead").to_string(),
+    ];
+    let answers = run(&mut server, &lines);
+    assert_eq!(answers.len(), 2);
+    let err = answers[0]["error"].as_str().expect("an error for the missing set");
+    assert!(err.contains("sets.solar_clear_sky"), "{err}");
+    assert!(
+        answers[1].get("error").is_none(),
+        "the next request is served: {}",
+        answers[1]
+    );
 }
