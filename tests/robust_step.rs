@@ -60,6 +60,18 @@ fn floors(art: &Artifact, t_utc: i64) -> Vec<f64> {
         .collect()
 }
 
+/// The step input of decision hour `s` from state `x` with the real
+/// forecasts and the floors `fl` of that hour.
+fn sample_input<'a>(samples: &'a ErrorSamples, s: usize, x: &'a [f64], fl: &'a [f64]) -> StepInput<'a> {
+    StepInput {
+        time_utc: samples.decision_hours_utc[s],
+        x0_c: x,
+        forecast_ambient_c: &samples.forecast_ambient_c[s],
+        forecast_solar_w_m2: &samples.forecast_solar_w_m2[s],
+        floors_c: fl,
+    }
+}
+
 #[test]
 fn robust_policies_hold_over_real_fitted_sets_chicago() {
     check_site("chicago-ohare.toml");
@@ -106,16 +118,9 @@ fn check_site(name: &str) {
     let mut checked = 0;
     for &s in &picks {
         let t = samples.decision_hours_utc[s];
-        let amb = &samples.forecast_ambient_c[s];
-        let sol = &samples.forecast_solar_w_m2[s];
+        let (amb, sol) = (&samples.forecast_ambient_c[s], &samples.forecast_solar_w_m2[s]);
         let fl = floors(&art, t);
-        let input = StepInput {
-            time_utc: t,
-            x0_c: &x,
-            forecast_ambient_c: amb,
-            forecast_solar_w_m2: sol,
-            floors_c: &fl,
-        };
+        let input = sample_input(&samples, s, &x, &fl);
         let mut applied = 0.0;
         for (ci, ctl) in controllers.iter_mut().enumerate() {
             let out = ctl.step(&input);
@@ -200,15 +205,8 @@ fn piece_generation_stays_exact_with_small_sets_over_consecutive_hours() {
         let (mut full, mut steps) = (0, 0);
         for s in 0..72 {
             let t = samples.decision_hours_utc[s];
-            let (amb, sol) = (&samples.forecast_ambient_c[s], &samples.forecast_solar_w_m2[s]);
             let fl = floors(&art, t);
-            let input = StepInput {
-                time_utc: t,
-                x0_c: &x,
-                forecast_ambient_c: amb,
-                forecast_solar_w_m2: sol,
-                floors_c: &fl,
-            };
+            let input = sample_input(&samples, s, &x, &fl);
             let out = generated.step(&input);
             assert!(out.status != Status::Fallback, "fell back at {t}");
             let reference = all_pieces.step(&input);
@@ -290,13 +288,7 @@ fn clear_sky_sets_equal_static_sets_mapped_to_the_hour() {
         let t = samples.decision_hours_utc[s];
         let (amb, sol) = (&samples.forecast_ambient_c[s], &samples.forecast_solar_w_m2[s]);
         let fl = floors(&art, t);
-        let input = StepInput {
-            time_utc: t,
-            x0_c: &x,
-            forecast_ambient_c: amb,
-            forecast_solar_w_m2: sol,
-            floors_c: &fl,
-        };
+        let input = sample_input(&samples, s, &x, &fl);
         let out = cs.step(&input);
         assert!(out.status != Status::Fallback, "fell back at {t}");
         let mapped = clear_sky_set_at_hour(&art, t);
