@@ -142,6 +142,8 @@ pub enum StepError {
     Solver { what: &'static str, reason: String },
     #[error(transparent)]
     WorstCase(#[from] WorstCaseError),
+    #[error("mode {mode:?} needs the knapsack or generated formulation, not {formulation:?}")]
+    Formulation { mode: Mode, formulation: Formulation },
 }
 
 fn artifact_error(field: impl Into<String>, reason: impl Into<String>) -> StepError {
@@ -411,6 +413,10 @@ impl Controller {
         } else {
             WScale::unit(2 * h)
         };
+        if mode == Mode::DdrmpcLeadCs && matches!(formulation, Formulation::Plain | Formulation::Substituted) {
+            // The per-step solar scale rewrites the knapsack form's equalities.
+            return Err(StepError::Formulation { mode, formulation });
+        }
         let clear_sky = match (mode, &artifact.sets.solar_clear_sky) {
             (Mode::DdrmpcLeadCs, None) => {
                 return Err(artifact_error(

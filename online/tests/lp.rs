@@ -909,3 +909,21 @@ fn svc_report_in_closed_form_equals_the_primal_oracle() {
         }
     }
 }
+
+/// The per-step solar scale rewrites the knapsack form's equalities: the
+/// plain and substituted forms refuse mode `ddrmpc-lead-cs` with an error
+/// (not a panic); the knapsack and generated forms build.
+#[test]
+fn clear_sky_mode_needs_the_knapsack_forms() {
+    let art = ddrmpc_online::encoding::fixture::example_artifact(5);
+    let opts = ControllerOptions::default();
+    for f in [Formulation::Plain, Formulation::Substituted] {
+        match Controller::with_formulation(&art, Mode::DdrmpcLeadCs, opts, f) {
+            Err(e) => assert!(e.to_string().contains("knapsack or generated"), "{e}"),
+            Ok(_) => panic!("{f:?} accepted mode ddrmpc-lead-cs"),
+        }
+    }
+    for f in [Formulation::Knapsack, Formulation::Generated] {
+        Controller::with_formulation(&art, Mode::DdrmpcLeadCs, opts, f).expect("knapsack forms build");
+    }
+}
