@@ -346,6 +346,13 @@ impl ClearSkyScale {
             );
         }
     }
+
+    /// s_k(t) = n_k(t) σ_r,k of the last [`update`](Self::update) into `out`.
+    fn write_scale(&self, out: &mut [f64]) {
+        for ((s, n), sigma) in out.iter_mut().zip(&self.normaliser).zip(&self.sigma_r) {
+            *s = n * sigma;
+        }
+    }
 }
 
 /// A frozen controller: one artifact, one mode, LPs built once.
@@ -437,7 +444,8 @@ impl Controller {
                         "is not a positive number",
                     ));
                 }
-                let mut c = ClearSkyScale {
+                // Until the first step: the night scale n = floor.
+                let c = ClearSkyScale {
                     latitude_deg: artifact.site.latitude_deg,
                     longitude_deg: artifact.site.longitude_deg,
                     floor_w_m2: cs.floor_w_m2,
@@ -445,10 +453,7 @@ impl Controller {
                     sigma_r: cs.scale.clone(),
                     normaliser: vec![cs.floor_w_m2; h],
                 };
-                c.update(0);
-                for k in 0..h {
-                    scale.s[h + k] = c.normaliser[k] * c.sigma_r[k];
-                }
+                c.write_scale(&mut scale.s[h..]);
                 Some(c)
             }
             _ => None,
@@ -652,9 +657,7 @@ impl Controller {
         let start = Instant::now();
         if let Some(cs) = self.clear_sky.as_mut() {
             cs.update(input.time_utc);
-            for k in 0..h {
-                self.scale.s[h + k] = cs.normaliser[k] * cs.sigma_r[k];
-            }
+            cs.write_scale(&mut self.scale.s[h..]);
             self.main.set_solar_scale(&self.scale.s[h..]);
             self.worst.set_solar_gain(&cs.normaliser);
         }

@@ -266,11 +266,6 @@ impl MpcLp {
         self.solar_scale.copy_from_slice(s);
     }
 
-    /// The solar scale s_k in use.
-    pub fn solar_scale(&self) -> &[f64] {
-        &self.solar_scale
-    }
-
     /// Values of the physical-bound entries (parallel to `forecast_nz`).
     pub fn fill_forecast(&self, solar_w_m2: &[f64], values: &mut [f64]) {
         for (v, &lead) in values.iter_mut().zip(&self.forecast_lead) {
