@@ -339,3 +339,94 @@ fn clear_sky_sets_equal_static_sets_mapped_to_the_hour() {
         "only {with_feedback} hours used disturbance feedback"
     );
 }
+
+/// Mode `ddrmpc-regime` decides each hour with the lead-aware clear-sky
+/// controller of that hour's regime: for 72 consecutive NYC hours (three
+/// January days: nights, and sunlit hours under clear and cloudy forecasts)
+/// the regime it reports must be the one this test classifies from the
+/// hour and its forecast, and its optimum must equal that of a
+/// `ddrmpc-lead-cs` controller built on the artifact with the regime's set
+/// as its clear-sky set (1e-6 relative). Then the clear regime is made to
+/// fall back: its hours must be decided by the pooled set and say so.
+#[test]
+fn regime_controller_uses_the_set_of_each_hours_regime() {
+    use ddrmpc_online::solar::{clear_sky_w_m2, hour_mean_elevation_deg, SolarRegime};
+    let dir = tempfile::tempdir().expect("temp dir");
+    let (art, samples, site) = fitted(dir.path(), site_file("nyc-jfk.toml"));
+    let reg = art.sets.solar_regimes.clone().expect("the fit writes the regimes");
+    assert!(
+        reg.regimes.iter().all(|g| g.set.is_some()),
+        "NYC: every regime has its own set"
+    );
+    let opts = ControllerOptions::default();
+    let with_set = |cs: Option<&ddrmpc_online::artifact::ClearSkySet>| {
+        let mut a = art.clone();
+        if let Some(cs) = cs {
+            a.sets.solar_clear_sky = Some(cs.clone());
+        }
+        a.sets.solar_regimes = None;
+        Controller::new(&a, Mode::DdrmpcLeadCs, opts).expect("lead-cs controller")
+    };
+    let mut fell_back = art.clone();
+    {
+        let clear = &mut fell_back.sets.solar_regimes.as_mut().unwrap().regimes[1];
+        clear.set = None;
+        clear.fallback_reason = "made to fall back by the test".into();
+    }
+    for (artifact, clear_has_set) in [(&art, true), (&fell_back, false)] {
+        let mut regime = Controller::new(artifact, Mode::DdrmpcRegime, opts).expect("regime controller");
+        assert_eq!(regime.regime_lp_dims().len(), 3);
+        let mut references: Vec<Controller> = reg
+            .regimes
+            .iter()
+            .map(|g| {
+                with_set(if g.name == SolarRegime::Clear.name() && !clear_has_set {
+                    None
+                } else {
+                    g.set.as_ref()
+                })
+            })
+            .collect();
+        let n = art.model.n_states();
+        let mut x = vec![20.0; n];
+        let mut seen = [0usize; 3];
+        for s in 0..72 {
+            let t = samples.decision_hours_utc[s];
+            let fl = floors(&art, t);
+            let input = sample_input(&samples, s, &x, &fl);
+            let r0 = clear_sky_w_m2(hour_mean_elevation_deg(t, site.latitude_deg, site.longitude_deg));
+            let expected = if r0 < reg.sun_min_w_m2 {
+                0
+            } else if samples.forecast_solar_w_m2[s][0].max(0.0) >= reg.clear_index_min * r0 {
+                1
+            } else {
+                2
+            };
+            seen[expected] += 1;
+            let out = regime.step(&input);
+            assert!(out.status != Status::Fallback, "fell back at {t}");
+            let (g, own) = regime.last_regime().expect("a regime after a step");
+            assert_eq!(g.index(), expected, "t={t}: regime {}", g.name());
+            assert_eq!(own, expected != 1 || clear_has_set, "t={t}: own set");
+            let reference = references[expected].step(&input);
+            let tol = if out.status == Status::Optimal { 1e-6 } else { 1e-5 };
+            let rel = (reference.objective_kwh - out.objective_kwh).abs() / out.objective_kwh.abs().max(1.0);
+            assert!(
+                rel <= tol,
+                "t={t}, regime {}: reference {} vs regime mode {}",
+                g.name(),
+                reference.objective_kwh,
+                out.objective_kwh
+            );
+            assert!(out.worst_case_ok, "t={t}: no worst-case report");
+            for (k, &floor) in fl.iter().enumerate() {
+                assert!(
+                    out.worst_case_air_c[k] >= floor - out.max_slack_k - 1e-6,
+                    "t={t}, k={k}"
+                );
+            }
+            x = observed_step(&art, &samples, s, &x, out.heating_w);
+        }
+        assert!(seen.iter().all(|&c| c >= 3), "regimes seen in 72 hours: {seen:?}");
+    }
+}

@@ -102,6 +102,7 @@ fn artifact() -> Artifact {
             ambient,
             solar,
             solar_clear_sky: None,
+            solar_regimes: None,
         },
         rmpc_sigma: sa.into_iter().chain(ss).collect(),
         estimator: Estimator {

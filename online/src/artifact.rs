@@ -11,7 +11,7 @@ use crate::model::DiscreteModel;
 use crate::schedule::Schedule;
 
 /// Version of the artifact layout; bump on any change of the types below.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Artifact {
@@ -59,6 +59,43 @@ pub struct Sets {
     /// The solar set in clear-sky units (`None` when not fitted), for mode
     /// `ddrmpc-lead-cs`.
     pub solar_clear_sky: Option<ClearSkySet>,
+    /// Context-conditioned clear-sky-unit solar sets (`None` when not
+    /// fitted), for mode `ddrmpc-regime`.
+    pub solar_regimes: Option<SolarRegimes>,
+}
+
+/// Mondrian (context-conditioned) solar sets: the decision hours are split
+/// into regimes by what is known when the decision is made
+/// ([`crate::solar::solar_regime`]: is the sun up in the decision hour, and
+/// does the forecast for that hour say clear), and each regime has its own
+/// SVC-WGIK set in clear-sky units, fitted and calibrated on that regime's
+/// hours only, so its guarantee holds conditionally on the regime:
+/// P_D{ P{r ∈ D_g | regime g} ≥ 1 − ε } ≥ 1 − β, per prefix. A regime with
+/// too few samples has no set of its own and uses the pooled clear-sky set
+/// (`Sets::solar_clear_sky`), whose guarantee is marginal only.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolarRegimes {
+    /// The sun is up in the decision hour when its clear-sky irradiance
+    /// R0(t) is at least this [W/m²].
+    pub sun_min_w_m2: f64,
+    /// The forecast of the decision hour is clear when it is at least this
+    /// fraction of R0(t).
+    pub clear_index_min: f64,
+    /// One entry per [`crate::solar::SolarRegime`], in its order.
+    pub regimes: Vec<RegimeSet>,
+}
+
+/// One regime of [`SolarRegimes`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RegimeSet {
+    /// [`crate::solar::SolarRegime::name`].
+    pub name: String,
+    /// Decision hours of the training season in this regime.
+    pub season_hours: usize,
+    /// The regime's own set, or `None`: the pooled clear-sky set is used.
+    pub set: Option<ClearSkySet>,
+    /// Why the regime has no set of its own (empty when it has one).
+    pub fallback_reason: String,
 }
 
 /// A solar set fitted on errors in clear-sky units: the error of lead k at

@@ -444,30 +444,47 @@ pub fn validate(a: &Artifact) -> Result<(), ArtifactError> {
     check_set("sets.ambient", &a.sets.ambient, h)?;
     check_set("sets.solar", &a.sets.solar, h)?;
     if let Some(cs) = &a.sets.solar_clear_sky {
-        check_set("sets.solar_clear_sky.set", &cs.set, h)?;
-        if cs.floor_w_m2 <= 0.0 {
+        check_clear_sky("sets.solar_clear_sky", cs, h)?;
+    }
+    if let Some(r) = &a.sets.solar_regimes {
+        let name = "sets.solar_regimes";
+        if a.sets.solar_clear_sky.is_none() {
             return bad(format!(
-                "sets.solar_clear_sky.floor_w_m2 = {} is not positive",
-                cs.floor_w_m2
+                "{name} is present but sets.solar_clear_sky, the fallback of its regimes, is not"
             ));
         }
-        if cs.scale.len() != h {
+        if !(r.sun_min_w_m2 > 0.0) {
+            return bad(format!("{name}.sun_min_w_m2 = {} is not positive", r.sun_min_w_m2));
+        }
+        if !(r.clear_index_min > 0.0 && r.clear_index_min <= 1.0) {
             return bad(format!(
-                "sets.solar_clear_sky.scale has {} entries, expected horizon = {h}",
-                cs.scale.len()
+                "{name}.clear_index_min = {} is outside (0, 1]",
+                r.clear_index_min
             ));
         }
-        if let Some(i) = cs.scale.iter().position(|&s| s <= 0.0) {
+        let expected = crate::solar::SolarRegime::ALL;
+        if r.regimes.len() != expected.len() {
             return bad(format!(
-                "sets.solar_clear_sky.scale[{i}] = {} is not positive",
-                cs.scale[i]
+                "{name}.regimes has {} entries, expected {}",
+                r.regimes.len(),
+                expected.len()
             ));
         }
-        if cs.set.prefixes.len() != h {
-            return bad(format!(
-                "sets.solar_clear_sky.set.prefixes has {} entries, expected horizon = {h}",
-                cs.set.prefixes.len()
-            ));
+        for (i, (g, want)) in r.regimes.iter().zip(expected).enumerate() {
+            if g.name != want.name() {
+                return bad(format!(
+                    "{name}.regimes[{i}].name = {:?}, expected {:?}",
+                    g.name,
+                    want.name()
+                ));
+            }
+            match &g.set {
+                Some(cs) => check_clear_sky(&format!("{name}.regimes[{i}].set"), cs, h)?,
+                None if g.fallback_reason.is_empty() => {
+                    return bad(format!("{name}.regimes[{i}] has neither a set nor a fallback reason"))
+                }
+                None => {}
+            }
         }
     }
     if a.rmpc_sigma.len() != 2 * h {
@@ -609,6 +626,31 @@ fn check_set(name: &str, s: &SvcSet, h: usize) -> Result<(), ArtifactError> {
     Ok(())
 }
 
+/// A clear-sky-unit solar set ([`crate::artifact::ClearSkySet`]) named `name`.
+fn check_clear_sky(name: &str, cs: &crate::artifact::ClearSkySet, h: usize) -> Result<(), ArtifactError> {
+    let bad = |msg: String| Err(ArtifactError::Inconsistent(msg));
+    check_set(&format!("{name}.set"), &cs.set, h)?;
+    if cs.floor_w_m2 <= 0.0 {
+        return bad(format!("{name}.floor_w_m2 = {} is not positive", cs.floor_w_m2));
+    }
+    if cs.scale.len() != h {
+        return bad(format!(
+            "{name}.scale has {} entries, expected horizon = {h}",
+            cs.scale.len()
+        ));
+    }
+    if let Some(i) = cs.scale.iter().position(|&s| s <= 0.0) {
+        return bad(format!("{name}.scale[{i}] = {} is not positive", cs.scale[i]));
+    }
+    if cs.set.prefixes.len() != h {
+        return bad(format!(
+            "{name}.set.prefixes has {} entries, expected horizon = {h}",
+            cs.set.prefixes.len()
+        ));
+    }
+    Ok(())
+}
+
 fn check_finite(a: &Artifact) -> Result<(), ArtifactError> {
     let mut walk = FiniteWalk(Ok(()));
     walk.scalar("dt_s", a.dt_s);
@@ -624,11 +666,27 @@ fn check_finite(a: &Artifact) -> Result<(), ArtifactError> {
     walk.scalar("site.longitude_deg", a.site.longitude_deg);
     walk.scalar("site.ground_c", a.site.ground_c);
     walk.scalar("cost.penalty_kwh_per_k", a.cost.penalty_kwh_per_k);
-    let mut sets = vec![("sets.ambient", &a.sets.ambient), ("sets.solar", &a.sets.solar)];
+    let mut sets = vec![
+        ("sets.ambient".to_string(), &a.sets.ambient),
+        ("sets.solar".to_string(), &a.sets.solar),
+    ];
+    let mut clear_sky: Vec<(String, &crate::artifact::ClearSkySet)> = Vec::new();
     if let Some(cs) = &a.sets.solar_clear_sky {
-        walk.scalar("sets.solar_clear_sky.floor_w_m2", cs.floor_w_m2);
-        walk.vector("sets.solar_clear_sky.scale", &cs.scale);
-        sets.push(("sets.solar_clear_sky.set", &cs.set));
+        clear_sky.push(("sets.solar_clear_sky".to_string(), cs));
+    }
+    if let Some(r) = &a.sets.solar_regimes {
+        walk.scalar("sets.solar_regimes.sun_min_w_m2", r.sun_min_w_m2);
+        walk.scalar("sets.solar_regimes.clear_index_min", r.clear_index_min);
+        for (i, g) in r.regimes.iter().enumerate() {
+            if let Some(cs) = &g.set {
+                clear_sky.push((format!("sets.solar_regimes.regimes[{i}].set"), cs));
+            }
+        }
+    }
+    for (name, cs) in clear_sky {
+        walk.scalar(&format!("{name}.floor_w_m2"), cs.floor_w_m2);
+        walk.vector(&format!("{name}.scale"), &cs.scale);
+        sets.push((format!("{name}.set"), &cs.set));
     }
     for (name, s) in sets {
         walk.matrix(&format!("{name}.q"), &s.q);
@@ -691,11 +749,12 @@ impl FiniteWalk {
 /// makes those from real data.
 pub mod fixture {
     use crate::artifact::{
-        Artifact, ClearSkySet, Cost, Estimator, InputFile, PrefixSet, Provenance, Sets, SiteInfo, SvcSet,
-        FORMAT_VERSION,
+        Artifact, ClearSkySet, Cost, Estimator, InputFile, PrefixSet, Provenance, RegimeSet, Sets, SiteInfo,
+        SolarRegimes, SvcSet, FORMAT_VERSION,
     };
     use crate::model::DiscreteModel;
     use crate::schedule::Schedule;
+    use crate::solar::SolarRegime;
 
     /// 2018-01-01T00:00:00Z, the first training hour of the example.
     const TRAIN_START_UTC: i64 = 1_514_764_800;
@@ -714,7 +773,39 @@ pub mod fixture {
         let solar_clear_sky = ClearSkySet {
             floor_w_m2: 50.0,
             set: svc_set(&clear_sky_sigma, n_train, &mut rng),
-            scale: clear_sky_sigma,
+            scale: clear_sky_sigma.clone(),
+        };
+        // Regimes: two with sets of their own, the clear one falling back.
+        let regime_set = |rng: &mut Lcg| ClearSkySet {
+            floor_w_m2: 50.0,
+            set: svc_set(&clear_sky_sigma, n_train, rng),
+            scale: clear_sky_sigma.clone(),
+        };
+        let solar_regimes = SolarRegimes {
+            sun_min_w_m2: 50.0,
+            clear_index_min: 0.9,
+            regimes: vec![
+                RegimeSet {
+                    name: SolarRegime::Dark.name().into(),
+                    season_hours: 900,
+                    set: Some(regime_set(&mut rng)),
+                    fallback_reason: String::new(),
+                },
+                RegimeSet {
+                    name: SolarRegime::Clear.name().into(),
+                    season_hours: 30,
+                    set: None,
+                    fallback_reason: "only 20 decision hours at least 24 h apart could be drawn from 30 samples, \
+                                      45 wanted"
+                        .into(),
+                },
+                RegimeSet {
+                    name: SolarRegime::Cloudy.name().into(),
+                    season_hours: 700,
+                    set: Some(regime_set(&mut rng)),
+                    fallback_reason: String::new(),
+                },
+            ],
         };
         let process_noise_k2 = vec![0.05, 0.01, 0.2, 0.2];
         let measurement_noise_k2 = 0.01;
@@ -743,6 +834,7 @@ pub mod fixture {
                 ambient,
                 solar,
                 solar_clear_sky: Some(solar_clear_sky),
+                solar_regimes: Some(solar_regimes),
             },
             rmpc_sigma: ambient_sigma.iter().chain(&solar_sigma).copied().collect(),
             estimator: Estimator {

@@ -104,6 +104,7 @@ enum ModeKey {
     Ddrmpc,
     DdrmpcLead,
     DdrmpcLeadCs,
+    DdrmpcRegime,
     Cempc,
     Rmpc(u64),
 }
@@ -114,6 +115,7 @@ impl ModeKey {
             Mode::Ddrmpc => ModeKey::Ddrmpc,
             Mode::DdrmpcLead => ModeKey::DdrmpcLead,
             Mode::DdrmpcLeadCs => ModeKey::DdrmpcLeadCs,
+            Mode::DdrmpcRegime => ModeKey::DdrmpcRegime,
             Mode::Cempc => ModeKey::Cempc,
             Mode::Rmpc { omega } => ModeKey::Rmpc(omega.to_bits()),
         }
@@ -148,6 +150,13 @@ struct Answer<'a> {
     iterations: u32,
     #[serde(skip_serializing_if = "Option::is_none")]
     estimator: Option<&'static str>,
+    /// Mode `ddrmpc-regime`: the decision hour's regime.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    regime: Option<&'static str>,
+    /// Mode `ddrmpc-regime`: "own" when the regime's set decided, "pooled"
+    /// when the regime had too few samples for one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    regime_set: Option<&'static str>,
     #[serde(skip_serializing_if = "Option::is_none")]
     policy: Option<PolicyAnswer<'a>>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -259,6 +268,12 @@ impl Server {
             floors_c: &floors_c,
         };
         let out = self.step(req.mode, &input)?;
+        let key = ModeKey::of(req.mode);
+        let regime = self
+            .controllers
+            .iter()
+            .find(|(k, _)| *k == key)
+            .and_then(|(_, c)| c.last_regime());
         let mut v = [0.0; 3];
         v[V_SOLAR] = req.forecast_solar_w_m2[0];
         v[V_AMBIENT] = req.forecast_ambient_c[0];
@@ -280,6 +295,8 @@ impl Server {
             solve_ms: out.solve_ms,
             iterations: out.iterations,
             estimator: kind.as_ref().map(|(k, _)| k.as_str()),
+            regime: regime.map(|(g, _)| g.name()),
+            regime_set: regime.map(|(_, own)| if own { "own" } else { "pooled" }),
             policy: explain.then_some(PolicyAnswer {
                 h: &out.policy.h_w,
                 m: &out.policy.m,
@@ -378,6 +395,7 @@ fn mode_name(mode: Mode) -> String {
         Mode::Ddrmpc => "ddrmpc".into(),
         Mode::DdrmpcLead => "ddrmpc-lead".into(),
         Mode::DdrmpcLeadCs => "ddrmpc-lead-cs".into(),
+        Mode::DdrmpcRegime => "ddrmpc-regime".into(),
         Mode::Cempc => "cempc".into(),
         Mode::Rmpc { omega } => format!("rmpc (omega {omega})"),
     }
@@ -562,12 +580,13 @@ fn parse_request(value: &Value, artifact: &Artifact) -> Result<Request, String> 
     };
     let omega = obj.get("omega");
     let mode = match mode_text {
-        "ddrmpc" | "ddrmpc-lead" | "ddrmpc-lead-cs" | "cempc" if omega.is_some() => {
+        "ddrmpc" | "ddrmpc-lead" | "ddrmpc-lead-cs" | "ddrmpc-regime" | "cempc" if omega.is_some() => {
             return Err(format!("omega is only used with mode \"rmpc\", not {mode_text:?}"))
         }
         "ddrmpc" => Mode::Ddrmpc,
         "ddrmpc-lead" => Mode::DdrmpcLead,
         "ddrmpc-lead-cs" => Mode::DdrmpcLeadCs,
+        "ddrmpc-regime" => Mode::DdrmpcRegime,
         "cempc" => Mode::Cempc,
         "rmpc" => match omega {
             Some(o) => Mode::Rmpc {
@@ -577,7 +596,7 @@ fn parse_request(value: &Value, artifact: &Artifact) -> Result<Request, String> 
         },
         other => {
             return Err(format!(
-                "mode {other:?} is not one of \"ddrmpc\", \"ddrmpc-lead\", \"ddrmpc-lead-cs\", \"cempc\", \"rmpc\""
+                "mode {other:?} is not one of \"ddrmpc\", \"ddrmpc-lead\", \"ddrmpc-lead-cs\", \"ddrmpc-regime\", \"cempc\", \"rmpc\""
             ))
         }
     };

@@ -75,6 +75,59 @@ pub fn clear_sky_normaliser_w_m2(hour_start_utc: i64, latitude_deg: f64, longitu
     clear_sky_w_m2(hour_mean_elevation_deg(hour_start_utc, latitude_deg, longitude_deg)).max(floor_w_m2)
 }
 
+/// Regime of a decision hour for context-conditioned solar sets
+/// ([`crate::artifact::SolarRegimes`]), from what is known when the decision
+/// is made: the hour and the forecast of its irradiance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SolarRegime {
+    /// The clear-sky irradiance of the decision hour is below the sun threshold.
+    Dark,
+    /// Sun up and the forecast of the decision hour at least the clear
+    /// fraction of the clear sky.
+    Clear,
+    /// Sun up, forecast below the clear fraction.
+    Cloudy,
+}
+
+impl SolarRegime {
+    /// Every regime, in the order of `SolarRegimes::regimes`.
+    pub const ALL: [SolarRegime; 3] = [SolarRegime::Dark, SolarRegime::Clear, SolarRegime::Cloudy];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            SolarRegime::Dark => "dark",
+            SolarRegime::Clear => "sun, forecast clear",
+            SolarRegime::Cloudy => "sun, forecast cloudy",
+        }
+    }
+
+    /// Position in [`SolarRegime::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// The regime of decision hour `hour_start_utc` with forecast irradiance
+/// `forecast_w_m2` for that hour: dark when R0 < `sun_min_w_m2`, else clear
+/// when the forecast is at least `clear_index_min` · R0, else cloudy.
+pub fn solar_regime(
+    hour_start_utc: i64,
+    forecast_w_m2: f64,
+    latitude_deg: f64,
+    longitude_deg: f64,
+    sun_min_w_m2: f64,
+    clear_index_min: f64,
+) -> SolarRegime {
+    let r0 = clear_sky_w_m2(hour_mean_elevation_deg(hour_start_utc, latitude_deg, longitude_deg));
+    if r0 < sun_min_w_m2 {
+        SolarRegime::Dark
+    } else if forecast_w_m2 >= clear_index_min * r0 {
+        SolarRegime::Clear
+    } else {
+        SolarRegime::Cloudy
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -97,6 +150,27 @@ mod tests {
         let r0 = clear_sky_w_m2(hour_mean_elevation_deg(dawn, 40.73, -73.98));
         assert!(r0 < 50.0, "{r0}");
         assert_eq!(clear_sky_normaliser_w_m2(dawn, 40.73, -73.98, 50.0), 50.0);
+    }
+
+    /// The solstice noon hour of `clear_sky_normaliser_by_hand` (R0 ≈ 909.4
+    /// W/m²): a forecast of 0.9 · 909.4 = 818.5 W/m² or more is clear, less is
+    /// cloudy; local midnight is dark whatever the forecast says.
+    #[test]
+    fn solar_regime_by_hand() {
+        let noon_hour = parse_utc("2017-06-21T16:30:00Z").unwrap();
+        let regime = |f: f64| solar_regime(noon_hour, f, 40.73, -73.98, 50.0, 0.9);
+        assert_eq!(regime(900.0), SolarRegime::Clear);
+        assert_eq!(regime(820.0), SolarRegime::Clear);
+        assert_eq!(regime(817.0), SolarRegime::Cloudy);
+        assert_eq!(regime(0.0), SolarRegime::Cloudy);
+        let midnight = parse_utc("2017-06-21T04:00:00Z").unwrap();
+        assert_eq!(
+            solar_regime(midnight, 500.0, 40.73, -73.98, 50.0, 0.9),
+            SolarRegime::Dark
+        );
+        for (i, r) in SolarRegime::ALL.iter().enumerate() {
+            assert_eq!(r.index(), i);
+        }
     }
 
     // Reference values from the NOAA Solar Calculator (esrl.noaa.gov/gmd/grad/solcalc)

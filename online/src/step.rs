@@ -12,6 +12,7 @@ use crate::lp::horizon::Horizon;
 use crate::lp::{Formulation, LpSet, LpSpec, MpcLp};
 use crate::model::AIR;
 use crate::sets::{BudgetSet, SetError, SvcPolytope, WScale};
+use crate::solar::SolarRegime;
 use crate::worst_case::{Method, OracleSet, WorstCase, WorstCaseError, WorstCaseReport};
 
 /// Which uncertainty the step guards against.
@@ -27,6 +28,12 @@ pub enum Mode {
     /// (`Sets::solar_clear_sky`): the solar error a row faces scales with
     /// the clear-sky irradiance of each lead's hour (nearly nothing at night).
     DdrmpcLeadCs,
+    /// Context-conditioned (Mondrian) clear-sky-unit solar sets
+    /// (`Sets::solar_regimes`): each hour the regime of the decision hour
+    /// ([`crate::solar::solar_regime`]) picks the lead-aware clear-sky set
+    /// fitted and calibrated on that regime; a regime without a set of its
+    /// own uses the pooled clear-sky set of `ddrmpc-lead-cs`.
+    DdrmpcRegime,
     /// Certainty equivalence: w ≡ 0.
     Cempc,
     /// Budget set W_Ω = {Σ_m |w_m|/σ_m ≤ Ω}, DESIGN §4.3.
@@ -310,7 +317,7 @@ pub fn oracle_set(artifact: &Artifact, mode: Mode) -> OracleSet<'_> {
         // In clear-sky units: the worst case scales the solar block per step
         // (`WorstCase::set_solar_gain`). Without the set the controller refuses
         // the mode; the pooled set is the harmless stand-in here.
-        Mode::DdrmpcLeadCs => OracleSet::SvcLead {
+        Mode::DdrmpcLeadCs | Mode::DdrmpcRegime => OracleSet::SvcLead {
             ambient,
             solar: artifact.sets.solar_clear_sky.as_ref().map_or(solar, |c| &c.set),
         },
@@ -355,6 +362,19 @@ impl ClearSkyScale {
     }
 }
 
+/// Mode `ddrmpc-regime`: the regime rule and one controller per regime
+/// that has a set of its own (`None`: the pooled clear-sky controller that
+/// holds this switch decides).
+struct RegimeSwitch {
+    latitude_deg: f64,
+    longitude_deg: f64,
+    sun_min_w_m2: f64,
+    clear_index_min: f64,
+    controllers: Vec<Option<Controller>>,
+    last: Option<SolarRegime>,
+    last_used_own_set: bool,
+}
+
 /// A frozen controller: one artifact, one mode, LPs built once.
 pub struct Controller {
     mode: Mode,
@@ -366,6 +386,8 @@ pub struct Controller {
     /// Mode `ddrmpc-lead-cs`: what turns the decision hour into this step's
     /// solar scale.
     clear_sky: Option<ClearSkyScale>,
+    /// Mode `ddrmpc-regime`: the per-regime controllers.
+    regimes: Option<Box<RegimeSwitch>>,
     main: SolvedLp,
     /// The CEMPC LP the fallback of a robust mode uses.
     cempc: Option<SolvedLp>,
@@ -388,6 +410,9 @@ impl Controller {
         options: ControllerOptions,
         formulation: Formulation,
     ) -> Result<Controller, StepError> {
+        if mode == Mode::DdrmpcRegime {
+            return Controller::with_regimes(artifact, options, formulation);
+        }
         let h = artifact.horizon;
         if h == 0 {
             return Err(artifact_error("horizon", "must be at least 1"));
@@ -505,7 +530,8 @@ impl Controller {
                     Some(BudgetSet::new(&artifact.rmpc_sigma, &scale, omega).map_err(set_error)?),
                 )
             }
-            Mode::Cempc => (None, None),
+            // `ddrmpc-regime` is built by `with_regimes` from lead-cs controllers.
+            Mode::Cempc | Mode::DdrmpcRegime => (None, None),
         };
         let set = match (&svc, &budget) {
             (Some((a, s)), _) => LpSet::Svc { ambient: a, solar: s },
@@ -564,6 +590,7 @@ impl Controller {
             horizon,
             scale,
             clear_sky,
+            regimes: None,
             main,
             cempc,
             worst,
@@ -578,8 +605,92 @@ impl Controller {
         })
     }
 
+    /// Mode `ddrmpc-regime`: the pooled clear-sky controller, which holds
+    /// one controller per regime that has a set of its own.
+    fn with_regimes(
+        artifact: &Artifact,
+        options: ControllerOptions,
+        formulation: Formulation,
+    ) -> Result<Controller, StepError> {
+        let Some(regimes) = &artifact.sets.solar_regimes else {
+            return Err(artifact_error(
+                "sets.solar_regimes",
+                "is missing: mode ddrmpc-regime needs an artifact fitted with solar regimes (refit with this version)",
+            ));
+        };
+        if regimes.regimes.len() != SolarRegime::ALL.len() {
+            return Err(artifact_error(
+                "sets.solar_regimes.regimes",
+                format!(
+                    "has {} entries, expected {}",
+                    regimes.regimes.len(),
+                    SolarRegime::ALL.len()
+                ),
+            ));
+        }
+        let mut pooled = Controller::with_formulation(artifact, Mode::DdrmpcLeadCs, options, formulation)?;
+        let mut controllers = Vec::with_capacity(regimes.regimes.len());
+        for (i, g) in regimes.regimes.iter().enumerate() {
+            controllers.push(match &g.set {
+                Some(cs) => {
+                    let mut own = artifact.clone();
+                    own.sets.solar_clear_sky = Some(cs.clone());
+                    own.sets.solar_regimes = None;
+                    let c =
+                        Controller::with_formulation(&own, Mode::DdrmpcLeadCs, options, formulation).map_err(|e| {
+                            match e {
+                                StepError::Artifact { field, reason } => StepError::Artifact {
+                                    field: field.replacen(
+                                        "sets.solar_clear_sky",
+                                        &format!("sets.solar_regimes.regimes[{i}].set"),
+                                        1,
+                                    ),
+                                    reason,
+                                },
+                                other => other,
+                            }
+                        })?;
+                    Some(c)
+                }
+                None => None,
+            });
+        }
+        pooled.mode = Mode::DdrmpcRegime;
+        pooled.regimes = Some(Box::new(RegimeSwitch {
+            latitude_deg: artifact.site.latitude_deg,
+            longitude_deg: artifact.site.longitude_deg,
+            sun_min_w_m2: regimes.sun_min_w_m2,
+            clear_index_min: regimes.clear_index_min,
+            controllers,
+            last: None,
+            last_used_own_set: false,
+        }));
+        Ok(pooled)
+    }
+
     pub fn mode(&self) -> Mode {
         self.mode
+    }
+
+    /// Mode `ddrmpc-regime`: the regime of the last step, and whether that
+    /// regime's own set decided it (false: the pooled set, the regime had
+    /// too few samples). `None` in other modes and before the first step.
+    pub fn last_regime(&self) -> Option<(SolarRegime, bool)> {
+        let sw = self.regimes.as_deref()?;
+        sw.last.map(|g| (g, sw.last_used_own_set))
+    }
+
+    /// Mode `ddrmpc-regime`: (variables, rows, nonzeros of A) of each
+    /// regime's LP, the pooled one where a regime has no set of its own.
+    pub fn regime_lp_dims(&self) -> Vec<(SolarRegime, (usize, usize, usize))> {
+        let Some(sw) = self.regimes.as_deref() else {
+            return Vec::new();
+        };
+        SolarRegime::ALL
+            .iter()
+            .zip(&sw.controllers)
+            .map(|(&g, c)| (g, c.as_ref().map_or_else(|| self.lp_dims(), |c| c.lp_dims())))
+            .collect()
     }
 
     pub fn horizon(&self) -> usize {
@@ -643,6 +754,21 @@ impl Controller {
     /// Like [`step`](Self::step) but reports invalid input as an error.
     pub fn try_step(&mut self, input: &StepInput) -> Result<StepOutput, StepError> {
         self.check_input(input)?;
+        if let Some(sw) = self.regimes.as_deref_mut() {
+            let g = crate::solar::solar_regime(
+                input.time_utc,
+                input.forecast_solar_w_m2[0].max(0.0),
+                sw.latitude_deg,
+                sw.longitude_deg,
+                sw.sun_min_w_m2,
+                sw.clear_index_min,
+            );
+            sw.last = Some(g);
+            sw.last_used_own_set = sw.controllers[g.index()].is_some();
+            if let Some(c) = sw.controllers[g.index()].as_mut() {
+                return c.try_step(input);
+            }
+        }
         let h = self.h;
         for (o, &v) in self.solar_w_m2.iter_mut().zip(input.forecast_solar_w_m2) {
             // Irradiance is never negative; a negative forecast is read as 0.

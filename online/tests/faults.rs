@@ -171,7 +171,7 @@ impl Drop for SmallDisk {
 
 #[test]
 fn full_disk_keeps_the_previous_artifact() {
-    let disk = match SmallDisk::mount(128) {
+    let disk = match SmallDisk::mount(256) {
         Ok(d) => d,
         Err(why) => {
             // Mounting needs root (CI and this project's machines run as
@@ -183,10 +183,10 @@ fn full_disk_keeps_the_previous_artifact() {
     let path = disk.dir.path().join("site.ddrmpc");
     let old = example_artifact(6);
     let old_bytes = encode(&old);
-    assert!(old_bytes.len() < 32 * 1024, "{} bytes", old_bytes.len());
+    assert!(old_bytes.len() < 64 * 1024, "{} bytes", old_bytes.len());
     write_atomic(&path, &old_bytes).unwrap();
-    // 200 KiB cannot fit in what is left of 128 KiB.
-    let big = vec![0x5a_u8; 200 * 1024];
+    // 400 KiB cannot fit in what is left of 256 KiB.
+    let big = vec![0x5a_u8; 400 * 1024];
     let err = write_atomic(&path, &big).expect_err("a full disk is an error");
     assert_eq!(err.raw_os_error(), Some(28), "ENOSPC expected, got {err}");
     assert_eq!(load(&path).unwrap(), old, "the previous artifact after ENOSPC");

@@ -147,6 +147,7 @@ fn artifact(seed: u64, h: usize, n_sv: usize) -> Artifact {
             ambient: svc_set(&amb, &amb_cal, &sig_amb),
             solar: svc_set(&sol, &sol_cal, &sig_sol),
             solar_clear_sky: None,
+            solar_regimes: None,
         },
         rmpc_sigma: sig_amb.iter().chain(&sig_sol).copied().collect(),
         estimator: Estimator {

@@ -63,7 +63,14 @@ fn floats(v: &Value) -> Vec<f64> {
 fn answers_every_mode_and_the_plan_matches_the_model() {
     let a = artifact();
     let mut server = explaining();
-    let modes = ["ddrmpc", "cempc", "rmpc", "ddrmpc-lead", "ddrmpc-lead-cs"];
+    let modes = [
+        "ddrmpc",
+        "cempc",
+        "rmpc",
+        "ddrmpc-lead",
+        "ddrmpc-lead-cs",
+        "ddrmpc-regime",
+    ];
     let lines: Vec<String> = modes.iter().map(|m| request(t0(), m).to_string()).collect();
     let answers = run(&mut server, &lines);
     assert_eq!(answers.len(), modes.len());
@@ -71,6 +78,23 @@ fn answers_every_mode_and_the_plan_matches_the_model() {
     for (mode, ans) in modes.iter().zip(&answers) {
         assert!(ans.get("error").is_none(), "{mode}: {ans}");
         assert_eq!(ans["status"], "optimal", "{mode}: {ans}");
+        // Only the regime mode says which regime and which set decided.
+        if *mode == "ddrmpc-regime" {
+            let regime = ans["regime"].as_str().expect("a regime");
+            assert!(
+                ["dark", "sun, forecast clear", "sun, forecast cloudy"].contains(&regime),
+                "{ans}"
+            );
+            assert!(
+                ["own", "pooled"].contains(&ans["regime_set"].as_str().unwrap()),
+                "{ans}"
+            );
+        } else {
+            assert!(
+                ans.get("regime").is_none() && ans.get("regime_set").is_none(),
+                "{mode}: {ans}"
+            );
+        }
         let heating_w = ans["heating_w"].as_f64().unwrap();
         assert!((0.0..=a.u_max_w).contains(&heating_w), "{mode}: {heating_w}");
         let h = floats(&ans["policy"]["h"]);
@@ -416,6 +440,26 @@ fn clear_sky_mode_without_the_set_is_an_error_naming_it() {
     assert_eq!(answers.len(), 2);
     let err = answers[0]["error"].as_str().expect("an error for the missing set");
     assert!(err.contains("sets.solar_clear_sky"), "{err}");
+    assert!(
+        answers[1].get("error").is_none(),
+        "the next request is served: {}",
+        answers[1]
+    );
+}
+
+#[test]
+fn regime_mode_without_the_regimes_is_an_error_naming_them() {
+    let mut a = artifact();
+    a.sets.solar_regimes = None;
+    let mut server = Server::new(a, ServeOptions::default());
+    let lines = [
+        request(t0(), "ddrmpc-regime").to_string(),
+        request(t0() + 3600, "ddrmpc-lead-cs").to_string(),
+    ];
+    let answers = run(&mut server, &lines);
+    assert_eq!(answers.len(), 2);
+    let err = answers[0]["error"].as_str().expect("an error for the missing regimes");
+    assert!(err.contains("sets.solar_regimes"), "{err}");
     assert!(
         answers[1].get("error").is_none(),
         "the next request is served: {}",

@@ -18,7 +18,8 @@
 //! C. J. Clopper, E. S. Pearson, "The use of confidence or fiducial limits
 //! illustrated in the case of the binomial", Biometrika 26 (1934) 404–413.
 
-use ddrmpc_online::artifact::{Artifact, SvcSet};
+use ddrmpc_online::artifact::{Artifact, ClearSkySet, SolarRegimes, SvcSet};
+use ddrmpc_online::solar::SolarRegime;
 use ddrmpc_online::time::format_utc;
 use serde::Serialize;
 
@@ -99,6 +100,28 @@ pub struct PrefixAudit {
     pub coverage: Coverage,
 }
 
+/// Audit of one regime of `Sets::solar_regimes`. Coverage is measured on
+/// the season's decision hours of that regime only: the regime's guarantee
+/// is conditional on the regime.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RegimeAudit {
+    pub regime: &'static str,
+    /// Training-season hours of the regime, as recorded and as recomputed.
+    pub season_hours: usize,
+    pub season_hours_recomputed: usize,
+    /// Hours of the measured season in this regime.
+    pub measured_hours: usize,
+    /// The regime's own set; `None` when it falls back to the pooled set.
+    pub set: Option<SetAudit>,
+    /// Why it falls back (empty when it has a set).
+    pub fallback_reason: String,
+    /// Fallback regimes: coverage of the pooled clear-sky set's prefixes
+    /// k = 1..H on this regime's hours, for information (the pooled set's
+    /// guarantee is marginal, not per regime, so nothing is checked).
+    pub pooled_prefix_coverage: Vec<Coverage>,
+    pub checks: Vec<Check>,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AuditReport {
     pub site: String,
@@ -108,6 +131,9 @@ pub struct AuditReport {
     pub solar: SetAudit,
     /// The solar set in clear-sky units, when the artifact has one.
     pub solar_clear_sky: Option<SetAudit>,
+    /// The context-conditioned solar sets, one entry per regime (empty when
+    /// the artifact has none).
+    pub solar_regimes: Vec<RegimeAudit>,
     pub joint: Coverage,
     pub joint_guarantee: String,
     pub checks: Vec<Check>,
@@ -411,6 +437,10 @@ pub fn audit(
         let (r_train, r_season) = (units(&train), units(measured));
         audit_set("solar (clear-sky units)", &cs.set, h, &train, &r_train, &r_season).0
     });
+    let solar_regimes = match (&artifact.sets.solar_regimes, &artifact.sets.solar_clear_sky) {
+        (Some(reg), Some(pooled)) => audit_regimes(artifact, reg, pooled, &train, measured),
+        _ => Vec::new(),
+    };
     let joint_flags: Vec<bool> = amb_in.iter().zip(&sol_in).map(|(a, b)| *a && *b).collect();
     let mut checks = vec![check(
         "artifact site matches the site file",
@@ -438,6 +468,11 @@ pub fn audit(
         .chain(&ambient.checks)
         .chain(&solar.checks)
         .chain(solar_clear_sky.iter().flat_map(|s| &s.checks))
+        .chain(
+            solar_regimes
+                .iter()
+                .flat_map(|g| g.checks.iter().chain(g.set.iter().flat_map(|s| &s.checks))),
+        )
         .all(|c| c.ok);
     let (a, s) = (&artifact.sets.ambient, &artifact.sets.solar);
     Ok(AuditReport {
@@ -449,9 +484,168 @@ pub fn audit(
         ambient,
         solar,
         solar_clear_sky,
+        solar_regimes,
         checks,
         passed,
     })
+}
+
+/// Each regime of `reg`: its set audited on its own hours (calibration
+/// recomputed, every training and calibration hour checked to lie in the
+/// regime, coverage per prefix on the measured season's hours of the
+/// regime), or for a fallback regime the pooled set's coverage there.
+fn audit_regimes(
+    artifact: &Artifact,
+    reg: &SolarRegimes,
+    pooled: &ClearSkySet,
+    train: &ErrorSamples,
+    measured: &ErrorSamples,
+) -> Vec<RegimeAudit> {
+    let (lat, lon) = (artifact.site.latitude_deg, artifact.site.longitude_deg);
+    let h = artifact.horizon;
+    let train_of = crate::fit::regimes_of(train, lat, lon, reg);
+    let measured_of = crate::fit::regimes_of(measured, lat, lon, reg);
+    let units = |samples: &ErrorSamples, floor: f64| {
+        crate::fit::clear_sky_units(&samples.solar, &samples.decision_hours_utc, lat, lon, floor)
+    };
+    let mut out = Vec::new();
+    for (g, entry) in SolarRegime::ALL.into_iter().zip(&reg.regimes) {
+        let recomputed = train_of.iter().filter(|&&x| x == g).count();
+        let mut checks = vec![check(
+            &format!(
+                "regime {}: recorded training-season hours equal the recomputed count",
+                g.name()
+            ),
+            recomputed == entry.season_hours && entry.name == g.name(),
+            format!(
+                "{:?}: recorded {}, recomputed {recomputed}",
+                entry.name, entry.season_hours
+            ),
+        )];
+        let in_regime = |flags: &[SolarRegime], r: Vec<Vec<f64>>| -> Vec<Vec<f64>> {
+            r.into_iter()
+                .zip(flags)
+                .filter(|(_, &x)| x == g)
+                .map(|(u, _)| u)
+                .collect()
+        };
+        let measured_hours = measured_of.iter().filter(|&&x| x == g).count();
+        match &entry.set {
+            Some(cs) => {
+                let r_train = units(train, cs.floor_w_m2);
+                let r_season = in_regime(&measured_of, units(measured, cs.floor_w_m2));
+                let outside = cs
+                    .set
+                    .calib_hours_utc
+                    .iter()
+                    .chain(&cs.set.train_hours_utc)
+                    .filter(|t| {
+                        train
+                            .decision_hours_utc
+                            .binary_search(t)
+                            .map_or(true, |i| train_of[i] != g)
+                    })
+                    .count();
+                checks.push(check(
+                    &format!(
+                        "regime {}: every training and calibration hour lies in the regime",
+                        g.name()
+                    ),
+                    outside == 0,
+                    format!(
+                        "{outside} of {} hours outside the regime or without a sample",
+                        cs.set.calib_hours_utc.len() + cs.set.train_hours_utc.len()
+                    ),
+                ));
+                let (set_audit, _) = audit_set(crate::fit::regime_set_name(g), &cs.set, h, train, &r_train, &r_season);
+                out.push(RegimeAudit {
+                    regime: g.name(),
+                    season_hours: entry.season_hours,
+                    season_hours_recomputed: recomputed,
+                    measured_hours,
+                    set: Some(set_audit),
+                    fallback_reason: String::new(),
+                    pooled_prefix_coverage: Vec::new(),
+                    checks,
+                });
+            }
+            None => {
+                let r_season = in_regime(&measured_of, units(measured, pooled.floor_w_m2));
+                let pooled_prefix_coverage = (1..=pooled.set.prefixes.len())
+                    .map(|k| {
+                        let view = pooled.set.prefix_set(k);
+                        coverage(
+                            &r_season
+                                .iter()
+                                .map(|u| view.score(&u[..k]) <= view.theta)
+                                .collect::<Vec<_>>(),
+                        )
+                    })
+                    .collect();
+                checks.push(check(
+                    &format!(
+                        "regime {}: falls back to the pooled clear-sky set, with a reason",
+                        g.name()
+                    ),
+                    !entry.fallback_reason.is_empty(),
+                    entry.fallback_reason.clone(),
+                ));
+                out.push(RegimeAudit {
+                    regime: g.name(),
+                    season_hours: entry.season_hours,
+                    season_hours_recomputed: recomputed,
+                    measured_hours,
+                    set: None,
+                    fallback_reason: entry.fallback_reason.clone(),
+                    pooled_prefix_coverage,
+                    checks,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// One set's audit as text.
+fn write_set(f: &mut std::fmt::Formatter<'_>, s: &SetAudit) -> std::fmt::Result {
+    let mark = |ok: bool| if ok { "ok  " } else { "FAIL" };
+    writeln!(
+        f,
+        "\n{}: N_train {}, SV {}, BSV {}, N_calib {}, k* {}, theta {:.6}",
+        s.name, s.n_train, s.n_sv, s.n_bsv, s.n_calib, s.order_statistic_k, s.theta
+    )?;
+    for c in &s.checks {
+        writeln!(f, "  [{}] {}: {}", mark(c.ok), c.name, c.detail)?;
+    }
+    let c = &s.coverage;
+    writeln!(
+        f,
+        "  coverage {}/{} = {:.4} ({:.0} % CI {:.4} .. {:.4}; target >= {:.4})",
+        c.inside,
+        c.samples,
+        c.fraction,
+        100.0 * c.confidence,
+        c.ci_low,
+        c.ci_high,
+        1.0 - s.epsilon
+    )?;
+    writeln!(f, "  guarantee: {}", s.guarantee)?;
+    for p in &s.prefixes {
+        let c = &p.coverage;
+        writeln!(
+            f,
+            "  lead-aware, first {} lead(s): theta {:.6}, coverage {}/{} = {:.4} ({:.0} % CI {:.4} .. {:.4})",
+            p.leads,
+            p.theta,
+            c.inside,
+            c.samples,
+            c.fraction,
+            100.0 * c.confidence,
+            c.ci_low,
+            c.ci_high
+        )?;
+    }
+    Ok(())
 }
 
 impl std::fmt::Display for AuditReport {
@@ -466,41 +660,38 @@ impl std::fmt::Display for AuditReport {
             writeln!(f, "  [{}] {}: {}", mark(c.ok), c.name, c.detail)?;
         }
         for s in [&self.ambient, &self.solar].into_iter().chain(&self.solar_clear_sky) {
+            write_set(f, s)?;
+        }
+        for g in &self.solar_regimes {
             writeln!(
                 f,
-                "\n{}: N_train {}, SV {}, BSV {}, N_calib {}, k* {}, theta {:.6}",
-                s.name, s.n_train, s.n_sv, s.n_bsv, s.n_calib, s.order_statistic_k, s.theta
+                "\nsolar regime {}: {} training-season hours (recomputed {}), {} hours in the measured season",
+                g.regime, g.season_hours, g.season_hours_recomputed, g.measured_hours
             )?;
-            for c in &s.checks {
+            for c in &g.checks {
                 writeln!(f, "  [{}] {}: {}", mark(c.ok), c.name, c.detail)?;
             }
-            let c = &s.coverage;
-            writeln!(
-                f,
-                "  coverage {}/{} = {:.4} ({:.0} % CI {:.4} .. {:.4}; target >= {:.4})",
-                c.inside,
-                c.samples,
-                c.fraction,
-                100.0 * c.confidence,
-                c.ci_low,
-                c.ci_high,
-                1.0 - s.epsilon
-            )?;
-            writeln!(f, "  guarantee: {}", s.guarantee)?;
-            for p in &s.prefixes {
-                let c = &p.coverage;
-                writeln!(
-                    f,
-                    "  lead-aware, first {} lead(s): theta {:.6}, coverage {}/{} = {:.4} ({:.0} % CI {:.4} .. {:.4})",
-                    p.leads,
-                    p.theta,
-                    c.inside,
-                    c.samples,
-                    c.fraction,
-                    100.0 * c.confidence,
-                    c.ci_low,
-                    c.ci_high
-                )?;
+            match &g.set {
+                Some(s) => write_set(f, s)?,
+                None => {
+                    writeln!(
+                        f,
+                        "  no set of its own: the pooled clear-sky set decides (its guarantee is marginal, not per regime)"
+                    )?;
+                    for (k, c) in g.pooled_prefix_coverage.iter().enumerate() {
+                        writeln!(
+                            f,
+                            "  pooled set on this regime, first {} lead(s): coverage {}/{} = {:.4} ({:.0} % CI {:.4} .. {:.4}; not checked)",
+                            k + 1,
+                            c.inside,
+                            c.samples,
+                            c.fraction,
+                            100.0 * c.confidence,
+                            c.ci_low,
+                            c.ci_high
+                        )?;
+                    }
+                }
             }
         }
         let c = &self.joint;

@@ -14,10 +14,12 @@
 use std::path::{Path, PathBuf};
 
 use ddrmpc_online::artifact::{
-    Artifact, ClearSkySet, Cost, InputFile, PrefixSet, Provenance, Sets, SiteInfo, SvcSet, FORMAT_VERSION,
+    Artifact, ClearSkySet, Cost, InputFile, PrefixSet, Provenance, RegimeSet, Sets, SiteInfo, SolarRegimes, SvcSet,
+    FORMAT_VERSION,
 };
 use ddrmpc_online::encoding::{hex, sha256};
 use ddrmpc_online::schedule::Schedule;
+use ddrmpc_online::solar::{solar_regime, SolarRegime};
 use ddrmpc_online::time::{civil_from_unix, format_utc};
 
 use crate::calibrate::{self, CalibrationDesign, CalibrationError, Split};
@@ -53,6 +55,18 @@ pub struct FitOptions {
     /// still says 0, up to 34 W/m² in the NYC NSRDB file of the 2017 training
     /// season).
     pub clear_sky_floor_w_m2: f64,
+    /// Context-conditioned solar sets (`Sets::solar_regimes`): a sunlit
+    /// decision hour is "forecast clear" when the forecast of that hour is at
+    /// least this fraction of its clear-sky irradiance (default 0.9, that is
+    /// at most 4 eighths of cloud in the Kasten–Czeplak forecast; chosen on
+    /// the 2017 training seasons as the widest class that still spans enough
+    /// days: NYC 81, Chicago 96 days with such hours, 45 needed for
+    /// calibration). The sun threshold is `clear_sky_floor_w_m2`.
+    pub regime_clear_index_min: f64,
+    /// A regime gets a set of its own only with at least this many training
+    /// samples left after its calibration windows are removed (default 100);
+    /// else it uses the pooled clear-sky set.
+    pub regime_min_train: usize,
     /// Also solve each training QP with clarabel and report the objective
     /// difference (slow for large N: P is dense).
     pub check_solver: bool,
@@ -72,6 +86,8 @@ impl Default for FitOptions {
             smo: SmoSettings::default(),
             noise: NoiseAssumptions::default(),
             clear_sky_floor_w_m2: 50.0,
+            regime_clear_index_min: 0.9,
+            regime_min_train: 100,
             check_solver: false,
         }
     }
@@ -144,6 +160,20 @@ impl FitOptions {
                 "must be a positive number",
             );
         }
+        if !(self.regime_clear_index_min > 0.0 && self.regime_clear_index_min <= 1.0) {
+            return bad(
+                "regime_clear_index_min",
+                self.regime_clear_index_min.to_string(),
+                "must lie in (0, 1]",
+            );
+        }
+        if self.regime_min_train < 2 {
+            return bad(
+                "regime_min_train",
+                self.regime_min_train.to_string(),
+                "must be at least 2",
+            );
+        }
         if self.horizon == 0 || self.horizon > 24 {
             return bad("horizon", self.horizon.to_string(), "must lie in [1, 24]");
         }
@@ -181,6 +211,9 @@ pub struct Fitted {
     pub ambient: SetSummary,
     pub solar: SetSummary,
     pub solar_clear_sky: SetSummary,
+    /// Per regime of `Sets::solar_regimes`: its set's figures, or why it
+    /// falls back to the pooled clear-sky set.
+    pub regimes: Vec<(SolarRegime, Result<SetSummary, String>)>,
 }
 
 /// The solar errors in clear-sky units, r_k = w_k / n_k(t) with n_k(t) =
@@ -370,6 +403,8 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         set: cs_set,
     };
 
+    let (solar_regimes, regime_summaries) = fit_regimes(site, &samples, &r, options)?;
+
     let gm = greenhouse_model(&inputs.spec, NodeResolution::PerElement)?;
     let model = gm.discrete;
     let u_max_w = gm.spec.heater.max_power_w;
@@ -452,6 +487,7 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
             ambient,
             solar,
             solar_clear_sky: Some(solar_clear_sky),
+            solar_regimes: Some(solar_regimes),
         },
         rmpc_sigma,
         estimator,
@@ -475,5 +511,99 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         ambient: ambient_summary,
         solar: solar_summary,
         solar_clear_sky: cs_summary,
+        regimes: regime_summaries,
     })
+}
+
+/// The regime of each of the season's decision hours, from its hour and the
+/// forecast of that hour (what the controller sees when it decides).
+pub fn regimes_of(samples: &ErrorSamples, latitude_deg: f64, longitude_deg: f64, r: &SolarRegimes) -> Vec<SolarRegime> {
+    samples
+        .decision_hours_utc
+        .iter()
+        .zip(&samples.forecast_solar_w_m2)
+        .map(|(&t, f)| {
+            solar_regime(
+                t,
+                f[0].max(0.0),
+                latitude_deg,
+                longitude_deg,
+                r.sun_min_w_m2,
+                r.clear_index_min,
+            )
+        })
+        .collect()
+}
+
+/// Name of a regime's set in summaries and audits.
+pub fn regime_set_name(g: SolarRegime) -> &'static str {
+    match g {
+        SolarRegime::Dark => "solar regime dark (clear-sky units)",
+        SolarRegime::Clear => "solar regime sun, forecast clear (clear-sky units)",
+        SolarRegime::Cloudy => "solar regime sun, forecast cloudy (clear-sky units)",
+    }
+}
+
+/// Mondrian sets: for each regime, the seeded split of that regime's own
+/// decision hours (the fit's calibration design, seed + 1 + regime index),
+/// an SVC-WGIK set in clear-sky units on its training rows and θ per prefix
+/// on its calibration rows. A regime whose hours cannot give the
+/// calibration samples or `regime_min_train` training samples falls back to
+/// the pooled set, and the artifact records why.
+fn fit_regimes(
+    site: &Site,
+    samples: &ErrorSamples,
+    r: &[Vec<f64>],
+    options: &FitOptions,
+) -> Result<(SolarRegimes, Vec<(SolarRegime, Result<SetSummary, String>)>), FitError> {
+    let mut out = SolarRegimes {
+        sun_min_w_m2: options.clear_sky_floor_w_m2,
+        clear_index_min: options.regime_clear_index_min,
+        regimes: Vec::new(),
+    };
+    let of = regimes_of(samples, site.latitude_deg, site.longitude_deg, &out);
+    let mut summaries = Vec::new();
+    for g in SolarRegime::ALL {
+        let rows: Vec<usize> = (0..of.len()).filter(|&i| of[i] == g).collect();
+        let hours: Vec<i64> = rows.iter().map(|&i| samples.decision_hours_utc[i]).collect();
+        let units: Vec<Vec<f64>> = rows.iter().map(|&i| r[i].clone()).collect();
+        let seed = options.seed.wrapping_add(1 + g.index() as u64);
+        let name = regime_set_name(g);
+        let fitted = match calibrate::split(&hours, options.calibration, options.horizon, options.max_train, seed) {
+            Err(e) => Err(e.to_string()),
+            Ok(split) if split.train.len() < options.regime_min_train => Err(format!(
+                "{} training samples after removing the calibration windows, {} needed",
+                split.train.len(),
+                options.regime_min_train
+            )),
+            Ok(split) => match fit_set(name, &units, &hours, &split, options) {
+                Err(FitError::Calibration(e)) => Err(e.to_string()),
+                Err(e) => return Err(e),
+                Ok((set, summary)) => match column_std(&units, &split.train, name) {
+                    Err(e @ FitError::ZeroSigma { .. }) => Err(e.to_string()),
+                    Err(e) => return Err(e),
+                    Ok(scale) => Ok((
+                        ClearSkySet {
+                            floor_w_m2: options.clear_sky_floor_w_m2,
+                            scale,
+                            set,
+                        },
+                        summary,
+                    )),
+                },
+            },
+        };
+        let (set, fallback_reason, summary) = match fitted {
+            Ok((set, summary)) => (Some(set), String::new(), Ok(summary)),
+            Err(why) => (None, why.clone(), Err(why)),
+        };
+        out.regimes.push(RegimeSet {
+            name: g.name().to_string(),
+            season_hours: rows.len(),
+            set,
+            fallback_reason,
+        });
+        summaries.push((g, summary));
+    }
+    Ok((out, summaries))
 }

@@ -349,6 +349,178 @@ fn support_function_bounds_every_member() {
     }
 }
 
+/// Clear-sky irradiance of the hour starting at `hour` written out here:
+/// 990 · sin(mean elevation) − 30, clipped at 0.
+fn r0_direct(hour: i64, lat: f64, lon: f64) -> f64 {
+    let elev = 0.5
+        * (ddrmpc_online::solar::elevation_deg(hour, lat, lon)
+            + ddrmpc_online::solar::elevation_deg(hour + 3600, lat, lon));
+    (990.0 * elev.to_radians().sin() - 30.0).max(0.0)
+}
+
+/// The regime of each decision hour, classified here: dark when R0 < the
+/// sun threshold, clear when the forecast of the hour is at least the clear
+/// fraction of R0, else cloudy (0, 1, 2 in `SolarRegime::ALL` order).
+fn regimes_direct(samples: &ErrorSamples, lat: f64, lon: f64, sun_min: f64, clear_min: f64) -> Vec<usize> {
+    samples
+        .decision_hours_utc
+        .iter()
+        .zip(&samples.forecast_solar_w_m2)
+        .map(|(&t, f)| {
+            let r0 = r0_direct(t, lat, lon);
+            if r0 < sun_min {
+                0
+            } else if f[0].max(0.0) >= clear_min * r0 {
+                1
+            } else {
+                2
+            }
+        })
+        .collect()
+}
+
+/// r_k = w_k / max(R0(t + k), floor) written out here.
+fn clear_sky_direct(samples: &ErrorSamples, lat: f64, lon: f64, floor: f64) -> Vec<Vec<f64>> {
+    samples
+        .solar
+        .iter()
+        .zip(&samples.decision_hours_utc)
+        .map(|(w, &t)| {
+            (0..w.len())
+                .map(|k| w[k] / r0_direct(t + 3600 * k as i64, lat, lon).max(floor))
+                .collect()
+        })
+        .collect()
+}
+
+/// Every regime of the context-conditioned solar sets, on the evaluation
+/// season: the audit's coverage per prefix equals a direct count over the
+/// hours this test classifies into the regime, every training and
+/// calibration hour of a regime's set lies in that regime, and the
+/// recomputation checks pass. A fallback regime (too few samples) reports
+/// the pooled set's coverage on its hours, counted here too.
+fn check_regimes_against_direct_counts(f: &Fixture, fitted: &Fitted) -> usize {
+    let art = &fitted.artifact;
+    let report = audit(art, &f.site, &f.observations, &f.forecasts, AuditSeason::Eval).expect("audit");
+    let reg = art.sets.solar_regimes.as_ref().expect("the fit writes the regimes");
+    let pooled = art.sets.solar_clear_sky.as_ref().expect("pooled clear-sky set");
+    let (lat, lon) = (f.site.latitude_deg, f.site.longitude_deg);
+    let eval_of = regimes_direct(&f.eval, lat, lon, reg.sun_min_w_m2, reg.clear_index_min);
+    let train_of = regimes_direct(&f.train, lat, lon, reg.sun_min_w_m2, reg.clear_index_min);
+    assert_eq!(report.solar_regimes.len(), 3);
+    let mut fallbacks = 0;
+    for (g, (entry, audited)) in reg.regimes.iter().zip(&report.solar_regimes).enumerate() {
+        assert_eq!(
+            entry.season_hours,
+            train_of.iter().filter(|&&x| x == g).count(),
+            "{}",
+            entry.name
+        );
+        let rows: Vec<usize> = (0..f.eval.len()).filter(|&i| eval_of[i] == g).collect();
+        assert_eq!(audited.measured_hours, rows.len(), "{}", entry.name);
+        for c in audited.checks.iter().chain(audited.set.iter().flat_map(|s| &s.checks)) {
+            assert!(
+                c.ok || c.name.starts_with("coverage of"),
+                "{}: {}: {}",
+                entry.name,
+                c.name,
+                c.detail
+            );
+        }
+        let (set, floor, coverages): (&SvcSet, f64, Vec<(usize, usize)>) = match (&entry.set, &audited.set) {
+            (Some(cs), Some(sa)) => {
+                for t in cs.set.calib_hours_utc.iter().chain(&cs.set.train_hours_utc) {
+                    let i = f.train.decision_hours_utc.binary_search(t).expect("hour has a sample");
+                    assert_eq!(train_of[i], g, "{}: hour {t} outside the regime", entry.name);
+                }
+                (
+                    &cs.set,
+                    cs.floor_w_m2,
+                    sa.prefixes
+                        .iter()
+                        .map(|p| (p.coverage.samples, p.coverage.inside))
+                        .collect(),
+                )
+            }
+            (None, None) => {
+                fallbacks += 1;
+                assert!(!entry.fallback_reason.is_empty());
+                assert_eq!(audited.fallback_reason, entry.fallback_reason);
+                (
+                    &pooled.set,
+                    pooled.floor_w_m2,
+                    audited
+                        .pooled_prefix_coverage
+                        .iter()
+                        .map(|c| (c.samples, c.inside))
+                        .collect(),
+                )
+            }
+            _ => panic!("{}: the artifact and the audit disagree on the set", entry.name),
+        };
+        let r_eval = clear_sky_direct(&f.eval, lat, lon, floor);
+        assert_eq!(coverages.len(), set.prefixes.len());
+        for (leads, &(samples, inside)) in (1..=set.prefixes.len()).zip(&coverages) {
+            let view = set.prefix_set(leads);
+            let direct = rows
+                .iter()
+                .filter(|&&i| f_direct(&view, &r_eval[i][..leads]) <= view.theta)
+                .count();
+            assert_eq!(
+                (samples, inside),
+                (rows.len(), direct),
+                "{}, first {leads} leads",
+                entry.name
+            );
+            println!(
+                "regime {}, first {leads} leads: audit {inside}/{samples}, direct {direct}/{}",
+                entry.name,
+                rows.len()
+            );
+        }
+    }
+    fallbacks
+}
+
+#[test]
+fn audit_counts_each_regime_directly() {
+    let f = fixture();
+    check_regimes_against_direct_counts(f, &f.fitted);
+}
+
+/// With one sample a day (the `daily` design), the Chicago "sun, forecast
+/// clear" regime has fewer calibration samples than the rule needs at
+/// ε = 0.05, β = 0.10: it must fall back to the pooled set and say why, and
+/// the audit must count the pooled set on that regime's hours.
+#[test]
+fn a_regime_with_too_few_samples_falls_back_to_the_pooled_set() {
+    let f = fixture();
+    let inputs = FitInputs {
+        observations: f.observations.clone(),
+        forecasts: f.forecasts.clone(),
+        spec: default_spec_path(),
+    };
+    let options = FitOptions {
+        calibration: ddrmpc_train::calibrate::CalibrationDesign::Daily,
+        ..FitOptions::default()
+    };
+    let fitted = fit(&f.site, &inputs, &options).expect("daily fit");
+    let reg = fitted.artifact.sets.solar_regimes.as_ref().unwrap();
+    let clear = &reg.regimes[1];
+    assert!(
+        clear.set.is_none(),
+        "the clear regime has a set: {:?}",
+        clear.fallback_reason
+    );
+    assert!(
+        clear.fallback_reason.contains("needs N_calib"),
+        "{}",
+        clear.fallback_reason
+    );
+    assert!(reg.regimes[0].set.is_some() && reg.regimes[2].set.is_some());
+    assert_eq!(check_regimes_against_direct_counts(f, &fitted), 1);
+}
+
 #[test]
 fn audit_coverage_equals_a_direct_count() {
     let f = fixture();
@@ -400,14 +572,7 @@ fn audit_coverage_equals_a_direct_count() {
         .zip(&f.eval.decision_hours_utc)
         .map(|(w, &t)| {
             (0..w.len())
-                .map(|k| {
-                    let hour = t + 3600 * k as i64;
-                    let elev = 0.5
-                        * (ddrmpc_online::solar::elevation_deg(hour, lat, lon)
-                            + ddrmpc_online::solar::elevation_deg(hour + 3600, lat, lon));
-                    let r0 = (990.0 * elev.to_radians().sin() - 30.0).max(0.0);
-                    w[k] / r0.max(cs.floor_w_m2)
-                })
+                .map(|k| w[k] / r0_direct(t + 3600 * k as i64, lat, lon).max(cs.floor_w_m2))
                 .collect()
         })
         .collect();

@@ -163,6 +163,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     println!("{}", summary_line(&fitted.ambient));
     println!("{}", summary_line(&fitted.solar));
     println!("{}", summary_line(&fitted.solar_clear_sky));
+    for (g, s) in &fitted.regimes {
+        match s {
+            Ok(s) => println!("{}", summary_line(s)),
+            Err(why) => println!("solar regime {}: pooled clear-sky set ({why})", g.name()),
+        }
+    }
     for (name, s) in [("ambient", &a.sets.ambient), ("solar", &a.sets.solar)] {
         println!(
             "{}",

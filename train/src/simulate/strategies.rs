@@ -53,6 +53,9 @@ pub fn all_names() -> Vec<String> {
     v.push("DDRMPC_lcs".into());
     v.extend(FRONTIER_EPSILONS.iter().map(|(_, n)| n.replace("DDRMPC", "DDRMPC_lcs")));
     v.push("DDRMPC_lcs_wide".into());
+    v.push("DDRMPC_reg".into());
+    v.extend(FRONTIER_EPSILONS.iter().map(|(_, n)| n.replace("DDRMPC", "DDRMPC_reg")));
+    v.push("DDRMPC_reg_wide".into());
     v
 }
 
@@ -84,7 +87,7 @@ pub struct Strategy {
 pub enum StrategyError {
     #[error("unknown strategy `{0}` (known: {known})", known = all_names().join(", "))]
     Unknown(String),
-    #[error("strategies DDRMPC_wide, DDRMPC_lead_wide and DDRMPC_lcs_wide need --artifact-wide (an artifact fitted with daily calibration)")]
+    #[error("strategies DDRMPC_wide, DDRMPC_lead_wide, DDRMPC_lcs_wide and DDRMPC_reg_wide need --artifact-wide (an artifact fitted with daily calibration)")]
     NoWideArtifact,
     #[error("{set} set: {reason}")]
     Theta { set: &'static str, reason: String },
@@ -126,6 +129,13 @@ pub fn with_epsilon(artifact: &Artifact, epsilon: f64) -> Result<Artifact, Strat
     if let Some(cs) = a.sets.solar_clear_sky.as_mut() {
         retheta(&mut cs.set, "solar (clear-sky units)", epsilon)?;
     }
+    if let Some(r) = a.sets.solar_regimes.as_mut() {
+        for g in r.regimes.iter_mut() {
+            if let Some(cs) = g.set.as_mut() {
+                retheta(&mut cs.set, "solar regime (clear-sky units)", epsilon)?;
+            }
+        }
+    }
     Ok(a)
 }
 
@@ -161,6 +171,11 @@ pub fn strategies(
                 Kind::Mpc(Mode::DdrmpcLeadCs),
                 wide.ok_or(StrategyError::NoWideArtifact)?,
             ),
+            "DDRMPC_reg" => mk(Kind::Mpc(Mode::DdrmpcRegime), artifact),
+            "DDRMPC_reg_wide" => mk(
+                Kind::Mpc(Mode::DdrmpcRegime),
+                wide.ok_or(StrategyError::NoWideArtifact)?,
+            ),
             other => {
                 if let Some(omega) = other.strip_prefix("RMPC_").and_then(|o| o.parse::<u32>().ok()) {
                     mk(Kind::Mpc(Mode::Rmpc { omega: omega as f64 }), artifact)
@@ -176,6 +191,11 @@ pub fn strategies(
                     .find(|(_, n)| n.replace("DDRMPC", "DDRMPC_lcs") == other)
                 {
                     mk(Kind::Mpc(Mode::DdrmpcLeadCs), &Arc::new(with_epsilon(artifact, eps)?))
+                } else if let Some(&(eps, _)) = FRONTIER_EPSILONS
+                    .iter()
+                    .find(|(_, n)| n.replace("DDRMPC", "DDRMPC_reg") == other)
+                {
+                    mk(Kind::Mpc(Mode::DdrmpcRegime), &Arc::new(with_epsilon(artifact, eps)?))
                 } else {
                     return Err(StrategyError::Unknown(other.to_string()));
                 }
@@ -317,7 +337,7 @@ pub fn run_all(
     // is left alone with a long strategy at the end; results stay in input order.
     let cost = |s: &Strategy| match s.kind {
         Kind::Mpc(Mode::Ddrmpc) => 0,
-        Kind::Mpc(Mode::DdrmpcLead | Mode::DdrmpcLeadCs) => 1,
+        Kind::Mpc(Mode::DdrmpcLead | Mode::DdrmpcLeadCs | Mode::DdrmpcRegime) => 1,
         Kind::Mpc(Mode::Rmpc { .. }) => 2,
         _ => 3,
     };
