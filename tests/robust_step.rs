@@ -352,7 +352,13 @@ fn clear_sky_sets_equal_static_sets_mapped_to_the_hour() {
 fn regime_controller_uses_the_set_of_each_hours_regime() {
     use ddrmpc_online::solar::{clear_sky_w_m2, hour_mean_elevation_deg, SolarRegime};
     let dir = tempfile::tempdir().expect("temp dir");
-    let (art, samples, site) = fitted(dir.path(), site_file("nyc-jfk.toml"));
+    let site_path = site_file("nyc-jfk.toml");
+    let (out, work) = fit_with(
+        &site_path,
+        dir.path(),
+        &["--max-train", "300", "--seed", "7", "--regimes"],
+    );
+    let (art, samples, site) = loaded(out, work, site_path);
     let reg = art.sets.solar_regimes.clone().expect("the fit writes the regimes");
     assert!(
         reg.regimes.iter().all(|g| g.set.is_some()),

@@ -207,7 +207,10 @@ fn run(art: &Artifact, mode: Mode, formulation: Formulation, fresh: bool, hs: &[
     }
     if !fresh
         && formulation == Formulation::Generated
-        && matches!(mode, Mode::Ddrmpc | Mode::DdrmpcLead | Mode::DdrmpcLeadCs)
+        && matches!(
+            mode,
+            Mode::Ddrmpc | Mode::DdrmpcLead | Mode::DdrmpcLeadCs | Mode::DdrmpcRegime
+        )
     {
         println!(
             "  piece generation: {:.2} slot solves per step, full piece LP in {full} of {} steps",
@@ -264,6 +267,16 @@ fn main() {
         let (v, r, nnz) = Controller::new(&art, m, opts).expect("controller").lp_dims();
         println!("{name:<19} LP: {v} variables, {r} rows, {nnz} nonzeros");
     }
+    let modes_reg = modes_cs && art.sets.solar_regimes.is_some();
+    if modes_reg {
+        let c = Controller::new(&art, Mode::DdrmpcRegime, opts).expect("regime controller");
+        for (g, (v, r, nnz)) in c.regime_lp_dims() {
+            println!(
+                "DDRMPC-regime, {:<20} LP: {v} variables, {r} rows, {nnz} nonzeros",
+                g.name()
+            );
+        }
+    }
     let mut cases: Vec<(String, Mode, Formulation, bool)> = vec![(
         "DDRMPC plain, build+solve".into(),
         Mode::Ddrmpc,
@@ -285,6 +298,14 @@ fn main() {
         cases.push((
             "DDRMPC-lead-cs generated, warm".into(),
             Mode::DdrmpcLeadCs,
+            Formulation::Generated,
+            false,
+        ));
+    }
+    if modes_reg {
+        cases.push((
+            "DDRMPC-regime generated, warm".into(),
+            Mode::DdrmpcRegime,
             Formulation::Generated,
             false,
         ));

@@ -453,7 +453,7 @@ pub fn validate(a: &Artifact) -> Result<(), ArtifactError> {
                 "{name} is present but sets.solar_clear_sky, the fallback of its regimes, is not"
             ));
         }
-        if !(r.sun_min_w_m2 > 0.0) {
+        if r.sun_min_w_m2 <= 0.0 {
             return bad(format!("{name}.sun_min_w_m2 = {} is not positive", r.sun_min_w_m2));
         }
         if !(r.clear_index_min > 0.0 && r.clear_index_min <= 1.0) {

@@ -55,7 +55,11 @@ pub struct FitOptions {
     /// still says 0, up to 34 W/m² in the NYC NSRDB file of the 2017 training
     /// season).
     pub clear_sky_floor_w_m2: f64,
-    /// Context-conditioned solar sets (`Sets::solar_regimes`): a sunlit
+    /// Also fit the context-conditioned solar sets (`Sets::solar_regimes`,
+    /// mode `ddrmpc-regime`; default off: on the 2017 training seasons they
+    /// used more energy than the pooled clear-sky sets at equal violations).
+    pub regimes: bool,
+    /// Context-conditioned solar sets: a sunlit
     /// decision hour is "forecast clear" when the forecast of that hour is at
     /// least this fraction of its clear-sky irradiance (default 0.9, that is
     /// at most 4 eighths of cloud in the Kasten–Czeplak forecast; chosen on
@@ -86,6 +90,7 @@ impl Default for FitOptions {
             smo: SmoSettings::default(),
             noise: NoiseAssumptions::default(),
             clear_sky_floor_w_m2: 50.0,
+            regimes: false,
             regime_clear_index_min: 0.9,
             regime_min_train: 100,
             check_solver: false,
@@ -213,8 +218,11 @@ pub struct Fitted {
     pub solar_clear_sky: SetSummary,
     /// Per regime of `Sets::solar_regimes`: its set's figures, or why it
     /// falls back to the pooled clear-sky set.
-    pub regimes: Vec<(SolarRegime, Result<SetSummary, String>)>,
+    pub regimes: Vec<RegimeSummary>,
 }
+
+/// A regime's set figures, or why it falls back to the pooled set.
+pub type RegimeSummary = (SolarRegime, Result<SetSummary, String>);
 
 /// The solar errors in clear-sky units, r_k = w_k / n_k(t) with n_k(t) =
 /// max(R0(t + k), `floor_w_m2`) ([`ClearSkySet`]), for each decision hour t.
@@ -403,7 +411,12 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         set: cs_set,
     };
 
-    let (solar_regimes, regime_summaries) = fit_regimes(site, &samples, &r, options)?;
+    let (solar_regimes, regime_summaries) = if options.regimes {
+        let (r, s) = fit_regimes(site, &samples, &r, options)?;
+        (Some(r), s)
+    } else {
+        (None, Vec::new())
+    };
 
     let gm = greenhouse_model(&inputs.spec, NodeResolution::PerElement)?;
     let model = gm.discrete;
@@ -450,6 +463,17 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         ("node_resolution".into(), "per-element".into()),
         ("clear_sky_floor_w_m2".into(), floor.to_string()),
         (
+            "solar_regimes".into(),
+            if options.regimes {
+                format!(
+                    "on (clear index >= {}, at least {} training samples per regime)",
+                    options.regime_clear_index_min, options.regime_min_train
+                )
+            } else {
+                "off".into()
+            },
+        ),
+        (
             "kalman_process_std_air_k".into(),
             options.noise.process_std_air_k.to_string(),
         ),
@@ -487,7 +511,7 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
             ambient,
             solar,
             solar_clear_sky: Some(solar_clear_sky),
-            solar_regimes: Some(solar_regimes),
+            solar_regimes,
         },
         rmpc_sigma,
         estimator,
@@ -555,7 +579,7 @@ fn fit_regimes(
     samples: &ErrorSamples,
     r: &[Vec<f64>],
     options: &FitOptions,
-) -> Result<(SolarRegimes, Vec<(SolarRegime, Result<SetSummary, String>)>), FitError> {
+) -> Result<(SolarRegimes, Vec<RegimeSummary>), FitError> {
     let mut out = SolarRegimes {
         sun_min_w_m2: options.clear_sky_floor_w_m2,
         clear_index_min: options.regime_clear_index_min,

@@ -39,14 +39,18 @@ struct Fixture {
 }
 
 /// One real fit with the default options (ν = 0.05, 1000 training and 45
-/// calibration samples, ε = 0.05, β = 0.10), shared by the tests.
+/// calibration samples, ε = 0.05, β = 0.10) and the solar regimes, shared
+/// by the tests.
 fn fixture() -> &'static Fixture {
     static FIXTURE: OnceLock<Fixture> = OnceLock::new();
     FIXTURE.get_or_init(|| {
         let site_path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../data/sites/chicago-ohare.toml");
         let site = Site::load(&site_path).expect("Chicago site file");
         let work = tempfile::tempdir().expect("temporary directory");
-        let options = FitOptions::default();
+        let options = FitOptions {
+            regimes: true,
+            ..FitOptions::default()
+        };
         let prepared = prepare_site(&site, work.path(), options.horizon).expect("import and forecast");
         let inputs = FitInputs {
             observations: prepared.observations_path.clone(),
@@ -502,6 +506,7 @@ fn a_regime_with_too_few_samples_falls_back_to_the_pooled_set() {
     };
     let options = FitOptions {
         calibration: ddrmpc_train::calibrate::CalibrationDesign::Daily,
+        regimes: true,
         ..FitOptions::default()
     };
     let fitted = fit(&f.site, &inputs, &options).expect("daily fit");

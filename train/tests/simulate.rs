@@ -17,7 +17,7 @@ const HOURS: usize = 3;
 /// Decision hours of the `simulate` run with PB, RBC, CEMPC and RMPC_6 (a day: both floors).
 const SIM_HOURS: usize = 24;
 
-const STRATEGIES: [&str; 25] = [
+const STRATEGIES: [&str; 30] = [
     "PB",
     "RBC",
     "CEMPC",
@@ -43,6 +43,11 @@ const STRATEGIES: [&str; 25] = [
     "DDRMPC_lcs_e20",
     "DDRMPC_lcs_e30",
     "DDRMPC_lcs_wide",
+    "DDRMPC_reg",
+    "DDRMPC_reg_e10",
+    "DDRMPC_reg_e20",
+    "DDRMPC_reg_e30",
+    "DDRMPC_reg_wide",
 ];
 
 fn root() -> PathBuf {
@@ -207,13 +212,18 @@ fn check_reports(dir: &Path, hours: usize, strategies: &[&str]) -> Value {
     summary
 }
 
-fn pipeline(site: &str, name: &str) {
+/// `regimes`: `run --regimes`, so the artifacts carry the context-conditioned
+/// sets and the DDRMPC_reg family runs (the last five of [`STRATEGIES`]).
+fn pipeline(site: &str, name: &str, regimes: bool) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let mut c = train_bin();
     c.args(["run", "--site", site, "--out"])
         .arg(&out)
         .args(["--hours", &HOURS.to_string()]);
+    if regimes {
+        c.arg("--regimes");
+    }
     let stdout = run_ok(c);
     assert!(stdout.contains("Table I") && stdout.contains("Table III"), "{stdout}");
     for file in [
@@ -232,7 +242,18 @@ fn pipeline(site: &str, name: &str) {
     ] {
         assert!(out.join(file).is_file(), "{site}: {file} missing");
     }
-    let summary = check_reports(&out, HOURS, &STRATEGIES);
+    let strategies = if regimes { &STRATEGIES[..] } else { &STRATEGIES[..25] };
+    assert_eq!(
+        strategies.iter().filter(|n| n.starts_with("DDRMPC_reg")).count(),
+        if regimes { 5 } else { 0 }
+    );
+    let summary = check_reports(&out, HOURS, strategies);
+    let audit_txt = std::fs::read_to_string(out.join("audit.txt")).unwrap();
+    assert_eq!(
+        audit_txt.contains("solar regime sun, forecast clear"),
+        regimes,
+        "{audit_txt}"
+    );
     assert_eq!(summary["site"].as_str(), Some(name));
     for set in ["ambient", "solar"] {
         assert_eq!(
@@ -283,11 +304,28 @@ fn pipeline(site: &str, name: &str) {
     let o = c.output().unwrap();
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("MAGIC"));
+
+    // Without regimes in the artifact, asking for the family names what is missing.
+    if !regimes {
+        let mut c = train_bin();
+        c.args(["simulate", "--site", site, "--artifact"])
+            .arg(out.join("artifact.ddrmpc"))
+            .arg("--observations")
+            .arg(out.join("observations.csv"))
+            .arg("--forecasts")
+            .arg(out.join("forecasts.csv"))
+            .args(["--hours", "2", "--strategies", "PB,DDRMPC_reg", "--out"])
+            .arg(dir.path().join("no-regimes"));
+        let o = c.output().unwrap();
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("sets.solar_regimes"), "{err}");
+    }
 }
 
 #[test]
 fn chicago_pipeline_short_window() {
-    pipeline("data/sites/chicago-ohare.toml", "chicago-ohare");
+    pipeline("data/sites/chicago-ohare.toml", "chicago-ohare", true);
 }
 
 #[test]
@@ -296,5 +334,5 @@ fn nyc_pipeline_short_window() {
         eprintln!("skipping: ../shared/data/nyc not found beside the checkout");
         return;
     }
-    pipeline("data/sites/nyc-jfk.toml", "nyc-jfk");
+    pipeline("data/sites/nyc-jfk.toml", "nyc-jfk", false);
 }

@@ -67,6 +67,10 @@ pub struct Args {
     /// Greenhouse spec [default: data/greenhouse.toml].
     #[arg(long)]
     pub spec: Option<PathBuf>,
+    /// Also fit context-conditioned solar sets, one per regime (dark; sun with
+    /// a clear forecast; sun with a cloudy forecast), for mode `ddrmpc-regime`.
+    #[arg(long)]
+    pub regimes: bool,
     /// Also solve each training QP with clarabel and print how far SMO is from it.
     #[arg(long)]
     pub check_solver: bool,
@@ -135,6 +139,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         horizon: args.horizon,
         created_at_utc,
         check_solver: args.check_solver,
+        regimes: args.regimes,
         ..FitOptions::default()
     };
     options.check()?;

@@ -76,6 +76,16 @@ pub fn to_json(a: &Artifact, file: &FileInfo) -> Value {
         s["calib_hours_utc"] = iso_hours(&cs.set.calib_hours_utc);
         s["n_sv"] = json!(cs.set.support_vectors.len());
     }
+    if let Some(r) = &a.sets.solar_regimes {
+        for (i, g) in r.regimes.iter().enumerate() {
+            if let Some(cs) = &g.set {
+                let s = &mut v["sets"]["solar_regimes"]["regimes"][i]["set"]["set"];
+                s["train_hours_utc"] = iso_hours(&cs.set.train_hours_utc);
+                s["calib_hours_utc"] = iso_hours(&cs.set.calib_hours_utc);
+                s["n_sv"] = json!(cs.set.support_vectors.len());
+            }
+        }
+    }
     let settings: serde_json::Map<String, Value> = a
         .provenance
         .settings
@@ -162,6 +172,42 @@ pub fn to_text(a: &Artifact, file: &FileInfo) -> String {
         }
         None => {
             let _ = writeln!(w, "  solar in clear-sky units: not fitted");
+        }
+    }
+    match &a.sets.solar_regimes {
+        Some(r) => {
+            let _ = writeln!(
+                w,
+                "  solar regimes (context-conditioned, clear-sky units): dark when R0(t) < {} W/m², \
+                 else forecast clear when the forecast of hour t >= {} · R0(t), else forecast cloudy",
+                g(r.sun_min_w_m2),
+                g(r.clear_index_min)
+            );
+            for reg in &r.regimes {
+                match &reg.set {
+                    Some(cs) => {
+                        svc_set(
+                            w,
+                            &format!(
+                                "solar regime {} ({} training-season hours) [1]",
+                                reg.name, reg.season_hours
+                            ),
+                            &cs.set,
+                        );
+                        vector(w, "  scale σ_r", &cs.scale);
+                    }
+                    None => {
+                        let _ = writeln!(
+                            w,
+                            "  solar regime {} ({} training-season hours): the pooled clear-sky set ({})",
+                            reg.name, reg.season_hours, reg.fallback_reason
+                        );
+                    }
+                }
+            }
+        }
+        None => {
+            let _ = writeln!(w, "  solar regimes: not fitted");
         }
     }
     let h = a.horizon.min(a.rmpc_sigma.len());

@@ -50,6 +50,10 @@ pub struct Args {
     /// Greenhouse spec [default: data/greenhouse.toml].
     #[arg(long)]
     pub spec: Option<PathBuf>,
+    /// Also fit the context-conditioned solar sets into both artifacts and
+    /// evaluate the DDRMPC_reg family (its audit is part of audit.txt).
+    #[arg(long)]
+    pub regimes: bool,
     /// Worker threads for the simulation [default: available cores].
     #[arg(long)]
     pub threads: Option<NonZeroUsize>,
@@ -62,6 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let spec = args.spec.clone().unwrap_or_else(default_spec_path);
     let options = FitOptions {
         seed: args.seed,
+        regimes: args.regimes,
         ..FitOptions::default()
     };
     options.check()?;
@@ -132,7 +137,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         season: site.eval,
         hours: args.hours,
         config: SimulateConfig {
-            strategies: strategy_names(&[], true),
+            strategies: strategy_names(&[], true, args.regimes),
             ventilation: !args.no_ventilation,
             physical_bounds: !args.no_physical_bounds,
             plant_nodes_per_layer: args.plant_nodes_per_layer,

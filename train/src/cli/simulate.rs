@@ -94,12 +94,14 @@ pub fn default_threads() -> usize {
     std::thread::available_parallelism().map_or(1, NonZeroUsize::get)
 }
 
-/// The strategy list: the given names, or every strategy (DDRMPC_wide only with a wide artifact).
-pub fn strategy_names(given: &[String], have_wide: bool) -> Vec<String> {
+/// The strategy list: the given names, or every strategy (the `_wide` ones
+/// only with a wide artifact, the `DDRMPC_reg` family only with regimes).
+pub fn strategy_names(given: &[String], have_wide: bool, have_regimes: bool) -> Vec<String> {
     if given.is_empty() || given.iter().any(|s| s == "all") {
         all_names()
             .into_iter()
             .filter(|n| have_wide || !crate::simulate::strategies::needs_wide(n))
+            .filter(|n| have_regimes || !crate::simulate::strategies::needs_regimes(n))
             .collect()
     } else {
         given
@@ -190,7 +192,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         artifact.horizon,
     )?;
     let config = SimulateConfig {
-        strategies: strategy_names(&args.strategies, wide.is_some()),
+        strategies: strategy_names(
+            &args.strategies,
+            wide.is_some(),
+            artifact.sets.solar_regimes.is_some() && wide.as_ref().is_none_or(|w| w.sets.solar_regimes.is_some()),
+        ),
         ventilation: !args.no_ventilation,
         physical_bounds: !args.no_physical_bounds,
         plant_nodes_per_layer: args.plant_nodes_per_layer,

@@ -59,6 +59,11 @@ pub fn all_names() -> Vec<String> {
     v
 }
 
+/// Strategies that need artifacts fitted with `--regimes`.
+pub fn needs_regimes(name: &str) -> bool {
+    name.starts_with("DDRMPC_reg")
+}
+
 /// Strategies that need the daily-calibration artifact.
 pub fn needs_wide(name: &str) -> bool {
     name.ends_with("_wide")
@@ -438,7 +443,7 @@ mod tests {
     #[test]
     fn names_are_the_summary_keys() {
         let n = all_names();
-        assert_eq!(n.len(), 25);
+        assert_eq!(n.len(), 30);
         assert_eq!(n[3], "RMPC_0");
         assert_eq!(n[9], "RMPC_6");
         assert_eq!(n[14], "DDRMPC_wide");
@@ -448,6 +453,9 @@ mod tests {
         assert_eq!(n[20], "DDRMPC_lcs");
         assert_eq!(n[23], "DDRMPC_lcs_e30");
         assert_eq!(n[24], "DDRMPC_lcs_wide");
-        assert!(n.iter().filter(|s| needs_wide(s)).count() == 3);
+        assert_eq!(n[25], "DDRMPC_reg");
+        assert_eq!(n[29], "DDRMPC_reg_wide");
+        assert_eq!(n.iter().filter(|s| needs_wide(s)).count(), 4);
+        assert_eq!(n.iter().filter(|s| needs_regimes(s)).count(), 5);
     }
 }

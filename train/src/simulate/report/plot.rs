@@ -41,6 +41,7 @@ const RMPC_COLOR: RGBColor = RGBColor(0x1f, 0x77, 0xb4);
 const DDRMPC_COLOR: RGBColor = RGBColor(0x94, 0x67, 0xbd);
 const DDRMPC_LEAD_COLOR: RGBColor = RGBColor(0x8c, 0x56, 0x4b);
 const DDRMPC_LCS_COLOR: RGBColor = RGBColor(0x17, 0xa0, 0xb0);
+const DDRMPC_REG_COLOR: RGBColor = RGBColor(0xbc, 0xbd, 0x22);
 const FLOOR_COLOR: RGBColor = RGBColor(0x33, 0x33, 0x33);
 
 #[derive(Debug, thiserror::Error)]
@@ -91,6 +92,8 @@ pub struct Tradeoff {
     pub ddrmpc_lead: Vec<TradeoffPoint>,
     /// The `DDRMPC_lcs` family (lead-aware, solar in clear-sky units).
     pub ddrmpc_lcs: Vec<TradeoffPoint>,
+    /// The `DDRMPC_reg` family (context-conditioned clear-sky-unit sets).
+    pub ddrmpc_reg: Vec<TradeoffPoint>,
     /// RBC, CEMPC, PB (those present) with their colours.
     pub singles: Vec<(TradeoffPoint, RGBColor)>,
 }
@@ -405,6 +408,13 @@ pub fn tradeoff_data(site: &str, metrics: &[StrategyMetrics]) -> Option<Tradeoff
         ("DDRMPC_lcs", "ε=0.05"),
         ("DDRMPC_lcs_wide", "wide"),
     ]);
+    let ddrmpc_reg = frontier(&[
+        ("DDRMPC_reg_e30", "ε=0.30"),
+        ("DDRMPC_reg_e20", "ε=0.20"),
+        ("DDRMPC_reg_e10", "ε=0.10"),
+        ("DDRMPC_reg", "ε=0.05"),
+        ("DDRMPC_reg_wide", "wide"),
+    ]);
     let singles = [("RBC", RBC_COLOR), ("CEMPC", CEMPC_COLOR), ("PB", PB_COLOR)]
         .iter()
         .filter_map(|(name, color)| {
@@ -418,6 +428,7 @@ pub fn tradeoff_data(site: &str, metrics: &[StrategyMetrics]) -> Option<Tradeoff
         ddrmpc,
         ddrmpc_lead,
         ddrmpc_lcs,
+        ddrmpc_reg,
         singles,
     })
 }
@@ -461,6 +472,7 @@ fn draw_tradeoff<DB: DrawingBackend>(
         .chain(&t.ddrmpc)
         .chain(&t.ddrmpc_lead)
         .chain(&t.ddrmpc_lcs)
+        .chain(&t.ddrmpc_reg)
         .chain(t.singles.iter().map(|(p, _)| p))
         .collect();
     let x_hi = all.iter().map(|p| symlog_x(p.violation_pct)).fold(0.0f64, f64::max);
@@ -521,6 +533,13 @@ fn draw_tradeoff<DB: DrawingBackend>(
             &t.ddrmpc_lcs,
             DDRMPC_LCS_COLOR,
             "DDRMPC_lcs frontier (ε, wide)",
+            HPos::Left,
+            8,
+        ),
+        (
+            &t.ddrmpc_reg,
+            DDRMPC_REG_COLOR,
+            "DDRMPC_reg frontier (ε, wide)",
             HPos::Left,
             8,
         ),
