@@ -164,27 +164,36 @@ fn main() {
         }
     }
 
-    let mut artifact_bytes = 0;
-    let fit_times = time_ms(runs(RUNS_FIT), || {
-        let prepared = prepare_site(&site, work.path(), h).expect("import and forecast");
-        let inputs = FitInputs {
-            observations: prepared.observations_path,
-            forecasts: prepared.forecasts_path,
-            spec: default_spec_path(),
-        };
-        let fitted = fit(&site, &inputs, &options).expect("fit");
-        let bytes = encode(&fitted.artifact);
-        artifact_bytes = bytes.len();
-        bytes
-    });
-    let t = stats(fit_times);
-    report(
-        "fit end to end (defaults)",
-        &t,
-        baseline.median_ms,
-        &format!(
-            "({artifact_bytes} artifact bytes; target ≤ 1000 ms: {})",
-            if t.median_ms <= 1000.0 { "met" } else { "MISSED" }
-        ),
-    );
+    let regimes = FitOptions {
+        regimes: true,
+        ..options.clone()
+    };
+    for (name, opts) in [
+        ("fit end to end (defaults)", &options),
+        ("fit end to end (--regimes)", &regimes),
+    ] {
+        let mut artifact_bytes = 0;
+        let fit_times = time_ms(runs(RUNS_FIT), || {
+            let prepared = prepare_site(&site, work.path(), h).expect("import and forecast");
+            let inputs = FitInputs {
+                observations: prepared.observations_path,
+                forecasts: prepared.forecasts_path,
+                spec: default_spec_path(),
+            };
+            let fitted = fit(&site, &inputs, opts).expect("fit");
+            let bytes = encode(&fitted.artifact);
+            artifact_bytes = bytes.len();
+            bytes
+        });
+        let t = stats(fit_times);
+        report(
+            name,
+            &t,
+            baseline.median_ms,
+            &format!(
+                "({artifact_bytes} artifact bytes; target ≤ 1000 ms: {})",
+                if t.median_ms <= 1000.0 { "met" } else { "MISSED" }
+            ),
+        );
+    }
 }
