@@ -705,6 +705,11 @@ impl Controller {
     /// [`Formulation::Generated`]: (slot LP solves, whether the full piece LP
     /// decided) of the last step; `None` for other formulations and modes.
     pub fn piece_generation(&self) -> Option<(usize, bool)> {
+        if let Some(sw) = self.regimes.as_deref() {
+            if let Some(c) = sw.last.and_then(|g| sw.controllers[g.index()].as_ref()) {
+                return c.piece_generation();
+            }
+        }
         (!self.main.slots.is_empty()).then_some((self.main.slots.rounds, self.main.used_full))
     }
 

@@ -140,6 +140,22 @@ pub struct AuditReport {
     pub passed: bool,
 }
 
+impl std::fmt::Display for Coverage {
+    /// `inside/samples = fraction (95 % CI low .. high)`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}/{} = {:.4} ({:.0} % CI {:.4} .. {:.4})",
+            self.inside,
+            self.samples,
+            self.fraction,
+            100.0 * self.confidence,
+            self.ci_low,
+            self.ci_high
+        )
+    }
+}
+
 /// Smallest and largest p with the binomial tails at (1 − confidence)/2.
 pub fn clopper_pearson(inside: usize, n: usize, confidence: f64) -> (f64, f64) {
     let a = 0.5 * (1.0 - confidence);
@@ -634,15 +650,8 @@ fn write_set(f: &mut std::fmt::Formatter<'_>, s: &SetAudit) -> std::fmt::Result 
         let c = &p.coverage;
         writeln!(
             f,
-            "  lead-aware, first {} lead(s): theta {:.6}, coverage {}/{} = {:.4} ({:.0} % CI {:.4} .. {:.4})",
-            p.leads,
-            p.theta,
-            c.inside,
-            c.samples,
-            c.fraction,
-            100.0 * c.confidence,
-            c.ci_low,
-            c.ci_high
+            "  lead-aware, first {} lead(s): theta {:.6}, coverage {c}",
+            p.leads, p.theta
         )?;
     }
     Ok(())
@@ -681,30 +690,15 @@ impl std::fmt::Display for AuditReport {
                     for (k, c) in g.pooled_prefix_coverage.iter().enumerate() {
                         writeln!(
                             f,
-                            "  pooled set on this regime, first {} lead(s): coverage {}/{} = {:.4} ({:.0} % CI {:.4} .. {:.4}; not checked)",
-                            k + 1,
-                            c.inside,
-                            c.samples,
-                            c.fraction,
-                            100.0 * c.confidence,
-                            c.ci_low,
-                            c.ci_high
+                            "  pooled set on this regime, first {} lead(s): coverage {c}, not checked",
+                            k + 1
                         )?;
                     }
                 }
             }
         }
         let c = &self.joint;
-        writeln!(
-            f,
-            "\njoint D_ambient x D_solar: coverage {}/{} = {:.4} ({:.0} % CI {:.4} .. {:.4})",
-            c.inside,
-            c.samples,
-            c.fraction,
-            100.0 * c.confidence,
-            c.ci_low,
-            c.ci_high
-        )?;
+        writeln!(f, "\njoint D_ambient x D_solar: coverage {c}")?;
         writeln!(f, "  {}", self.joint_guarantee)?;
         writeln!(
             f,

@@ -291,22 +291,8 @@ fn pipeline(site: &str, name: &str, regimes: bool) {
         );
     }
 
-    // A name that is not a strategy is refused, naming it.
-    let mut c = train_bin();
-    c.args(["simulate", "--site", site, "--artifact"])
-        .arg(out.join("artifact.ddrmpc"))
-        .arg("--observations")
-        .arg(out.join("observations.csv"))
-        .arg("--forecasts")
-        .arg(out.join("forecasts.csv"))
-        .args(["--hours", "2", "--strategies", "PB,MAGIC", "--out"])
-        .arg(dir.path().join("bad"));
-    let o = c.output().unwrap();
-    assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("MAGIC"));
-
-    // Without regimes in the artifact, asking for the family names what is missing.
-    if !regimes {
+    // Two hours of `strategies` on the artifact `run` wrote: must fail, naming `expected`.
+    let refused = |strategies: &str, expected: &str| {
         let mut c = train_bin();
         c.args(["simulate", "--site", site, "--artifact"])
             .arg(out.join("artifact.ddrmpc"))
@@ -314,12 +300,18 @@ fn pipeline(site: &str, name: &str, regimes: bool) {
             .arg(out.join("observations.csv"))
             .arg("--forecasts")
             .arg(out.join("forecasts.csv"))
-            .args(["--hours", "2", "--strategies", "PB,DDRMPC_reg", "--out"])
-            .arg(dir.path().join("no-regimes"));
+            .args(["--hours", "2", "--strategies", strategies, "--out"])
+            .arg(dir.path().join("refused"));
         let o = c.output().unwrap();
-        assert!(!o.status.success());
+        assert!(!o.status.success(), "{strategies} accepted");
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains("sets.solar_regimes"), "{err}");
+        assert!(err.contains(expected), "{strategies}: {err}");
+    };
+    // A name that is not a strategy is refused, naming it.
+    refused("PB,MAGIC", "MAGIC");
+    // Without regimes in the artifact, asking for the family names what is missing.
+    if !regimes {
+        refused("PB,DDRMPC_reg", "sets.solar_regimes");
     }
 }
 
