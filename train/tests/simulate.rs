@@ -264,22 +264,21 @@ fn pipeline(site: &str, name: &str, regimes: bool) {
     }
 
     // `simulate` on the artifact `run` wrote: the paper's plant (no vents) and a finer plant.
+    // `simulate` of `hours` hours of `strategies` on the files `run` wrote.
+    let simulate = |hours: &str, strategies: &str| {
+        let mut c = train_bin();
+        c.args(["simulate", "--site", site, "--artifact"])
+            .arg(out.join("artifact.ddrmpc"))
+            .arg("--observations")
+            .arg(out.join("observations.csv"))
+            .arg("--forecasts")
+            .arg(out.join("forecasts.csv"))
+            .args(["--hours", hours, "--strategies", strategies]);
+        c
+    };
     let sim_out = dir.path().join("sim");
-    let mut c = train_bin();
-    c.args(["simulate", "--site", site, "--artifact"])
-        .arg(out.join("artifact.ddrmpc"))
-        .arg("--observations")
-        .arg(out.join("observations.csv"))
-        .arg("--forecasts")
-        .arg(out.join("forecasts.csv"))
-        .args([
-            "--hours",
-            "24",
-            "--strategies",
-            "PB,RBC,CEMPC,RMPC_6",
-            "--no-ventilation",
-        ])
-        .args(["--plant-nodes-per-layer", "3", "--out"])
+    let mut c = simulate("24", "PB,RBC,CEMPC,RMPC_6");
+    c.args(["--no-ventilation", "--plant-nodes-per-layer", "3", "--out"])
         .arg(&sim_out);
     run_ok(c);
     let s = check_reports(&sim_out, SIM_HOURS, &["PB", "RBC", "CEMPC", "RMPC_6"]);
@@ -293,15 +292,8 @@ fn pipeline(site: &str, name: &str, regimes: bool) {
 
     // Two hours of `strategies` on the artifact `run` wrote: must fail, naming `expected`.
     let refused = |strategies: &str, expected: &str| {
-        let mut c = train_bin();
-        c.args(["simulate", "--site", site, "--artifact"])
-            .arg(out.join("artifact.ddrmpc"))
-            .arg("--observations")
-            .arg(out.join("observations.csv"))
-            .arg("--forecasts")
-            .arg(out.join("forecasts.csv"))
-            .args(["--hours", "2", "--strategies", strategies, "--out"])
-            .arg(dir.path().join("refused"));
+        let mut c = simulate("2", strategies);
+        c.arg("--out").arg(dir.path().join("refused"));
         let o = c.output().unwrap();
         assert!(!o.status.success(), "{strategies} accepted");
         let err = String::from_utf8_lossy(&o.stderr);
