@@ -1,7 +1,7 @@
 //! End-to-end tests: `ddrmpc-train` and `ddrmpc-online` run together.
 //!
 //! The frozen controller is driven as a process through its JSON Lines
-//! protocol (DESIGN §7, `ddrmpc_online::protocol`), with an artifact written
+//! protocol (ARCHITECTURE §7, `ddrmpc_online::protocol`), with an artifact written
 //! by the real `ddrmpc-train fit` on the Chicago O'Hare site (NOAA ISD-Lite):
 //! a recorded winter day (`tests/fixtures/`, see its PROVENANCE.md), malformed
 //! lines between valid ones, damaged artifacts (the exit codes of
@@ -31,7 +31,7 @@ const DAY_START_UTC: &str = "2017-01-05T06:00:00Z";
 const DAY_HOURS: usize = 24;
 /// Set to rewrite the day fixture from the fitted site data (see PROVENANCE.md).
 const REGENERATE_ENV: &str = "DDRMPC_E2E_REGENERATE";
-/// DESIGN §8: 25 °C when the local standard-time hour is in [6, 22), else 18 °C.
+/// ARCHITECTURE §8: 25 °C when the local standard-time hour is in [6, 22), else 18 °C.
 const DAY_FLOOR_C: f64 = 25.0;
 const NIGHT_FLOOR_C: f64 = 18.0;
 /// Chicago's standard-time offset (data/sites/chicago-ohare.toml).
@@ -152,7 +152,7 @@ fn num(v: &Value, key: &str) -> f64 {
         .unwrap_or_else(|| panic!("{key} is not a number in {v}"))
 }
 
-/// DESIGN §8's floor at the hour starting at `t_utc`, by hand.
+/// ARCHITECTURE §8's floor at the hour starting at `t_utc`, by hand.
 fn floor_c(t_utc: i64) -> f64 {
     let local_h = (t_utc / 3600 + UTC_OFFSET_H).rem_euclid(24);
     if (6..22).contains(&local_h) {
@@ -370,7 +370,7 @@ fn day_lines(f: &Fitted, regenerate: bool) -> Vec<String> {
 }
 
 /// The controller's answers with `--explain`, checked hour by hour against
-/// DESIGN §5/§7 and against the model and estimator recomputed here.
+/// ARCHITECTURE §5/§7 and against the model and estimator recomputed here.
 #[test]
 fn recorded_winter_day_is_answered_hour_by_hour() {
     let f = fitted();
@@ -384,7 +384,7 @@ fn recorded_winter_day_is_answered_hour_by_hour() {
 
     let t0 = day_start_utc();
     let gain = &art.estimator.gain;
-    // The Kalman predictor of DESIGN §7 / online/src/estimator.rs, redone
+    // The Kalman predictor of ARCHITECTURE §7 / online/src/estimator.rs, redone
     // here: (prior x̂_{t|t−1}, measured air) of the previous hour.
     let mut prev: Option<(Vec<f64>, f64, f64, f64, f64)> = None; // prior, air, heating, solar0, ambient0
     let mut statuses = HashMap::new();
@@ -1419,7 +1419,7 @@ fn value_ranges_and_time_forms_at_their_edges() {
     }
 }
 
-/// Air-only requests (DESIGN §7): consecutive hours advance the predictor,
+/// Air-only requests (ARCHITECTURE §7): consecutive hours advance the predictor,
 /// the same hour again reuses its prediction (the same answer for the same
 /// line), a skipped hour re-initialises it with a note on stderr.
 #[test]

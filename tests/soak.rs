@@ -360,7 +360,7 @@ pub fn run_soak(opts: &SoakOptions) -> Result<SoakReport, String> {
                 v["heating_w"].as_f64().unwrap_or(0.0)
             };
             x = plant_step(&art, &x, heating, s.observed_ghi_w_m2, s.observed_temp_c);
-            // Vents hold the air at or below VENT_C (DESIGN §8's plant).
+            // Vents hold the air at or below VENT_C (ARCHITECTURE §8's plant).
             x[0] = x[0].min(VENT_C);
             hour_i += 1;
             if hour_i == hours.len() {

@@ -1,4 +1,4 @@
-//! The frozen controller artifact (DESIGN §6): everything the online step
+//! The frozen controller artifact (ARCHITECTURE §6): everything the online step
 //! needs, plus the provenance an auditor needs to recompute the fit.
 //!
 //! This file holds the types. Their byte encoding (magic, version, checksum,
@@ -26,7 +26,7 @@ pub struct Artifact {
     pub site: SiteInfo,
     pub cost: Cost,
     pub sets: Sets,
-    /// RMPC budget-set scales σ_m (DESIGN §4.3), length 2H: ambient leads
+    /// RMPC budget-set scales σ_m (ARCHITECTURE §4.3), length 2H: ambient leads
     /// 0..H then solar leads 0..H, in the units of w (K, W/m²).
     pub rmpc_sigma: Vec<f64>,
     /// Steady-state Kalman filter for requests that give only air temperature.
@@ -105,7 +105,7 @@ pub struct RegimeSet {
 /// irradiance it is diag(n(t)) D_r: as wide as the sun can make the error at
 /// that hour, and nearly nothing at night. n(t) is a known function of the
 /// decision hour, so calibrating the score of r on the calibration samples
-/// gives the same guarantee as any other score (DESIGN §4.2), per prefix.
+/// gives the same guarantee as any other score (ARCHITECTURE §4.2), per prefix.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClearSkySet {
     /// Smallest normaliser [W/m²] (twilight and night hours).
@@ -118,7 +118,7 @@ pub struct ClearSkySet {
 }
 
 /// One SVC-WGIK uncertainty set D = {u ∈ R^d : f(u) ≤ θ},
-/// f(u) = Σ_i α_i ‖Q(u − u⁽ⁱ⁾)‖₁ over the support vectors (DESIGN §4.1–4.2).
+/// f(u) = Σ_i α_i ‖Q(u − u⁽ⁱ⁾)‖₁ over the support vectors (ARCHITECTURE §4.1–4.2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SvcSet {
     /// d × d whitening matrix Σ^{-1/2}.

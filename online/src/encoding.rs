@@ -1,4 +1,4 @@
-//! The artifact file: a 52-byte header, then a bincode payload (DESIGN §6).
+//! The artifact file: a 52-byte header, then a bincode payload (ARCHITECTURE §6).
 //!
 //! ```text
 //! offset  size  field
@@ -743,8 +743,8 @@ impl FiniteWalk {
 }
 
 /// A small, valid, self-consistent artifact for tests and examples: the
-/// default greenhouse as a 4-node RC model (DESIGN §2 reference values),
-/// SVC sets over Gaussian-looking errors, θ calibrated as in DESIGN §4.2, and
+/// default greenhouse as a 4-node RC model (ARCHITECTURE §2 reference values),
+/// SVC sets over Gaussian-looking errors, θ calibrated as in ARCHITECTURE §4.2, and
 /// a steady-state Kalman gain. Not a trained controller: `ddrmpc-train fit`
 /// makes those from real data.
 pub mod fixture {
@@ -827,7 +827,7 @@ pub mod fixture {
                 ground_c: 18.0,
             },
             cost: Cost {
-                // 1e3 · u_max · Δt per K, in kWh (DESIGN §5).
+                // 1e3 · u_max · Δt per K, in kWh (ARCHITECTURE §5).
                 penalty_kwh_per_k: 1e3 * 300.0,
             },
             sets: Sets {
@@ -951,7 +951,7 @@ pub mod fixture {
 
     /// 25 support vectors (all boundary: α = 1/25 < 1/(Nν) = 0.1) with equal weights drawn around 0 with scales
     /// `sigma`, Q = diag(1/σ), θ the largest score of 45 calibration draws
-    /// (ε = 0.05, β = 0.10: k* = N_calib, DESIGN §4.2).
+    /// (ε = 0.05, β = 0.10: k* = N_calib, ARCHITECTURE §4.2).
     fn svc_set(sigma: &[f64], n_train: usize, rng: &mut Lcg) -> SvcSet {
         let h = sigma.len();
         let n_sv = 25;

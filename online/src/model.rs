@@ -14,7 +14,7 @@ pub const AIR: usize = 0;
 pub const V_SOLAR: usize = 0;
 pub const V_AMBIENT: usize = 1;
 pub const V_GROUND: usize = 2;
-/// Uncertain-disturbance order in w (DESIGN §2.2).
+/// Uncertain-disturbance order in w (ARCHITECTURE §2.2).
 pub const W_AMBIENT: usize = 0;
 pub const W_SOLAR: usize = 1;
 

@@ -1,4 +1,4 @@
-//! The controller's JSON Lines protocol (DESIGN §7): one request per line
+//! The controller's JSON Lines protocol (ARCHITECTURE §7): one request per line
 //! on the input, one response line per request on the output, flushed.
 //!
 //! Request (an object; unknown keys are refused):
@@ -347,7 +347,7 @@ impl Server {
         }
     }
 
-    /// DESIGN §5's safe rule when the step itself failed: full power if the
+    /// ARCHITECTURE §5's safe rule when the step itself failed: full power if the
     /// air is below its next floor plus the margin, else the CEMPC decision
     /// (full power if that fails too). Predictions are nominal, with the
     /// decision held over the horizon.

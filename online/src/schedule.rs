@@ -1,4 +1,4 @@
-//! The temperature floor schedule (DESIGN §0, §8): `day_floor_c` while the
+//! The temperature floor schedule (ARCHITECTURE §0, §8): `day_floor_c` while the
 //! local standard-time hour is in [day_start_h, day_end_h), else `night_floor_c`.
 
 use serde::{Deserialize, Serialize};

@@ -1,4 +1,4 @@
-//! Uncertainty sets as the LP sees them (DESIGN §4).
+//! Uncertainty sets as the LP sees them (ARCHITECTURE §4).
 //!
 //! Inside the LP the disturbance is scaled, w = S w̃ with S = diag(s_m) and
 //! s_m the RMPC standard deviation σ_m of component m (ambient [K], solar

@@ -1,5 +1,5 @@
 //! Solar elevation from UTC time and position, and hourly global horizontal
-//! irradiance from cloud cover (DESIGN §3.2).
+//! irradiance from cloud cover (ARCHITECTURE §3.2).
 //!
 //! Position: the NOAA Solar Calculator spreadsheet equations (declination,
 //! equation of time, hour angle; J. Meeus, *Astronomical Algorithms*), without
@@ -56,7 +56,7 @@ pub fn cloud_factor(okta: f64) -> f64 {
 }
 
 /// Mean solar elevation over the hour [t, t + 1 h): the mean of the
-/// elevations at its start and end (DESIGN §3.2).
+/// elevations at its start and end (ARCHITECTURE §3.2).
 pub fn hour_mean_elevation_deg(hour_start_utc: i64, latitude_deg: f64, longitude_deg: f64) -> f64 {
     0.5 * (elevation_deg(hour_start_utc, latitude_deg, longitude_deg)
         + elevation_deg(hour_start_utc + 3600, latitude_deg, longitude_deg))

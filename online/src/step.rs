@@ -1,4 +1,4 @@
-//! The hourly robust MPC step (DESIGN §5): build the LP once per controller,
+//! The hourly robust MPC step (ARCHITECTURE §5): build the LP once per controller,
 //! update its data every hour, solve with clarabel, fall back to a safe rule.
 
 use std::time::Instant;
@@ -18,7 +18,7 @@ use crate::worst_case::{Method, OracleSet, WorstCase, WorstCaseError, WorstCaseR
 /// Which uncertainty the step guards against.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Mode {
-    /// Data-driven sets D_amb × D_sol (SVC-WGIK), DESIGN §4.1.
+    /// Data-driven sets D_amb × D_sol (SVC-WGIK), ARCHITECTURE §4.1.
     Ddrmpc,
     /// Lead-aware data-driven sets: a row that depends on the first k leads
     /// is robust over the calibrated sets of the first k leads
@@ -36,13 +36,13 @@ pub enum Mode {
     DdrmpcRegime,
     /// Certainty equivalence: w ≡ 0.
     Cempc,
-    /// Budget set W_Ω = {Σ_m |w_m|/σ_m ≤ Ω}, DESIGN §4.3.
+    /// Budget set W_Ω = {Σ_m |w_m|/σ_m ≤ Ω}, ARCHITECTURE §4.3.
     Rmpc { omega: f64 },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ControllerOptions {
-    /// Intersect every robust set with B = {w_sol ≥ −v̂_sol} (DESIGN §4.4).
+    /// Intersect every robust set with B = {w_sol ≥ −v̂_sol} (ARCHITECTURE §4.4).
     pub physical_bounds: bool,
     /// Compute `worst_case_air_c` after each solve (the deployed controller
     /// always does). The closed-loop simulator, which only applies the

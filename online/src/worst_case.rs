@@ -9,7 +9,7 @@
 //! - budget: min eᵀw over {(w, t) : t ≥ ±w, Σ_m t_m/σ_m ≤ Ω} ∩ B;
 //! - nominal (CEMPC): the set {0}, so the minimum is e₀.
 //!
-//! B = {w_sol,k ≥ −v̂_sol,k} (DESIGN §4.4) when physical bounds are on.
+//! B = {w_sol,k ≥ −v̂_sol,k} (ARCHITECTURE §4.4) when physical bounds are on.
 //! This is the test oracle for the dualised rows in [`crate::lp::robust`].
 //!
 //! [`Method::Knapsack`] (the controller's default) takes the same minima as

@@ -1,4 +1,4 @@
-//! The calibration audit (DESIGN §0 job 3): what a user runs to trust an
+//! The calibration audit (ARCHITECTURE §0 job 3): what a user runs to trust an
 //! artifact. From the artifact and the site's data it
 //! 1. re-derives the training season's error samples, recomputes f at the
 //!    recorded calibration decision hours and checks the scores equal the

@@ -1,5 +1,5 @@
 //! Training–calibration split and the order-statistic rule for θ
-//! (DESIGN §4.2): θ = the k*-th smallest of N_calib calibration scores
+//! (ARCHITECTURE §4.2): θ = the k*-th smallest of N_calib calibration scores
 //! f(w_c), k* = min { k : P(Binomial(N_calib, 1 − ε) ≤ k − 1) ≥ 1 − β }.
 //!
 //! Then P_D{ P{w ∈ D} ≥ 1 − ε } ≥ 1 − β, D = {u : f(u) ≤ θ}, for any f
@@ -179,7 +179,7 @@ fn shuffle(rng: &mut ChaCha8Rng, v: &mut [usize]) {
 }
 
 /// Split the season's decision hours (ascending Unix s) into training and
-/// calibration (DESIGN §4.2). The same seed gives the same split.
+/// calibration (ARCHITECTURE §4.2). The same seed gives the same split.
 pub fn split(
     hours_utc: &[i64],
     design: CalibrationDesign,

@@ -2,7 +2,7 @@
 //!
 //! The cover nodes have time constants of minutes and Δt is an hour, so
 //! forward Euler would be unstable; the augmented matrix exponential is exact
-//! for inputs held constant over the step (DESIGN §2.2). The exponential uses
+//! for inputs held constant over the step (ARCHITECTURE §2.2). The exponential uses
 //! scaling and squaring with the degree-13 Padé approximant.
 //!
 //! ## Reference

@@ -1,7 +1,7 @@
 //! The nightly retraining job as a library call: error samples of the
 //! training season → seeded training–calibration split → SVC-WGIK per
 //! disturbance → θ by the order-statistic rule → model, Kalman gain and RMPC
-//! σ → one [`Artifact`] (DESIGN §4, §6).
+//! σ → one [`Artifact`] (ARCHITECTURE §4, §6).
 //!
 //! Deterministic: the same input files, options and seed give the same
 //! artifact, bit for bit (no wall clock, no thread-dependent sums, no hash
@@ -503,7 +503,7 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
             longitude_deg: site.longitude_deg,
             ground_c: site.ground_c,
         },
-        // ρ = 1e3 · u_max · Δt per K (DESIGN §5), in kWh per K.
+        // ρ = 1e3 · u_max · Δt per K (ARCHITECTURE §5), in kWh per K.
         cost: Cost {
             penalty_kwh_per_k: 1e3 * (u_max_w / 1e3) * (dt_s / 3600.0),
         },

@@ -1,4 +1,4 @@
-//! The baseline forecaster of DESIGN §3.3: hourly-issued forecasts of ambient
+//! The baseline forecaster of ARCHITECTURE §3.3: hourly-issued forecasts of ambient
 //! temperature and cloud cover from a diurnal climatology plus a decaying
 //! anomaly, T̂(t+k) = c(t+k) + φ^(k+1)·(T(t−1) − c(t−1)).
 //!
@@ -39,9 +39,9 @@ use crate::observations::{write_file_atomic, ObservationRow};
 
 /// Length of the climatology and autocorrelation window [h] (14 days).
 pub const HISTORY_H: usize = 336;
-/// Default number of leads k = 0..H−1 (DESIGN §3.4).
+/// Default number of leads k = 0..H−1 (ARCHITECTURE §3.4).
 pub const DEFAULT_HORIZON: usize = 5;
-/// Header of the long-format forecast archive (DESIGN §3.3).
+/// Header of the long-format forecast archive (ARCHITECTURE §3.3).
 pub const FORECAST_HEADER: &str = "issue_time_utc,valid_time_utc,temp_c,cloud_okta";
 /// Largest cloud cover [okta].
 const MAX_OKTA: f64 = 8.0;

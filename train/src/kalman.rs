@@ -1,6 +1,6 @@
 //! steady-state Kalman predictor gain $L = A P c / (c^\top P c + r)$ for the air temperature measurement
 //!
-//! The online estimator is the one-step predictor (DESIGN §6, `Estimator`):
+//! The online estimator is the one-step predictor (ARCHITECTURE §6, `Estimator`):
 //!
 //!   x̂⁺ = A x̂ + B_u u + B_v v + L (y − x̂_air),
 //!

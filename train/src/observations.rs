@@ -1,5 +1,5 @@
-//! The hourly observation file (BRIEF shared contract, DESIGN §3.3): one row
-//! per UTC hour [t, t + 1 h) of each imported season, sorted, no duplicates.
+//! The hourly observation file (ARCHITECTURE §3.3): one row per UTC hour
+//! [t, t + 1 h) of each imported season, sorted, no duplicates.
 //!
 //! `time_utc,temp_c,cloud_okta,ghi_w_m2,temp_filled,cloud_filled,ghi_filled,ghi_source`
 //!

@@ -1,4 +1,4 @@
-//! The greenhouse RC network: C ẋ = K x + E_u u + E_v v (DESIGN §2.2).
+//! The greenhouse RC network: C ẋ = K x + E_u u + E_v v (ARCHITECTURE §2.2).
 //!
 //! Elements become chains of nodes. By default each element is one node
 //! (states `air`, `floor`, `roof`, `wall`); [`NodeResolution::PerLayer`]

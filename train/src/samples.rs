@@ -1,4 +1,4 @@
-//! Forecast error samples (DESIGN §3.4): for every decision hour t of a
+//! Forecast error samples (ARCHITECTURE §3.4): for every decision hour t of a
 //! season, w_amb(t) = (T_obs(t+k) − T̂(t+k|t))_{k<H} and w_sol(t) likewise
 //! for solar, so that true = forecast + w.
 //!
@@ -7,7 +7,7 @@
 //! an hourly baseline archive and a 6-hourly NWP archive are read the same
 //! way. Forecast solar is the archive's `ghi_w_m2` where it has that column,
 //! else Kasten–Czeplak on the forecast cloud cover for the valid hour at the
-//! site (DESIGN §3.2); measured solar is the observation file's `ghi_w_m2`.
+//! site (ARCHITECTURE §3.2); measured solar is the observation file's `ghi_w_m2`.
 //!
 //! A decision hour is kept only if every lead has a forecast and every hour
 //! t..t+H−1 is observed; valid hours may run past the season's end.
@@ -232,7 +232,7 @@ fn check_hours(path: &Path, column: &str, times_ms: &[i64], strictly_increasing:
 }
 
 /// Build the error samples of `season` from an observation file and a
-/// forecast archive (DESIGN §3.3 formats) for `site`, with `horizon` leads.
+/// forecast archive (ARCHITECTURE §3.3 formats) for `site`, with `horizon` leads.
 pub fn error_samples(
     observations: &Path,
     forecasts: &Path,

@@ -1,5 +1,5 @@
 //! Site files (`data/sites/*.toml`): where a site is, its clock, its seasons
-//! and which raw weather files to import (DESIGN §3.1).
+//! and which raw weather files to import (ARCHITECTURE §3.1).
 //!
 //! ```toml
 //! name = "nyc-jfk"

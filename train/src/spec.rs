@@ -1,4 +1,4 @@
-//! The greenhouse spec file (`data/greenhouse.toml`, DESIGN §2.1): geometry,
+//! The greenhouse spec file (`data/greenhouse.toml`, ARCHITECTURE §2.1): geometry,
 //! building elements as constructions of layers (BRCM style), surface
 //! coefficients, infiltration, solar split, heater and ground.
 //!

@@ -1,5 +1,5 @@
 //! The baseline forecaster and the error samples on the real data of both
-//! sites (DESIGN §3.3–§3.4): determinism, no look-ahead, the error sign,
+//! sites (ARCHITECTURE §3.3–§3.4): determinism, no look-ahead, the error sign,
 //! night hours, and the as-of join on a sparser, NWP-like archive.
 
 use std::path::{Path, PathBuf};

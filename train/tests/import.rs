@@ -26,7 +26,7 @@ fn nyc(name: &str) -> PathBuf {
     let p = project().join("../shared/data/nyc").join(name);
     assert!(
         p.is_file(),
-        "shared New York data missing: {} (see DESIGN §3.1)",
+        "shared New York data missing: {} (see ARCHITECTURE §3.1)",
         p.display()
     );
     p

@@ -1,7 +1,7 @@
 //! The greenhouse model end to end: the matrix exponential against
 //! independent references, the exact discretization against the continuous
 //! physics (steady state, energy balance, bounds), hand calculations from
-//! the DESIGN table, and the `ddrmpc-train model` command.
+//! the figures of ARCHITECTURE §2.1, and the `ddrmpc-train model` command.
 
 // Index loops mirror the matrix formulas they check.
 #![allow(clippy::needless_range_loop)]
@@ -397,7 +397,7 @@ fn fine_plant_needs_the_same_steady_heating() {
 #[test]
 fn ua_and_heating_load_match_hand_calculation() {
     let m = default_model();
-    // DESIGN §2.1: U ≈ 3.0 W/m²K over 520 m² roof + 424 m² walls; infiltration
+    // ARCHITECTURE §2.1: U ≈ 3.0 W/m²K over 520 m² roof + 424 m² walls; infiltration
     // ρ c V · ACH / 3600 = 1.2 × 1006 × 2080 × 0.75 / 3600.
     let infiltration = 1.2 * 1006.0 * 2080.0 * 0.75 / 3600.0;
     let ua_hand = 3.0 * (520.0 + 424.0) + infiltration;

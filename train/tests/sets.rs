@@ -1,4 +1,4 @@
-//! The fitted uncertainty sets are the polytopes they claim to be (DESIGN
+//! The fitted uncertainty sets are the polytopes they claim to be (ARCHITECTURE
 //! §4.1–4.2), on a real fit of the Chicago site:
 //! - f(u) ≤ θ agrees with membership through the lifted LP
 //!   min Σ_i α_i 1ᵀt_i s.t. t_i ≥ ±Q(u − u⁽ⁱ⁾), solved with clarabel (its

@@ -1,5 +1,5 @@
 //! Air temperature over the horizon as an affine function of the plan
-//! (DESIGN §5): air_k = c_k + Σ_{j<k} g_{k−1−j} u_j + Σ_{i<k} d_{k−1−i}ᵀ w_i,
+//! (ARCHITECTURE §5): air_k = c_k + Σ_{j<k} g_{k−1−j} u_j + Σ_{i<k} d_{k−1−i}ᵀ w_i,
 //! k = 1..H, with g_p = e_airᵀ A^p B_u and d_p = e_airᵀ A^p B_w (impulse
 //! responses of the air node at lag p) and c_k the free response to x₀ and
 //! the forecast v̂ (ground known).

@@ -1,4 +1,4 @@
-//! The robust MPC LP of one controller (DESIGN §5), built once.
+//! The robust MPC LP of one controller (ARCHITECTURE §5), built once.
 //!
 //! Decision variables (LP units: kW, K, scaled disturbance w̃ = S⁻¹w, see
 //! [`crate::sets`]):

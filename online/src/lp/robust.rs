@@ -1,6 +1,6 @@
 //! Robust counterparts of one row a(z) + b(z)ᵀw̃ ≤ c, for all w̃ in a set.
 //!
-//! # SVC polytope (DESIGN §5, Shang, Huang & You 2017)
+//! # SVC polytope (ARCHITECTURE §5, Shang, Huang & You 2017)
 //!
 //! For one block D = {w : Σ_i α_i ‖Q(w − u⁽ⁱ⁾)‖₁ ≤ θ} ⊂ R^d, optionally
 //! intersected with B = {w : −w ≤ v̂}, the support function is the LP over
@@ -65,7 +65,7 @@
 //! *slots* whose (ν, η) coefficients are rewritten by `update_A`, and a
 //! slot set is exact as soon as no piece of any coordinate is violated.
 //!
-//! # Budget set (DESIGN §4.3) with B
+//! # Budget set (ARCHITECTURE §4.3) with B
 //!
 //! max bᵀw s.t. Σ_m |w_m|/σ_m ≤ Ω, −w_m ≤ v̂_m (solar m only). Lifting
 //! t_m ≥ ±w_m (multipliers λ_m, μ_m), Σ_m t_m/σ_m ≤ Ω (τ), −w ≤ v̂ (π):

@@ -1,4 +1,4 @@
-//! `ddrmpc-train forecast`: run the baseline forecaster (DESIGN §3.3) over an
+//! `ddrmpc-train forecast`: run the baseline forecaster (ARCHITECTURE §3.3) over an
 //! observation file and write the long-format forecast archive atomically.
 
 use std::path::PathBuf;

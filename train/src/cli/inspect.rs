@@ -1,5 +1,5 @@
 //! `ddrmpc-train inspect FILE [--json]`: the whole artifact, readable by a
-//! person (text) or by tools (JSON with the DESIGN §6 keys, matrices as arrays
+//! person (text) or by tools (JSON with the ARCHITECTURE §6 keys, matrices as arrays
 //! of rows, SI units, decision hours as ISO UTC strings).
 //!
 //! A file the loader refuses exits with the refusal's code (see

@@ -12,7 +12,7 @@ use crate::discretize::{greenhouse_model, spectral_radius, GreenhouseModel};
 use crate::rc::NodeResolution;
 use crate::spec::default_spec_path;
 
-/// Steady-state design condition of DESIGN §6: 25 °C air, −5 °C ambient, no sun.
+/// Steady-state design condition of ARCHITECTURE §6: 25 °C air, −5 °C ambient, no sun.
 const DESIGN_AIR_C: f64 = 25.0;
 const DESIGN_AMBIENT_C: f64 = -5.0;
 

@@ -1,4 +1,4 @@
-//! `ddrmpc-train simulate`: the closed-loop evaluation (DESIGN §8) of every
+//! `ddrmpc-train simulate`: the closed-loop evaluation (ARCHITECTURE §8) of every
 //! strategy over a season, and its reports.
 
 use std::num::NonZeroUsize;
@@ -60,7 +60,7 @@ pub struct Args {
     /// The paper's plant: no vents.
     #[arg(long)]
     pub no_ventilation: bool,
-    /// The paper's literal sets, without w_sol ≥ −v̂_sol (DESIGN §4.4).
+    /// The paper's literal sets, without w_sol ≥ −v̂_sol (ARCHITECTURE §4.4).
     #[arg(long)]
     pub no_physical_bounds: bool,
     /// Plant with n nodes per layer (the controllers keep the 4-node model).

@@ -5,7 +5,7 @@
 //! dew point [0.1 °C], sea-level pressure [0.1 hPa], wind direction [°],
 //! wind speed [0.1 m/s], total sky cover [oktas], precipitation 1 h and 6 h
 //! [0.1 mm]; −9999 = missing. Sky cover 9 and 10 mean "sky obscured" and are
-//! read as 8 oktas (DESIGN §3.1).
+//! read as 8 oktas (ARCHITECTURE §3.1).
 
 use std::path::Path;
 

@@ -1,5 +1,5 @@
 //! Raw weather files → the hourly UTC observation rows of
-//! [`crate::observations`] (DESIGN §3.1).
+//! [`crate::observations`] (ARCHITECTURE §3.1).
 //!
 //! Each format reader ([`isd_lite`], [`lcd`], [`nsrdb`]) turns one file into
 //! timestamped readings, refusing anything malformed with an error that names

@@ -1,5 +1,5 @@
 //! The weather of a closed-loop run: observed disturbances for the plant and
-//! the forecasts each decision sees (DESIGN §3.3, §8).
+//! the forecasts each decision sees (ARCHITECTURE §3.3, §8).
 //!
 //! Decision hour t sees the forecast issued at t for hours t..t+H−1. When the
 //! archive has no issue at t, the latest issue before t is used (an as-of
@@ -48,7 +48,7 @@ pub enum DataError {
     Empty,
 }
 
-/// Read the forecast archive CSV (DESIGN §3.3), columns found by name.
+/// Read the forecast archive CSV (ARCHITECTURE §3.3), columns found by name.
 pub fn read_forecast_archive(path: &Path) -> Result<Vec<ArchiveRow>, DataError> {
     let text = std::fs::read_to_string(path).map_err(|source| DataError::Io {
         path: path.to_path_buf(),
@@ -146,7 +146,7 @@ pub struct EvalWeather {
     pub true_ambient_c: Vec<f64>,
     pub true_solar_w_m2: Vec<f64>,
     /// Hour i has a forecast issued exactly at t and observations for all of
-    /// t..t+H−1, so w = true − forecast is a genuine error sample (DESIGN §3.4).
+    /// t..t+H−1, so w = true − forecast is a genuine error sample (ARCHITECTURE §3.4).
     pub complete_sample: Vec<bool>,
 }
 
@@ -165,7 +165,7 @@ impl EvalWeather {
 }
 
 /// Where the forecasts are: latitude and longitude turn forecast cloud into
-/// irradiance (Kasten–Czeplak, DESIGN §3.2).
+/// irradiance (Kasten–Czeplak, ARCHITECTURE §3.2).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Location {
     pub latitude_deg: f64,

@@ -1,4 +1,4 @@
-//! Closed-loop metrics (DESIGN §8), per month and in total.
+//! Closed-loop metrics (ARCHITECTURE §8), per month and in total.
 //!
 //! Hour t's decision is charged to the local-standard-time month of t: its
 //! energy u_t·Δt over [t, t+1) and the check of x_{t+1} against the floor of

@@ -1,4 +1,4 @@
-//! Closed-loop evaluation (DESIGN §8): every strategy drives the simulated
+//! Closed-loop evaluation (ARCHITECTURE §8): every strategy drives the simulated
 //! greenhouse hour by hour over the evaluation season, the plant driven by
 //! the observed weather and the controllers by the forecast archive.
 //!
@@ -63,9 +63,9 @@ pub enum SimulateError {
 pub struct SimulateConfig {
     /// Strategy names, see [`strategies::all_names`].
     pub strategies: Vec<String>,
-    /// DESIGN §8 vents at 35 °C (false: the paper's plant).
+    /// ARCHITECTURE §8 vents at 35 °C (false: the paper's plant).
     pub ventilation: bool,
-    /// DESIGN §4.4 physical bound on solar errors for every robust strategy.
+    /// ARCHITECTURE §4.4 physical bound on solar errors for every robust strategy.
     pub physical_bounds: bool,
     /// `Some(n)`: the plant has n nodes per layer, the controllers keep the 4-node model.
     pub plant_nodes_per_layer: Option<NonZeroUsize>,

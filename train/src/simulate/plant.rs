@@ -1,4 +1,4 @@
-//! The simulated greenhouse (DESIGN §8): x_{t+1} = A x_t + B_u u_t + B_v v_t
+//! The simulated greenhouse (ARCHITECTURE §8): x_{t+1} = A x_t + B_u u_t + B_v v_t
 //! driven by the observed weather, then ventilation.
 //!
 //! Ventilation. After each hour's linear update the vents remove heat from
@@ -38,9 +38,9 @@ use ddrmpc_online::model::{DiscreteModel, AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 
 use crate::discretize::GreenhouseModel;
 
-/// Air temperature the vents hold [°C] (DESIGN §8).
+/// Air temperature the vents hold [°C] (ARCHITECTURE §8).
 pub const DEFAULT_MAX_AIR_C: f64 = 35.0;
-/// Ventilation capacity [air changes per hour] (DESIGN §8).
+/// Ventilation capacity [air changes per hour] (ARCHITECTURE §8).
 pub const DEFAULT_VENT_AIR_CHANGES_PER_H: f64 = 30.0;
 
 /// The vents: how hot the air may get and how much heat they can carry out.
@@ -64,7 +64,7 @@ pub struct Vented {
 }
 
 impl Ventilation {
-    /// The DESIGN §8 vents (35 °C, 30 air changes per hour) for a model built
+    /// The ARCHITECTURE §8 vents (35 °C, 30 air changes per hour) for a model built
     /// from a spec: ρ c V from the spec, C_air from the continuous model.
     pub fn for_model(model: &GreenhouseModel) -> Ventilation {
         let air = &model.spec.air;

@@ -1,4 +1,4 @@
-//! The strategies of the evaluation (DESIGN §8) and the closed loop that runs
+//! The strategies of the evaluation (ARCHITECTURE §8) and the closed loop that runs
 //! one of them against the plant.
 //!
 //! Every MPC strategy is the online library's [`Controller`], the deployed
@@ -7,7 +7,7 @@
 //! is at or below the floor of that same hour t plus δ = 7 °C (the floor the
 //! grower sees on the wall clock when the rule decides).
 //!
-//! Time convention (DESIGN §8): x_t is the state at the start of hour t; the
+//! Time convention (ARCHITECTURE §8): x_t is the state at the start of hour t; the
 //! decision at t sees x_t and forecasts for t..t+H−1, and the floors of
 //! t+1..t+H; u_t and the observed v_t act over [t, t+1).
 
@@ -29,11 +29,11 @@ use crate::calibrate::theta_for;
 pub const RBC_HEATING_W: f64 = 60_000.0;
 /// RBC switch-off margin δ above the floor [K].
 pub const RBC_DELTA_K: f64 = 7.0;
-/// Initial temperature of every node on Jan 1 00:00 local [°C] (DESIGN §8).
+/// Initial temperature of every node on Jan 1 00:00 local [°C] (ARCHITECTURE §8).
 pub const INITIAL_TEMP_C: f64 = 20.0;
-/// The DDRMPC frontier (DESIGN §8): ε besides the artifact's own.
+/// The DDRMPC frontier (ARCHITECTURE §8): ε besides the artifact's own.
 pub const FRONTIER_EPSILONS: [(f64, &str); 3] = [(0.10, "DDRMPC_e10"), (0.20, "DDRMPC_e20"), (0.30, "DDRMPC_e30")];
-/// RMPC budgets Ω (DESIGN §4.3).
+/// RMPC budgets Ω (ARCHITECTURE §4.3).
 pub const RMPC_OMEGAS: std::ops::RangeInclusive<u32> = 0..=6;
 
 /// Every strategy name, in report order.

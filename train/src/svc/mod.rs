@@ -1,6 +1,6 @@
 //! Support vector clustering with the weighted generalized intersection
 //! kernel (SVC-WGIK): the shape of a disturbance's past forecast errors as a
-//! polytope D = {u : f(u) ≤ θ}, f(u) = Σ_{i∈SV} α_i ‖Q(u − u⁽ⁱ⁾)‖₁ (DESIGN §4.1).
+//! polytope D = {u : f(u) ≤ θ}, f(u) = Σ_{i∈SV} α_i ‖Q(u − u⁽ⁱ⁾)‖₁ (ARCHITECTURE §4.1).
 //!
 //! Requirements on the problem: N ≥ 2 training samples of one dimension d,
 //! finite, not all identical; 0 < ν ≤ 1 (the box C = 1/(Nν) ≥ 1/N). Duplicate

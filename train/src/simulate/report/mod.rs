@@ -1,4 +1,4 @@
-//! The evaluation's outputs (DESIGN §8), all written atomically into one
+//! The evaluation's outputs (ARCHITECTURE §8), all written atomically into one
 //! directory:
 //! - `tables.md` (Tables I–III and the frontier comparison), and each table
 //!   as `table1_energy.{md,csv}`, `table2_violation.{md,csv}`,
@@ -7,7 +7,7 @@
 //!   `strategy,time_utc,checked_time_utc,floor_c,air_c,heating_w,vented_kwh,ambient_c,ghi_w_m2,status`
 //!   (`air_c` is x_{t+1} after venting, checked against `floor_c` of hour t+1;
 //!   `heating_w` acts over [t, t+1); floats in shortest round-trip form);
-//! - `summary.json` with the keys DESIGN §8 lists;
+//! - `summary.json` with the keys ARCHITECTURE §8 lists;
 //! - `fig3_january.{svg,png}` (the paper's Fig. 3) and
 //!   `energy_vs_violation.{svg,png}` (the frontier plot), see [`plot`];
 //!   the latter only when PB ran (extra energy is relative to PB).
@@ -118,7 +118,7 @@ fn totals_json(t: &Totals, pb: Option<f64>) -> Value {
     })
 }
 
-/// The `summary.json` value (DESIGN §8 keys).
+/// The `summary.json` value (ARCHITECTURE §8 keys).
 pub fn summary_json(sim: &Simulation, ctx: &ReportContext, sets: &[(&'static str, SetSummary)]) -> Value {
     let pb_total = sim
         .metrics

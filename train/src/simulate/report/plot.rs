@@ -1,4 +1,4 @@
-//! The evaluation's two figures (DESIGN §8), each as SVG and PNG:
+//! The evaluation's two figures (ARCHITECTURE §8), each as SVG and PNG:
 //! - `fig3_january`: the paper's Fig. 3, hourly air temperature x_{t+1} of
 //!   PB, RBC, CEMPC, the cheapest safe RMPC budget, DDRMPC and the floor over
 //!   January (local standard time), or the season's first month without one;

@@ -1,4 +1,4 @@
-//! Tables I–III (DESIGN §8) as Markdown and CSV, and the frontier comparison.
+//! Tables I–III (ARCHITECTURE §8) as Markdown and CSV, and the frontier comparison.
 //!
 //! Layout (rows = strategies, in report order; the paper's tables also list
 //! one method per row):
