@@ -120,6 +120,7 @@ fn artifact() -> Artifact {
             seed: 42,
             settings: Vec::new(),
         },
+        post_processing: None,
     }
 }
 

@@ -8,10 +8,11 @@
 use serde::{Deserialize, Serialize};
 
 use crate::model::DiscreteModel;
+use crate::mos::PostProcessing;
 use crate::schedule::Schedule;
 
 /// Version of the artifact layout; bump on any change of the types below.
-pub const FORMAT_VERSION: u32 = 4;
+pub const FORMAT_VERSION: u32 = 5;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Artifact {
@@ -32,6 +33,10 @@ pub struct Artifact {
     /// Steady-state Kalman filter for requests that give only air temperature.
     pub estimator: Estimator,
     pub provenance: Provenance,
+    /// The post-processing of the provider's forecast the sets were learned
+    /// on (`None`: the sets are on the provider's own errors), applied by
+    /// the controller before each step (ARCHITECTURE §3.5).
+    pub post_processing: Option<PostProcessing>,
 }
 
 /// Where the greenhouse is: the controller needs it to turn forecast cloud

@@ -412,6 +412,10 @@ pub fn validate(a: &Artifact) -> Result<(), ArtifactError> {
     if h == 0 || h > 24 * 14 {
         return bad(format!("horizon = {h} is outside [1, 336]"));
     }
+    if let Some(pp) = &a.post_processing {
+        pp.check(h)
+            .map_err(|(field, why)| ArtifactError::Inconsistent(format!("{field}: {why}")))?;
+    }
     if a.dt_s <= 0.0 {
         return bad(format!("dt_s = {} is not positive", a.dt_s));
     }
@@ -711,6 +715,11 @@ fn check_finite(a: &Artifact) -> Result<(), ArtifactError> {
     walk.vector("estimator.gain", &a.estimator.gain);
     walk.vector("estimator.process_noise_k2", &a.estimator.process_noise_k2);
     walk.scalar("estimator.measurement_noise_k2", a.estimator.measurement_noise_k2);
+    if let Some(pp) = &a.post_processing {
+        for (field, v) in pp.numbers() {
+            walk.scalar(&field, v);
+        }
+    }
     walk.0
 }
 
@@ -856,6 +865,38 @@ pub mod fixture {
                 seed: 1,
                 settings: vec![("nu".into(), "0.05".into()), ("max_train".into(), n_train.to_string())],
             },
+            post_processing: Some(example_post_processing(horizon)),
+        }
+    }
+
+    /// A post-processing of the shape `ddrmpc-train` fits (coefficients
+    /// made up, not fitted): temperature from the provider and the last
+    /// reading, solar from the provider, the clear sky and smart persistence.
+    pub fn example_post_processing(horizon: usize) -> crate::mos::PostProcessing {
+        use crate::mos::{PostProcessing, SolarFeature, TempFeature};
+        PostProcessing {
+            temp_features: vec![TempFeature::Intercept, TempFeature::Provider, TempFeature::LastTemp],
+            temp_coef: (0..horizon)
+                .map(|k| {
+                    let w = 0.5 / (k as f64 + 1.0);
+                    vec![0.1, 1.0 - w, w]
+                })
+                .collect(),
+            solar_features: vec![
+                SolarFeature::ClearSky,
+                SolarFeature::Provider,
+                SolarFeature::SmartPersistence,
+                SolarFeature::ClearSkyIfDarkBefore,
+            ],
+            solar_coef: (0..horizon)
+                .map(|k| {
+                    let w = 0.7 / (k as f64 + 1.0);
+                    vec![0.05, 0.9 - w, w, 0.3]
+                })
+                .collect(),
+            floor_w_m2: 50.0,
+            provenance: vec![("kind".into(), "example fixture (not fitted)".into())],
+            held_out_hours_utc: vec![TRAIN_START_UTC + 86_400, TRAIN_START_UTC + 3 * 86_400],
         }
     }
 

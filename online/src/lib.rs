@@ -12,6 +12,7 @@ pub mod estimator;
 pub mod fuzz_checks;
 pub mod lp;
 pub mod model;
+pub mod mos;
 pub mod protocol;
 pub mod schedule;
 pub mod sets;

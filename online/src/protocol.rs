@@ -6,10 +6,18 @@
 //! {"time_utc": "2017-01-05T13:00:00Z",          on the hour, never going back
 //!  "state_c": [air, floor, roof, wall]  |  "air_c": 12.3,      exactly one
 //!  "forecast": {"temp_c": [H], "cloud_okta": [H] | "ghi_w_m2": [H]},
-//!  "mode": "ddrmpc" | "cempc" | "rmpc",          optional, default "ddrmpc"
+//!  "measured_ghi_w_m2": 312.0,                    optional: mean GHI over [t−1, t)
+//!  "measured_temp_c": -3.1,                       optional: ambient reading of t−1
+//!  "mode": "ddrmpc" | "ddrmpc-lead" | "ddrmpc-lead-cs" | "ddrmpc-regime"
+//!        | "cempc" | "rmpc",                      optional, default "ddrmpc"
 //!  "omega": 6,                                    with "rmpc" only, in [0, 100]
 //!  "id": anything}                                optional, echoed back
 //! ```
+//! With a post-processing in the artifact ([`crate::mos`]) the forecast is
+//! the provider's and the step plans with its post-processed version, each
+//! variable whose measurement the request gives; the answer's `"forecast"`
+//! says which (`"post-processed"`, or which variable stayed the provider's
+//! and why).
 //! Forecast lead k (0..H−1) is the hour starting at t + k·Δt; with
 //! `cloud_okta` its irradiance is Kasten–Czeplak for that hour at the
 //! artifact's site. Floors are the artifact's schedule at t + k·Δt, k = 1..H.
@@ -48,6 +56,7 @@ use serde_json::{Map, Value};
 use crate::artifact::Artifact;
 use crate::estimator::{EstimateKind, StateEstimator};
 use crate::model::{AIR, V_AMBIENT, V_GROUND, V_SOLAR};
+use crate::mos::{Applied, Measured};
 use crate::solar::ghi_from_cloud_w_m2;
 use crate::step::{Controller, ControllerOptions, Mode, Policy, StepInput, StepOutput, FALLBACK_MARGIN_K};
 use crate::time::{format_utc, parse_utc};
@@ -59,8 +68,22 @@ pub const TEMP_RANGE_C: (f64, f64) = (-60.0, 70.0);
 pub const OKTA_RANGE: (f64, f64) = (0.0, 8.0);
 pub const GHI_RANGE_W_M2: (f64, f64) = (0.0, 1500.0);
 pub const OMEGA_RANGE: (f64, f64) = (0.0, 100.0);
+/// Marks a number too large for f64 that [`quote_huge_numbers`] turned into
+/// a string, so the field check can say it is out of range. It starts with
+/// a control character no JSON text can put into a string unescaped.
+const OUT_OF_RANGE_PREFIX: &str = "\u{1}out-of-range number ";
 
-const REQUEST_KEYS: [&str; 7] = ["time_utc", "state_c", "air_c", "forecast", "mode", "omega", "id"];
+const REQUEST_KEYS: [&str; 9] = [
+    "time_utc",
+    "state_c",
+    "air_c",
+    "forecast",
+    "measured_ghi_w_m2",
+    "measured_temp_c",
+    "mode",
+    "omega",
+    "id",
+];
 const FORECAST_KEYS: [&str; 3] = ["temp_c", "cloud_okta", "ghi_w_m2"];
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -129,6 +152,7 @@ struct Request {
     state: StateGiven,
     forecast_ambient_c: Vec<f64>,
     forecast_solar_w_m2: Vec<f64>,
+    measured: Measured,
     mode: Mode,
 }
 
@@ -150,6 +174,9 @@ struct Answer<'a> {
     iterations: u32,
     #[serde(skip_serializing_if = "Option::is_none")]
     estimator: Option<&'static str>,
+    /// With a post-processing in the artifact: which forecast the step used.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    forecast: Option<String>,
     /// Mode `ddrmpc-regime`: the decision hour's regime.
     #[serde(skip_serializing_if = "Option::is_none")]
     regime: Option<&'static str>,
@@ -233,7 +260,18 @@ impl Server {
     }
 
     fn answer(&mut self, value: &Value, id: Option<&Value>) -> Result<String, String> {
-        let req = parse_request(value, &self.artifact)?;
+        let mut req = parse_request(value, &self.artifact)?;
+        let forecast_used = self.artifact.post_processing.as_ref().map(|pp| {
+            let site = &self.artifact.site;
+            let applied = pp.apply(
+                req.time_utc,
+                (site.latitude_deg, site.longitude_deg),
+                req.measured,
+                &mut req.forecast_ambient_c,
+                &mut req.forecast_solar_w_m2,
+            );
+            forecast_note(applied)
+        });
         if let Some(latest) = self.latest_utc {
             if req.time_utc < latest {
                 return Err(format!(
@@ -295,6 +333,7 @@ impl Server {
             solve_ms: out.solve_ms,
             iterations: out.iterations,
             estimator: kind.as_ref().map(|(k, _)| k.as_str()),
+            forecast: forecast_used,
             regime: regime.map(|(g, _)| g.name()),
             regime_set: regime.map(|(_, own)| if own { "own" } else { "pooled" }),
             policy: explain.then_some(PolicyAnswer {
@@ -482,7 +521,8 @@ fn quote_huge_numbers(line: &str) -> String {
                 .unwrap_or(bytes.len() - i);
             let token = &line[i..end];
             if token.parse::<f64>().is_ok_and(|v| v.is_infinite()) {
-                out.extend_from_slice(format!("\"out-of-range number {token}\"").as_bytes());
+                // JSON text may not hold a raw control character: escape it.
+                out.extend_from_slice(format!("\"\\u0001out-of-range number {token}\"").as_bytes());
             } else {
                 out.extend_from_slice(token.as_bytes());
             }
@@ -600,13 +640,45 @@ fn parse_request(value: &Value, artifact: &Artifact) -> Result<Request, String> 
             ))
         }
     };
+    let measured = Measured {
+        temp_c: obj
+            .get("measured_temp_c")
+            .map(|v| number("measured_temp_c", v, TEMP_RANGE_C, "°C"))
+            .transpose()?,
+        ghi_w_m2: obj
+            .get("measured_ghi_w_m2")
+            .map(|v| number("measured_ghi_w_m2", v, GHI_RANGE_W_M2, "W/m²"))
+            .transpose()?,
+    };
     Ok(Request {
         time_utc,
         state,
         forecast_ambient_c,
         forecast_solar_w_m2,
+        measured,
         mode,
     })
+}
+
+/// The answer's `"forecast"`: what the step planned with. The sets of an
+/// artifact with a post-processing were calibrated on post-processed errors,
+/// so a provider forecast is said to be one.
+fn forecast_note(a: Applied) -> String {
+    match (a.temp, a.solar) {
+        (true, true) => "post-processed".into(),
+        (false, false) => {
+            "provider (no measured_temp_c, no measured_ghi_w_m2: the sets were calibrated on post-processed forecasts)"
+                .into()
+        }
+        (true, false) => {
+            "post-processed temp_c, provider ghi (no measured_ghi_w_m2: the sets were calibrated on post-processed forecasts)"
+                .into()
+        }
+        (false, true) => {
+            "provider temp_c (no measured_temp_c: the sets were calibrated on post-processed forecasts), post-processed ghi"
+                .into()
+        }
+    }
 }
 
 fn parse_forecast(
@@ -667,6 +739,17 @@ fn number(field: &str, v: &Value, (lo, hi): (f64, f64), unit: &str) -> Result<f6
         Value::Number(n) => n
             .as_f64()
             .ok_or_else(|| format!("{field} = {n} is not representable as a number"))?,
+        Value::String(s) if s.starts_with(OUT_OF_RANGE_PREFIX) => {
+            let token = &s[OUT_OF_RANGE_PREFIX.len()..];
+            let unit = if unit.is_empty() {
+                String::new()
+            } else {
+                format!(" {unit}")
+            };
+            return Err(format!(
+                "{field} = {token} is out of range: outside [{lo}, {hi}]{unit} (and beyond a 64-bit float)"
+            ));
+        }
         Value::String(s) if s.trim().parse::<f64>().is_ok_and(|x| !x.is_finite()) => {
             return Err(format!(
                 "{field} is {s:?}: non-finite values are refused (JSON has no NaN or infinity)"

@@ -165,6 +165,7 @@ fn artifact(seed: u64, h: usize, n_sv: usize) -> Artifact {
             seed,
             settings: Vec::new(),
         },
+        post_processing: None,
     }
 }
 

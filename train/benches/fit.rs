@@ -104,6 +104,7 @@ fn main() {
         observations: prepared.observations_path.clone(),
         forecasts: prepared.forecasts_path.clone(),
         spec: default_spec_path(),
+        post_processing: None,
     };
     let train = training_samples(&site, &inputs, h).expect("training samples");
     let eval = error_samples(&inputs.observations, &inputs.forecasts, &site, &site.eval, h).expect("eval samples");
@@ -179,6 +180,7 @@ fn main() {
                 observations: prepared.observations_path,
                 forecasts: prepared.forecasts_path,
                 spec: default_spec_path(),
+                post_processing: None,
             };
             let fitted = fit(&site, &inputs, opts).expect("fit");
             let bytes = encode(&fitted.artifact);

@@ -9,7 +9,11 @@
 //!    calibration window (|t − t_c| < H);
 //! 3. measures the coverage of each set and of D_amb × D_sol on a season
 //!    (the fraction of its error samples with f(u) ≤ θ) with a Clopper–Pearson
-//!    interval, and states the guarantee P_D{ P{w ∈ D} ≥ 1 − ε } ≥ 1 − β.
+//!    interval, and states the guarantee P_D{ P{w ∈ D} ≥ 1 − ε } ≥ 1 − β;
+//! 4. for an artifact with a post-processing, works on the errors of the
+//!    post-processed forecast (the caller passes that archive, made from the
+//!    provider's with the artifact's own post-processing) and checks every
+//!    calibration hour was held out of the post-processing fit.
 //!
 //! The interval treats the season's samples as independent; neighbouring
 //! hourly windows overlap, so it is narrower than the truth (nominal).
@@ -477,6 +481,25 @@ pub fn audit(
             "the clear-sky-unit solar set calibrated on the same decision hours",
             cs.set.calib_hours_utc == artifact.sets.solar.calib_hours_utc,
             format!("{} and {} hours", cs.set.n_calib, artifact.sets.solar.n_calib),
+        ));
+    }
+    if let Some(pp) = &artifact.post_processing {
+        // The calibration argument for post-processed errors needs the
+        // post-processing to be independent of the calibration samples.
+        let calib = &artifact.sets.ambient.calib_hours_utc;
+        let missing = calib
+            .iter()
+            .filter(|t| pp.held_out_hours_utc.binary_search(t).is_err())
+            .count();
+        checks.push(check(
+            "the calibration hours were held out of the post-processing fit",
+            missing == 0,
+            format!(
+                "{} of {} calibration hours among its {} held-out hours",
+                calib.len() - missing,
+                calib.len(),
+                pp.held_out_hours_utc.len()
+            ),
         ));
     }
     let passed = checks

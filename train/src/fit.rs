@@ -18,6 +18,7 @@ use ddrmpc_online::artifact::{
     FORMAT_VERSION,
 };
 use ddrmpc_online::encoding::{hex, sha256};
+use ddrmpc_online::mos::PostProcessing;
 use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::solar::{solar_regime, SolarRegime};
 use ddrmpc_online::time::{civil_from_unix, format_utc};
@@ -102,8 +103,20 @@ impl Default for FitOptions {
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitInputs {
     pub observations: PathBuf,
+    /// The archive whose errors the sets are fitted on: the provider's, or
+    /// the post-processed one of `post_processing`.
     pub forecasts: PathBuf,
     pub spec: PathBuf,
+    /// The post-processing `forecasts` was made with (carried into the
+    /// artifact), and the provider's archive it was applied to.
+    pub post_processing: Option<PostProcessed>,
+}
+
+/// A post-processing and the provider archive it was fitted on and applied to.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PostProcessed {
+    pub model: PostProcessing,
+    pub provider_forecasts: PathBuf,
 }
 
 /// Why a fit failed.
@@ -141,6 +154,8 @@ pub enum FitError {
     SolverCheck { set: &'static str, message: String },
     #[error("the training samples of {what} have zero spread: the RMPC σ would be 0")]
     ZeroSigma { what: String },
+    #[error("calibration hour {time} was not held out of the post-processing fit (fit it with the same seed, calibration sample count and horizon)")]
+    NotHeldOut { time: String },
 }
 
 impl FitOptions {
@@ -393,6 +408,20 @@ pub fn training_samples(site: &Site, inputs: &FitInputs, horizon: usize) -> Resu
     )?)
 }
 
+/// The calibration hours must be among the hours the post-processing held
+/// out of its fit, else the calibration samples would not be independent of it.
+fn check_held_out(pp: &PostProcessing, hours: &[i64], split: &Split) -> Result<(), FitError> {
+    match split
+        .calib
+        .iter()
+        .map(|&i| hours[i])
+        .find(|t| pp.held_out_hours_utc.binary_search(t).is_err())
+    {
+        Some(t) => Err(FitError::NotHeldOut { time: format_utc(t) }),
+        None => Ok(()),
+    }
+}
+
 /// Run the whole fit. See the module docs.
 pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitted, FitError> {
     options.check()?;
@@ -400,6 +429,9 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
     let samples = training_samples(site, inputs, h)?;
     let hours = &samples.decision_hours_utc;
     let split = calibrate::split(hours, options.calibration, h, options.max_train, options.seed)?;
+    if let Some(pp) = &inputs.post_processing {
+        check_held_out(&pp.model, hours, &split)?;
+    }
     let (ambient, ambient_summary) = fit_set("ambient", &samples.ambient, hours, &split, options)?;
     let (solar, solar_summary) = fit_set("solar", &samples.solar, hours, &split, options)?;
     let floor = options.clear_sky_floor_w_m2;
@@ -437,6 +469,9 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         files.extend(irr.files.iter().cloned());
     }
     files.push(inputs.observations.clone());
+    if let Some(pp) = &inputs.post_processing {
+        files.push(pp.provider_forecasts.clone());
+    }
     files.push(inputs.forecasts.clone());
     let inputs_recorded = files
         .iter()
@@ -515,6 +550,7 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         },
         rmpc_sigma,
         estimator,
+        post_processing: inputs.post_processing.as_ref().map(|p| p.model.clone()),
         provenance: Provenance {
             tool: "ddrmpc-train fit".into(),
             tool_version: env!("CARGO_PKG_VERSION").into(),

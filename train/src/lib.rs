@@ -13,6 +13,7 @@ pub mod fit;
 pub mod forecast;
 pub mod import;
 pub mod kalman;
+pub mod mos;
 pub mod observations;
 pub mod rc;
 pub mod samples;

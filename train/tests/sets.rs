@@ -56,6 +56,7 @@ fn fixture() -> &'static Fixture {
             observations: prepared.observations_path.clone(),
             forecasts: prepared.forecasts_path.clone(),
             spec: default_spec_path(),
+            post_processing: None,
         };
         let fitted = fit(&site, &inputs, &options).expect("fit");
         let train = training_samples(&site, &inputs, options.horizon).expect("training samples");
@@ -503,6 +504,7 @@ fn a_regime_with_too_few_samples_falls_back_to_the_pooled_set() {
         observations: f.observations.clone(),
         forecasts: f.forecasts.clone(),
         spec: default_spec_path(),
+        post_processing: None,
     };
     let options = FitOptions {
         calibration: ddrmpc_train::calibrate::CalibrationDesign::Daily,

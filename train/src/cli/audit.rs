@@ -1,7 +1,8 @@
 //! `ddrmpc-train audit`: recompute an artifact's calibration from the site's
 //! data, check it follows the rule, and measure the sets' coverage on a
-//! season. Exits 0 when every check passes, 2 when one fails; an unreadable
-//! artifact exits with the loader's code.
+//! season. Exits 0 when every check passes, [`AUDIT_FAILED_EXIT`] (3) when
+//! one fails; an unreadable artifact exits with the loader's code (10–20),
+//! any other error with 1, and a bad command line with clap's 2.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -10,11 +11,13 @@ use anyhow::Context;
 use ddrmpc_online::encoding::load;
 
 use crate::audit::{audit, AuditSeason};
-use crate::cli::fit::site_inputs;
+use crate::cli::fit::{artifact_forecasts, site_inputs, work_dir};
 use crate::site::Site;
 
-/// Exit code of an audit whose recomputation or rule check failed.
-pub const AUDIT_FAILED_EXIT: u8 = 2;
+/// Exit code of an audit whose recomputation or rule check failed: not 1
+/// (any other error), not clap's 2 (a usage error), not 10–20 (an unusable
+/// artifact).
+pub const AUDIT_FAILED_EXIT: u8 = 3;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Season {
@@ -56,6 +59,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.work.as_deref(),
         artifact.horizon,
     )?;
+    // The sets of an artifact with a post-processing are about the
+    // post-processed forecast: apply it to the provider's archive.
+    let work = work_dir(&site, args.work.as_deref());
+    let forecasts = artifact_forecasts(&artifact, &site, &observations, &forecasts, &work)?;
     let season = match args.season {
         Season::Eval => AuditSeason::Eval,
         Season::Train => AuditSeason::Train,

@@ -1,20 +1,37 @@
 //! `ddrmpc-train data`: import a site, run the baseline forecaster, build the
 //! error samples of both seasons and summarise them: hours, filled hours,
-//! per-lead bias and RMSE of the ambient and solar forecasts, night fraction.
+//! per-lead bias and RMSE of the ambient and solar forecasts, night fraction,
+//! and the skill per lead of the baseline, smart persistence and the
+//! post-processed forecast (fitted on the training season).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use ddrmpc_online::time::format_utc;
+use ddrmpc_online::mos::{clear_sky_of_hour, PostProcessing};
+use ddrmpc_online::time::{format_utc, HOUR_S};
 use serde::Serialize;
 
+use crate::cli::fit::post_process;
+use crate::fit::FitOptions;
 use crate::forecast::{forecast_observations, write_forecast_csv, DEFAULT_HORIZON};
 use crate::import::{import_site, FilledHours, ImportOptions, ImportReport};
+use crate::mos::write_post_processed_archive;
 use crate::observations::{write_observations_csv, ObservationRow};
 use crate::samples::{error_samples, lead_skill, ErrorSamples, LeadSkill};
+use crate::simulate::metrics::percentile;
 use crate::site::{Season, Site};
+
+/// Which forecast the sets are learned on and the controllers plan with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Forecaster {
+    /// The provider's archive as it is (the baseline forecaster, or `--forecasts`).
+    Baseline,
+    /// The provider's archive post-processed per lead with the previous
+    /// hour's measurements (model output statistics, fitted on the training season).
+    Mos,
+}
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -87,6 +104,47 @@ pub struct SeasonData {
     pub ambient: LeadSkill,
     /// Solar forecast [W/m²].
     pub solar: LeadSkill,
+    /// The skill of each forecaster on this season: the baseline, smart
+    /// persistence and the post-processing (filled by `run` of `data`).
+    pub forecasters: Vec<ForecasterSkill>,
+}
+
+/// Skill of one forecaster per lead on one season.
+#[derive(Debug, Clone, Serialize)]
+pub struct ForecasterSkill {
+    pub name: &'static str,
+    pub ambient: LeadSkill,
+    /// Over every decision hour (night errors are 0).
+    pub solar: LeadSkill,
+    /// Solar RMSE over hours whose valid hour has sun (R0 > 0) [W/m²].
+    pub solar_rmse_sunlit: Vec<f64>,
+    /// 1 % and 5 % quantiles of the solar error (true − forecast) over
+    /// those hours: the shortfall a robust plan must cover [W/m²].
+    pub solar_shortfall_q01: Vec<f64>,
+    pub solar_shortfall_q05: Vec<f64>,
+}
+
+/// [`ForecasterSkill`] of `s` at the site `(lat, lon)`.
+pub fn forecaster_skill(name: &'static str, s: &ErrorSamples, (lat, lon): (f64, f64)) -> ForecasterSkill {
+    let h = s.horizon;
+    let sunlit = |k: usize| -> Vec<f64> {
+        (0..s.len())
+            .filter(|&i| clear_sky_of_hour(s.decision_hours_utc[i] + k as i64 * HOUR_S, lat, lon) > 0.0)
+            .map(|i| s.solar[i][k])
+            .collect()
+    };
+    let per_lead: Vec<Vec<f64>> = (0..h).map(sunlit).collect();
+    ForecasterSkill {
+        name,
+        ambient: lead_skill(&s.ambient, h),
+        solar: lead_skill(&s.solar, h),
+        solar_rmse_sunlit: per_lead
+            .iter()
+            .map(|w| (w.iter().map(|x| x * x).sum::<f64>() / w.len().max(1) as f64).sqrt())
+            .collect(),
+        solar_shortfall_q01: per_lead.iter().map(|w| percentile(w, 1.0)).collect(),
+        solar_shortfall_q05: per_lead.iter().map(|w| percentile(w, 5.0)).collect(),
+    }
 }
 
 /// Summarise `season` from its observations and error samples.
@@ -108,6 +166,7 @@ pub fn season_data(name: &'static str, season: &Season, rows: &[ObservationRow],
         night_fraction: s.night_fraction(),
         ambient: lead_skill(&s.ambient, s.horizon),
         solar: lead_skill(&s.solar, s.horizon),
+        forecasters: Vec::new(),
     }
 }
 
@@ -167,6 +226,30 @@ fn render(d: &DataSummary) -> String {
                 "  {k:>4}  {amb_bias:>13.3}  {amb_rmse:>13.3}  {sol_bias:>17.2}  {sol_rmse:>17.2}"
             );
         }
+        if !season.forecasters.is_empty() {
+            let _ = writeln!(
+                s,
+                "  skill per lead: temperature RMSE [K]; solar RMSE over sunlit hours, 1 % and 5 % quantiles of true − forecast [W/m²]"
+            );
+            let _ = writeln!(
+                s,
+                "  {:<18} {:>4}  {:>9}  {:>10}  {:>8}  {:>8}",
+                "forecaster", "lead", "temp RMSE", "solar RMSE", "q01", "q05"
+            );
+            for f in &season.forecasters {
+                for k in 0..f.ambient.rmse.len() {
+                    let _ = writeln!(
+                        s,
+                        "  {:<18} {k:>4}  {:>9.3}  {:>10.1}  {:>8.1}  {:>8.1}",
+                        f.name,
+                        f.ambient.rmse[k],
+                        f.solar_rmse_sunlit[k],
+                        f.solar_shortfall_q01[k],
+                        f.solar_shortfall_q05[k]
+                    );
+                }
+            }
+        }
     }
     s.push_str("\nbias = mean(forecast − observed); RMSE of observed − forecast\n");
     s
@@ -181,17 +264,41 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .join(stem.unwrap_or_else(|| "site".to_string()))
     });
     let prepared = prepare_site(&site, &work, args.horizon)?;
+    let options = FitOptions {
+        horizon: args.horizon,
+        ..FitOptions::default()
+    };
+    let location = (site.latitude_deg, site.longitude_deg);
+    let smart = work.join("forecasts-smart-persistence.csv");
+    write_post_processed_archive(
+        &PostProcessing::smart_persistence(args.horizon, options.clear_sky_floor_w_m2),
+        location,
+        &prepared.observations_path,
+        &prepared.forecasts_path,
+        &smart,
+    )?;
+    let mos = post_process(
+        &site,
+        &prepared.observations_path,
+        &prepared.forecasts_path,
+        &work,
+        &options,
+    )?;
+    let archives = [
+        ("baseline", prepared.forecasts_path.clone()),
+        ("smart persistence", smart),
+        ("post-processed", mos.forecasts_path.clone()),
+    ];
     let mut seasons = Vec::new();
     for (name, season) in [("train", site.train), ("eval", site.eval)] {
-        let samples = error_samples(
-            &prepared.observations_path,
-            &prepared.forecasts_path,
-            &site,
-            &season,
-            args.horizon,
-        )
-        .with_context(|| format!("error samples of the {name} season"))?;
-        seasons.push(season_data(name, &season, &prepared.observations, &samples));
+        let mut data = None;
+        for (forecaster, archive) in &archives {
+            let samples = error_samples(&prepared.observations_path, archive, &site, &season, args.horizon)
+                .with_context(|| format!("error samples of the {name} season ({forecaster})"))?;
+            let d = data.get_or_insert_with(|| season_data(name, &season, &prepared.observations, &samples));
+            d.forecasters.push(forecaster_skill(forecaster, &samples, location));
+        }
+        seasons.extend(data);
     }
     let summary = DataSummary {
         site: site.name.clone(),
@@ -206,6 +313,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print!("{}", render(&summary));
+        print!("\n{}", mos.report.render());
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -12,7 +12,13 @@ use ddrmpc_online::time::parse_utc;
 
 use crate::calibrate::{self, CalibrationDesign};
 use crate::cli::data::prepare_site;
-use crate::fit::{fit, FitInputs, FitOptions, SetSummary};
+use ddrmpc_online::artifact::Artifact;
+
+use crate::cli::data::Forecaster;
+use crate::fit::{fit, FitInputs, FitOptions, PostProcessed, SetSummary};
+use crate::mos::{
+    prepare_post_processing, write_post_processed_archive, MosOptions, PostProcessedSite, POST_PROCESSED_FILE,
+};
 use crate::site::Site;
 use crate::spec::default_spec_path;
 
@@ -67,6 +73,11 @@ pub struct Args {
     /// Greenhouse spec [default: data/greenhouse.toml].
     #[arg(long)]
     pub spec: Option<PathBuf>,
+    /// The forecast the sets are learned on: the provider's archive as it is,
+    /// or post-processed with the previous hour's measurements (fitted on the
+    /// training season and carried in the artifact).
+    #[arg(long, value_enum, default_value_t = Forecaster::Mos)]
+    pub forecaster: Forecaster,
     /// Also fit context-conditioned solar sets, one per regime (dark; sun with
     /// a clear forecast; sun with a cloudy forecast), for mode `ddrmpc-regime`.
     #[arg(long)]
@@ -91,15 +102,60 @@ pub fn site_inputs(
     if let (Some(o), Some(f)) = (observations, forecasts) {
         return Ok((o.to_path_buf(), f.to_path_buf()));
     }
-    let work = work.map(Path::to_path_buf).unwrap_or_else(|| {
+    let prepared = prepare_site(site, &work_dir(site, work), horizon)?;
+    Ok((prepared.observations_path, prepared.forecasts_path))
+}
+
+/// The given work directory, or <system temp dir>/ddrmpc-train-data/<site file stem>.
+pub fn work_dir(site: &Site, work: Option<&Path>) -> PathBuf {
+    work.map(Path::to_path_buf).unwrap_or_else(|| {
         let stem = site
             .path
             .file_stem()
             .map_or_else(|| "site".to_string(), |s| s.to_string_lossy().into_owned());
         std::env::temp_dir().join("ddrmpc-train-data").join(stem)
-    });
-    let prepared = prepare_site(site, &work, horizon)?;
-    Ok((prepared.observations_path, prepared.forecasts_path))
+    })
+}
+
+/// The archive an artifact's sets are about: the provider's archive, or, for
+/// an artifact with a post-processing, that post-processing applied to it
+/// (written to `work/forecasts-mos.csv`).
+pub fn artifact_forecasts(
+    artifact: &Artifact,
+    site: &Site,
+    observations: &Path,
+    provider: &Path,
+    work: &Path,
+) -> anyhow::Result<PathBuf> {
+    let Some(pp) = &artifact.post_processing else {
+        return Ok(provider.to_path_buf());
+    };
+    std::fs::create_dir_all(work).with_context(|| format!("creating work directory {}", work.display()))?;
+    let out = work.join(POST_PROCESSED_FILE);
+    write_post_processed_archive(
+        pp,
+        (site.latitude_deg, site.longitude_deg),
+        observations,
+        provider,
+        &out,
+    )
+    .context("applying the artifact's post-processing to the provider's forecasts")?;
+    Ok(out)
+}
+
+/// Fit the post-processing on the site's training season (holding out the
+/// calibration hours `options` will draw) and write the post-processed archive into `work`.
+pub fn post_process(
+    site: &Site,
+    observations: &Path,
+    provider: &Path,
+    work: &Path,
+    options: &FitOptions,
+) -> anyhow::Result<PostProcessedSite> {
+    std::fs::create_dir_all(work).with_context(|| format!("creating work directory {}", work.display()))?;
+    let mos = MosOptions::for_fit(options);
+    prepare_post_processing(site, observations, provider, work, &mos)
+        .with_context(|| format!("fitting the post-processing of {}", provider.display()))
 }
 
 fn summary_line(s: &SetSummary) -> String {
@@ -150,10 +206,26 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.work.as_deref(),
         args.horizon,
     )?;
+    let (forecasts, post_processing) = match args.forecaster {
+        Forecaster::Baseline => (forecasts, None),
+        Forecaster::Mos => {
+            let work = work_dir(&site, args.work.as_deref());
+            let pp = post_process(&site, &observations, &forecasts, &work, &options)?;
+            eprint!("{}", pp.report.render());
+            (
+                pp.forecasts_path,
+                Some(PostProcessed {
+                    model: pp.model,
+                    provider_forecasts: forecasts,
+                }),
+            )
+        }
+    };
     let inputs = FitInputs {
         observations,
         forecasts,
         spec: args.spec.clone().unwrap_or_else(default_spec_path),
+        post_processing,
     };
     let fitted = fit(&site, &inputs, &options).with_context(|| format!("fitting site {}", args.site.display()))?;
     validate(&fitted.artifact).context("the fitted artifact does not validate")?;

@@ -1,13 +1,17 @@
 //! `ddrmpc-train forecast`: run the baseline forecaster (ARCHITECTURE §3.3) over an
-//! observation file and write the long-format forecast archive atomically.
+//! observation file and write the long-format forecast archive atomically;
+//! with `--post-process SITE`, its post-processing (ARCHITECTURE §3.5).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
 
+use crate::fit::FitOptions;
 use crate::forecast::{forecast_observations, write_forecast_csv, DEFAULT_HORIZON};
+use crate::mos::{prepare_post_processing, MosOptions};
 use crate::observations::read_observations_csv;
+use crate::site::Site;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -20,9 +24,24 @@ pub struct Args {
     /// Number of leads k = 0..H−1 issued every hour.
     #[arg(long, default_value_t = DEFAULT_HORIZON)]
     pub horizon: usize,
+    /// Write the post-processed forecast instead (fitted on this site's
+    /// training season, with the calibration hours of a default fit held
+    /// out), with a `ghi_w_m2` column.
+    #[arg(long)]
+    pub post_process: Option<PathBuf>,
+    /// With --post-process: the provider's archive to post-process
+    /// [default: the baseline forecaster on --observations].
+    #[arg(long, requires = "post_process")]
+    pub provider: Option<PathBuf>,
+    /// With --post-process: the seed of the calibration draw to hold out.
+    #[arg(long, default_value_t = 1, requires = "post_process")]
+    pub seed: u64,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    if let Some(site_path) = &args.post_process {
+        return post_processed(&args, site_path);
+    }
     let rows = read_observations_csv(&args.observations)?;
     let forecasts = forecast_observations(&rows, args.horizon)
         .with_context(|| format!("forecasting from {}", args.observations.display()))?;
@@ -35,4 +54,52 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.horizon
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--post-process SITE`: fit on the site's training season, write the archive.
+fn post_processed(args: &Args, site_path: &Path) -> anyhow::Result<ExitCode> {
+    let site = Site::load(site_path)?;
+    let work = args
+        .out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+        .to_path_buf();
+    let provider = match &args.provider {
+        Some(p) => p.clone(),
+        None => {
+            let rows = read_observations_csv(&args.observations)?;
+            let forecasts = forecast_observations(&rows, args.horizon)
+                .with_context(|| format!("forecasting from {}", args.observations.display()))?;
+            let path = work.join("forecasts.csv");
+            write_forecast_csv(&path, &forecasts)?;
+            path
+        }
+    };
+    let options = FitOptions {
+        horizon: args.horizon,
+        seed: args.seed,
+        ..FitOptions::default()
+    };
+    let mos = MosOptions::for_fit(&options);
+    let scratch = tempfile_dir(&work)?;
+    let pp = prepare_post_processing(&site, &args.observations, &provider, &scratch, &mos)
+        .with_context(|| format!("fitting the post-processing of {}", provider.display()))?;
+    std::fs::rename(&pp.forecasts_path, &args.out)
+        .with_context(|| format!("moving the archive to {}", args.out.display()))?;
+    let _ = std::fs::remove_dir(&scratch);
+    eprint!("{}", pp.report.render());
+    eprintln!(
+        "wrote {} (post-processed forecasts of {})",
+        args.out.display(),
+        provider.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// A fresh directory beside the output for the archive before its rename.
+fn tempfile_dir(work: &Path) -> anyhow::Result<PathBuf> {
+    let dir = work.join(format!(".ddrmpc-forecast-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    Ok(dir)
 }

@@ -93,6 +93,9 @@ pub fn to_json(a: &Artifact, file: &FileInfo) -> Value {
         .map(|(k, val)| (k.clone(), Value::String(val.clone())))
         .collect();
     v["provenance"]["settings"] = Value::Object(settings);
+    if let Some(pp) = &a.post_processing {
+        v["post_processing"]["held_out_hours_utc"] = iso_hours(&pp.held_out_hours_utc);
+    }
     v["file"] = json!({ "path": file.path, "bytes": file.bytes, "sha256": file.sha256 });
     v
 }
@@ -222,6 +225,35 @@ pub fn to_text(a: &Artifact, file: &FileInfo) -> String {
     );
     vector(w, "gain L", &e.gain);
     vector(w, "process noise [K²]", &e.process_noise_k2);
+    let _ = writeln!(w);
+    match &a.post_processing {
+        None => {
+            let _ = writeln!(w, "forecast     the provider's, not post-processed");
+        }
+        Some(pp) => {
+            let names = |f: Vec<&str>| f.join(", ");
+            let _ = writeln!(
+                w,
+                "forecast     post-processed per lead (needs measured_temp_c, measured_ghi_w_m2); {} hours held out of its fit",
+                pp.held_out_hours_utc.len()
+            );
+            let _ = writeln!(
+                w,
+                "  temperature  {}",
+                names(pp.temp_features.iter().map(|f| f.name()).collect())
+            );
+            matrix(w, "  coefficients", &pp.temp_coef);
+            let _ = writeln!(
+                w,
+                "  solar        {}",
+                names(pp.solar_features.iter().map(|f| f.name()).collect())
+            );
+            matrix(w, "  coefficients", &pp.solar_coef);
+            for (k, v) in &pp.provenance {
+                let _ = writeln!(w, "  {k} = {v}");
+            }
+        }
+    }
     let p = &a.provenance;
     let _ = writeln!(w);
     let _ = writeln!(

@@ -1,7 +1,8 @@
 //! `ddrmpc-train run --site FILE --out DIR`: the main job. Import → forecast →
 //! fit (the paper's artifact and the daily-calibration "wide" one) → audit →
 //! simulate → report, everything into DIR:
-//! `observations.csv`, `forecasts.csv`, `artifact.ddrmpc`,
+//! `observations.csv`, `forecasts.csv` (and with `--forecaster mos`,
+//! the default, `forecasts-mos.csv` and `post-processing.txt`), `artifact.ddrmpc`,
 //! `artifact-wide.ddrmpc`, `audit.txt`, `audit.json`, and the reports of
 //! `simulate` (tables, trajectories, `summary.json`).
 
@@ -16,9 +17,10 @@ use ddrmpc_online::encoding::{encode, validate, write_atomic};
 
 use crate::audit::{audit, AuditSeason};
 use crate::calibrate::CalibrationDesign;
-use crate::cli::data::prepare_site;
+use crate::cli::data::{prepare_site, Forecaster};
+use crate::cli::fit::post_process;
 use crate::cli::simulate::{default_threads, evaluate, strategy_names, EvalRequest};
-use crate::fit::{fit, FitInputs, FitOptions};
+use crate::fit::{fit, FitInputs, FitOptions, PostProcessed};
 use crate::observations::write_file_atomic;
 use crate::simulate::SimulateConfig;
 use crate::site::Site;
@@ -54,6 +56,14 @@ pub struct Args {
     /// evaluate the DDRMPC_reg family (its audit is part of audit.txt).
     #[arg(long)]
     pub regimes: bool,
+    /// The forecast the controllers plan with and the sets are learned on:
+    /// the baseline forecaster's archive, or its post-processing with the
+    /// previous hour's measured temperature and irradiance.
+    #[arg(long, value_enum, default_value_t = Forecaster::Mos)]
+    pub forecaster: Forecaster,
+    /// Comma-separated strategy names to simulate [default: all].
+    #[arg(long, value_delimiter = ',')]
+    pub strategies: Vec<String>,
     /// Worker threads for the simulation [default: available cores].
     #[arg(long)]
     pub threads: Option<NonZeroUsize>,
@@ -77,10 +87,34 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         prepared.observations.len(),
         prepared.observations_path.display()
     );
+    let (forecasts, post_processing) = match args.forecaster {
+        Forecaster::Baseline => (prepared.forecasts_path.clone(), None),
+        Forecaster::Mos => {
+            let pp = post_process(
+                &site,
+                &prepared.observations_path,
+                &prepared.forecasts_path,
+                out,
+                &options,
+            )?;
+            let text = pp.report.render();
+            eprint!("{text}");
+            let path = out.join("post-processing.txt");
+            write_file_atomic(&path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+            (
+                pp.forecasts_path,
+                Some(PostProcessed {
+                    model: pp.model,
+                    provider_forecasts: prepared.forecasts_path.clone(),
+                }),
+            )
+        }
+    };
     let inputs = FitInputs {
         observations: prepared.observations_path.clone(),
-        forecasts: prepared.forecasts_path.clone(),
+        forecasts: forecasts.clone(),
         spec: spec.clone(),
+        post_processing,
     };
     let mut artifacts = Vec::new();
     for (file, calibration) in [
@@ -112,7 +146,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         artifact,
         &site,
         &prepared.observations_path,
-        &prepared.forecasts_path,
+        &forecasts,
         AuditSeason::Eval,
     )
     .context("auditing artifact.ddrmpc on the evaluation season")?;
@@ -133,11 +167,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let req = EvalRequest {
         site: &site,
         observations: &prepared.observations_path,
-        forecasts: &prepared.forecasts_path,
+        forecasts: &forecasts,
         season: site.eval,
         hours: args.hours,
         config: SimulateConfig {
-            strategies: strategy_names(&[], true, args.regimes),
+            strategies: strategy_names(&args.strategies, true, args.regimes),
             ventilation: !args.no_ventilation,
             physical_bounds: !args.no_physical_bounds,
             plant_nodes_per_layer: args.plant_nodes_per_layer,

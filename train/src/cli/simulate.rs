@@ -12,7 +12,7 @@ use ddrmpc_online::artifact::Artifact;
 use ddrmpc_online::encoding::load;
 use ddrmpc_online::time::{format_utc, HOUR_S};
 
-use crate::cli::fit::site_inputs;
+use crate::cli::fit::{artifact_forecasts, site_inputs, work_dir};
 use crate::observations::read_observations_csv;
 use crate::simulate::data::{eval_weather, read_forecast_archive, Location};
 use crate::simulate::progress::Progress;
@@ -42,7 +42,8 @@ pub struct Args {
     /// Observation CSV (skips the import; needs --forecasts too).
     #[arg(long, requires = "forecasts")]
     pub observations: Option<PathBuf>,
-    /// Forecast archive CSV (needs --observations too).
+    /// The provider's forecast archive CSV (needs --observations too); an
+    /// artifact's post-processing is applied to it.
     #[arg(long, requires = "observations")]
     pub forecasts: Option<PathBuf>,
     /// Directory for imported observations and forecasts when they are not given.
@@ -191,6 +192,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.work.as_deref(),
         artifact.horizon,
     )?;
+    // An artifact with a post-processing plans with the post-processed
+    // forecast: apply it to the provider's archive, as the controller does.
+    let work = work_dir(&site, args.work.as_deref());
+    let forecasts = artifact_forecasts(&artifact, &site, &observations, &forecasts, &work)?;
+    if let Some(w) = &wide {
+        if w.post_processing != artifact.post_processing {
+            anyhow::bail!("--artifact-wide has another post-processing than --artifact: the strategies would plan with different forecasts");
+        }
+    }
     let config = SimulateConfig {
         strategies: strategy_names(
             &args.strategies,
