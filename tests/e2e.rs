@@ -524,8 +524,15 @@ fn recorded_winter_day_is_answered_hour_by_hour() {
         ];
         if day_input(i).air_only() {
             want.push("estimator");
-            want.sort_unstable();
         }
+        if f.artifact.post_processing.is_some() {
+            // These requests carry no measurement: the answer says the
+            // provider's forecast was used.
+            want.push("forecast");
+            let note = p["forecast"].as_str().unwrap_or_default();
+            assert!(note.starts_with("provider ("), "hour {i}: {note}");
+        }
+        want.sort_unstable();
         assert_eq!(keys, want, "hour {i}");
         assert!(
             (num(p, "heating_w") - num(e, "heating_w")).abs() <= SAME_HEATING_TOL_W,
@@ -533,6 +540,79 @@ fn recorded_winter_day_is_answered_hour_by_hour() {
         );
         assert_eq!(p["status"], e["status"], "hour {i}");
     }
+}
+
+/// The deployed controller plans with exactly the forecast the sets were
+/// learned on: a day of requests carrying the provider's forecast and the
+/// previous hour's measurements is answered `"forecast": "post-processed"`,
+/// and the irradiance the step used is, bit for bit, the post-processed
+/// archive `fit` learned the sets on (`work/forecasts-mos.csv`).
+#[test]
+fn measured_requests_plan_with_the_archive_the_sets_were_learned_on() {
+    let f = fitted();
+    assert!(f.artifact.post_processing.is_some(), "fit post-processes by default");
+    let provider = day_forecasts(&f.work);
+    let obs_path = f.work.join("observations.csv");
+    let body = std::fs::read_to_string(&obs_path).unwrap();
+    let observed: HashMap<i64, (f64, f64)> = body
+        .lines()
+        .skip(1)
+        .map(|line| {
+            let c: Vec<&str> = line.split(',').collect();
+            (parse_utc(c[0]).unwrap(), (c[1].parse().unwrap(), c[3].parse().unwrap()))
+        })
+        .collect();
+    let mos_path = f.work.join("forecasts-mos.csv");
+    let body = std::fs::read_to_string(&mos_path).unwrap();
+    let mut lines = body.lines();
+    assert_eq!(
+        lines.next(),
+        Some("issue_time_utc,valid_time_utc,temp_c,cloud_okta,ghi_w_m2")
+    );
+    let learned: HashMap<(i64, i64), f64> = lines
+        .map(|line| {
+            let c: Vec<&str> = line.split(',').collect();
+            ((parse_utc(c[0]).unwrap(), parse_utc(c[1]).unwrap()), c[4].parse().unwrap())
+        })
+        .collect();
+    let h = f.artifact.horizon as i64;
+    let requests: Vec<String> = (0..DAY_HOURS as i64)
+        .map(|i| {
+            let t = day_start_utc() + 3600 * i;
+            let lead = |k: i64| provider[&(t, t + 3600 * k)];
+            let (last_temp, last_ghi) = observed[&(t - 3600)];
+            json!({
+                "id": i,
+                "time_utc": format_utc(t),
+                "state_c": [24.0, 21.0, 8.0, 7.0],
+                "forecast": {
+                    "temp_c": (0..h).map(|k| lead(k).0).collect::<Vec<f64>>(),
+                    "cloud_okta": (0..h).map(|k| lead(k).1).collect::<Vec<f64>>(),
+                },
+                "measured_ghi_w_m2": last_ghi,
+                "measured_temp_c": last_temp,
+                "mode": "ddrmpc-lead-cs",
+            })
+            .to_string()
+        })
+        .collect();
+    let out = serve(&f.path, &["--explain"], joined(&requests));
+    assert!(out.status.success(), "{}", text(&out));
+    let got = answers(&out);
+    assert_eq!(got.len(), DAY_HOURS, "{}", text(&out));
+    let mut sunlit = 0;
+    for (i, a) in got.iter().enumerate() {
+        let t = day_start_utc() + 3600 * i as i64;
+        assert_eq!(a["forecast"], json!("post-processed"), "hour {i}: {a}");
+        assert_ne!(a["status"], json!("fallback"), "hour {i}");
+        let used = f64s(a, "forecast_ghi_w_m2");
+        for (k, g) in used.iter().enumerate() {
+            let want = learned[&(t, t + 3600 * k as i64)];
+            assert_eq!(g.to_bits(), want.to_bits(), "hour {i} lead {k}: {g} against the archive's {want}");
+            sunlit += usize::from(*g > 0.0);
+        }
+    }
+    assert!(sunlit > 20, "the day has sun: {sunlit} sunlit leads");
 }
 
 /// One hour, four ways: cloud cover or the irradiance it means, full state

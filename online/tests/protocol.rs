@@ -160,9 +160,12 @@ fn cloud_forecast_and_floors_follow_the_hour_and_site() {
     let ans = &run(&mut plain, &[request(t0(), "cempc").to_string()])[0];
     let mut keys: Vec<&str> = ans.as_object().unwrap().keys().map(String::as_str).collect();
     keys.sort_unstable();
+    // The example artifact carries a post-processing, so the answer also
+    // says which forecast the step planned with.
     assert_eq!(
         keys,
         [
+            "forecast",
             "heating_w",
             "iterations",
             "predicted_air_c",
