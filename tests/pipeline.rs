@@ -2,10 +2,11 @@
 //! `fit` → artifact → `inspect` and `audit`; a refit is byte-identical; a
 //! damaged or tampered artifact is refused by `audit` with a non-zero exit.
 //!
-//! Audit exit codes: 0 when the artifact is consistent with the data, 2
+//! Audit exit codes: 0 when the artifact is consistent with the data, 3
 //! (`AUDIT_FAILED_EXIT`) when a recomputation or rule check contradicts it,
 //! and for unusable inputs the loader's own code (one per refusal, 10–20) or
-//! 1 for any other input error (e.g. a missing site file): three disjoint groups.
+//! 1 for any other input error (e.g. a missing site file): three disjoint
+//! groups, apart from clap's 2 for a bad command line.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -173,8 +174,8 @@ fn fit_audit_refit_and_tamper_on_chicago() {
     for (what, got, expected) in &unusable {
         assert_eq!(*got, Some(*expected as i32), "{what}: audit exit code");
         assert!(
-            *expected != 0 && *expected != AUDIT_FAILED_EXIT,
-            "{what}: code {expected} collides with consistent/contradicted"
+            *expected != 0 && *expected != AUDIT_FAILED_EXIT && *expected != 2,
+            "{what}: code {expected} collides with consistent/contradicted/usage"
         );
     }
     let mut codes: Vec<u8> = unusable.iter().map(|u| u.2).collect();

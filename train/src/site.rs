@@ -13,23 +13,21 @@
 //! [weather]
 //! format = "lcd"                # "isd-lite" | "lcd" (legacy or current LCD column names)
 //! # temperature_unit = "fahrenheit"  # "celsius" | "fahrenheit": only for current LCD names
-//! files = ["../shared/data/nyc/jfk-lcd-2017-2018-jan-jun.csv"]
+//! files = ["data/nyc/jfk-lcd-2017-2018-jan-jun.csv.gz"]   # `.gz` or plain
 //!
 //! [irradiance]                  # optional: measured solar from irradiance data
 //! format = "nsrdb"
 //! latitude_deg = 40.73
 //! longitude_deg = -73.98
-//! files = ["../shared/data/nyc/nsrdb-1245973-2017.csv"]
+//! files = ["data/nyc/nsrdb-1245973-2017.csv.gz"]
 //! ```
 //!
 //! Relative data paths are looked up first against the site file's
 //! directory, then against the project root (the nearest ancestor directory
 //! whose `Cargo.toml` has a `[workspace]` table); the first that exists wins.
 //! A relative path may not climb out of the directory it is resolved
-//! against, with one exception: against the project root it may name a
-//! sibling of the checkout (`../shared/...`), the layout in which the
-//! shared New York data sit beside the project. Anything else must be an
-//! absolute path.
+//! against (`..` may step back only into it), so a site file names data
+//! inside the project; data elsewhere need an absolute path.
 
 use std::fs;
 use std::path::{Component, Path, PathBuf};
@@ -127,9 +125,9 @@ pub struct Site {
 /// Why a site file was refused.
 #[derive(Debug, Error)]
 pub enum SiteError {
-    #[error("{path}: {source}")]
+    #[error("cannot read the site file {path}: {source}")]
     Io { path: PathBuf, source: std::io::Error },
-    #[error("{path}: {source}")]
+    #[error("site file {path}: {source}")]
     Parse { path: PathBuf, source: toml::de::Error },
     #[error("{path}: key `{key}`: {reason}")]
     Invalid { path: PathBuf, key: String, reason: String },
@@ -202,8 +200,8 @@ fn parse_date(text: &str) -> Result<i64, String> {
 }
 
 /// `base.join(rel)` normalised without touching the file system, if it never
-/// climbs more than `max_up` levels above `base`.
-fn join_within(base: &Path, rel: &Path, max_up: usize) -> Option<PathBuf> {
+/// climbs above `base`.
+fn join_within(base: &Path, rel: &Path) -> Option<PathBuf> {
     let mut out = base.to_path_buf();
     let mut depth: i64 = 0;
     for c in rel.components() {
@@ -211,7 +209,7 @@ fn join_within(base: &Path, rel: &Path, max_up: usize) -> Option<PathBuf> {
             Component::CurDir => {}
             Component::ParentDir => {
                 depth -= 1;
-                if depth < -(max_up as i64) || !out.pop() {
+                if depth < 0 || !out.pop() {
                     return None;
                 }
             }
@@ -332,9 +330,9 @@ impl Site {
                         };
                     }
                     let mut tried = Vec::new();
-                    tried.extend(join_within(&site_dir, f, 0));
+                    tried.extend(join_within(&site_dir, f));
                     if let Some(r) = &root {
-                        tried.extend(join_within(r, f, 1));
+                        tried.extend(join_within(r, f));
                     }
                     if tried.is_empty() {
                         return Err(SiteError::PathEscapes {
@@ -433,8 +431,8 @@ format = "isd-lite"
         write(&proj, "Cargo.toml", "[workspace]\nmembers = []\n");
         write(&proj, "data/noaa/a.gz", "x");
         write(&proj, "data/sites/b.txt", "x");
-        write(root.path(), "shared/c.csv", "x");
-        let text = format!("{BODY}files = [\"data/noaa/a.gz\", \"b.txt\", \"../shared/c.csv\"]\n");
+        write(&proj, "data/nyc/c.csv.gz", "x");
+        let text = format!("{BODY}files = [\"data/noaa/a.gz\", \"b.txt\", \"data/nyc/c.csv.gz\"]\n");
         let site = Site::load(&write(&proj, "data/sites/s.toml", &text)).unwrap();
         // 2016-01-01 00:00 CST = 06:00 UTC (`date -u -d '2016-01-01 06:00' +%s`).
         assert_eq!(site.train.start_utc, 1_451_628_000);
@@ -445,7 +443,7 @@ format = "isd-lite"
         let files = &site.weather.files;
         assert!(files[0].ends_with("checkout/data/noaa/a.gz"), "{files:?}");
         assert!(files[1].ends_with("checkout/data/sites/b.txt"), "{files:?}");
-        assert!(files[2].ends_with("shared/c.csv") && !files[2].to_string_lossy().contains("checkout"));
+        assert!(files[2].ends_with("checkout/data/nyc/c.csv.gz"), "{files:?}");
         assert_eq!(site.import_seasons(), vec![site.train, site.eval]);
     }
 
@@ -457,6 +455,24 @@ format = "isd-lite"
         let escape = format!("{BODY}files = [\"../../etc/passwd\"]\n");
         let e = Site::load(&write(&proj, "data/sites/e.toml", &escape)).unwrap_err();
         assert!(matches!(e, SiteError::PathEscapes { .. }), "{e}");
+        // A sibling of the checkout is outside the project, even when it exists.
+        write(root.path(), "shared/c.csv", "x");
+        let sibling = format!("{BODY}files = [\"../shared/c.csv\"]\n");
+        let e = Site::load(&write(&proj, "data/sites/s.toml", &sibling)).unwrap_err();
+        assert!(matches!(e, SiteError::PathEscapes { .. }), "{e}");
+        assert!(
+            e.to_string().contains("weather.files") && e.to_string().contains("../shared/c.csv"),
+            "{e}"
+        );
+        // `..` may step back inside the directory it is resolved against.
+        write(&proj, "data/noaa/a.gz", "x");
+        let inside = format!("{BODY}files = [\"data/sites/../noaa/a.gz\"]\n");
+        let site = Site::load(&write(&proj, "data/sites/i.toml", &inside)).unwrap();
+        assert!(
+            site.weather.files[0].ends_with("checkout/data/noaa/a.gz"),
+            "{:?}",
+            site.weather.files
+        );
         let missing = format!("{BODY}files = [\"nope.gz\"]\n");
         let e = Site::load(&write(&proj, "data/sites/m.toml", &missing))
             .unwrap_err()

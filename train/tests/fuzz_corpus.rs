@@ -1,9 +1,9 @@
 //! The weather importers' fuzz checks (`ddrmpc_train::import::fuzz_checks`)
 //! replayed without a fuzzer: over the committed regressions
 //! (`fuzz/regressions/`), and over deterministic damage of real excerpts —
-//! the first lines of the shipped Chicago ISD-Lite file and of the NYC LCD
-//! and NSRDB files (read in place) — cut at many points and with bytes
-//! replaced by the characters these formats are made of.
+//! the first lines of the shipped Chicago ISD-Lite file and of the shipped
+//! NYC LCD and NSRDB files (`data/noaa/`, `data/nyc/`) — cut at many points
+//! and with bytes replaced by the characters these formats are made of.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -18,21 +18,17 @@ fn head(text: &str, lines: usize) -> String {
     text.lines().take(lines).map(|l| format!("{l}\n")).collect()
 }
 
-fn isd_excerpt() -> String {
-    let path = root().join("data/noaa/725300-2016.gz");
+/// The first 40 lines of a shipped gzip data file (path from the project root).
+fn excerpt(rel: &str) -> String {
+    let path = root().join(rel);
     let gz = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut text = String::new();
     flate2::read::MultiGzDecoder::new(&gz[..])
         .read_to_string(&mut text)
-        .unwrap();
-    head(&text, 40)
-}
-
-/// The NYC files, or None when `../shared/data/nyc` is not beside the clone.
-fn nyc_excerpt(name: &str) -> Option<String> {
-    let path = root().join("../shared/data/nyc").join(name);
-    let text = std::fs::read_to_string(&path).ok()?;
-    Some(head(&text, 40))
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let head = head(&text, 40);
+    assert_eq!(head.lines().count(), 40, "{}", path.display());
+    head
 }
 
 fn replay_regressions(target: &str, check: fn(&[u8])) -> usize {
@@ -80,18 +76,14 @@ fn damage(excerpt: &[u8], prefix: &[u8], check: fn(&[u8])) -> usize {
 #[test]
 fn isd_lite_checks_hold_on_damaged_real_lines() {
     replay_regressions("isd_lite", isd_lite_bytes);
-    let excerpt = isd_excerpt();
-    assert!(excerpt.lines().count() == 40);
+    let excerpt = excerpt("data/noaa/725300-2016.gz");
     assert_eq!(damage(excerpt.as_bytes(), b"", isd_lite_bytes), 361);
 }
 
 #[test]
 fn lcd_checks_hold_on_damaged_real_lines() {
     replay_regressions("lcd", lcd_bytes);
-    let Some(excerpt) = nyc_excerpt("jfk-lcd-2017-2018-jan-jun.csv") else {
-        eprintln!("../shared/data/nyc not found: LCD excerpt not replayed");
-        return;
-    };
+    let excerpt = excerpt("data/nyc/jfk-lcd-2017-2018-jan-jun.csv.gz");
     // Offset −5 h with each temperature-unit choice (first byte, see lcd_bytes).
     for b in [8u8, 35, 62] {
         assert_eq!(damage(excerpt.as_bytes(), &[b], lcd_bytes), 361);
@@ -101,9 +93,6 @@ fn lcd_checks_hold_on_damaged_real_lines() {
 #[test]
 fn nsrdb_checks_hold_on_damaged_real_lines() {
     replay_regressions("nsrdb", nsrdb_bytes);
-    let Some(excerpt) = nyc_excerpt("nsrdb-1245973-2017.csv") else {
-        eprintln!("../shared/data/nyc not found: NSRDB excerpt not replayed");
-        return;
-    };
+    let excerpt = excerpt("data/nyc/nsrdb-1245973-2017.csv.gz");
     assert_eq!(damage(excerpt.as_bytes(), b"", nsrdb_bytes), 361);
 }

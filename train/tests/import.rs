@@ -1,6 +1,6 @@
 //! Importers on real data: excerpts in `tests/fixtures/` (see their
-//! PROVENANCE.md), the committed Chicago files and the shared New York files
-//! (`../shared/data/nyc/` beside the checkout).
+//! PROVENANCE.md), the committed Chicago files (`data/noaa/`) and the
+//! committed New York files (`data/nyc/`, gzip-compressed).
 
 use std::path::{Path, PathBuf};
 
@@ -23,10 +23,10 @@ fn fixture(name: &str) -> PathBuf {
 }
 
 fn nyc(name: &str) -> PathBuf {
-    let p = project().join("../shared/data/nyc").join(name);
+    let p = project().join("data/nyc").join(name);
     assert!(
         p.is_file(),
-        "shared New York data missing: {} (see ARCHITECTURE §3.1)",
+        "New York data missing: {} (see ARCHITECTURE §3.1)",
         p.display()
     );
     p
@@ -73,23 +73,28 @@ fn temp_site(dir: &Path, weather: &str, extra: &str) -> PathBuf {
     p
 }
 
+/// Daytime half-hours of an NSRDB file: max and RMS of (zenith from the
+/// solar position at the timestamp + `shift_s`) − (the file's zenith), and
+/// their number.
+fn zenith_error(f: &nsrdb::NsrdbFile, latitude_deg: f64, longitude_deg: f64, shift_s: i64) -> (f64, f64, usize) {
+    let (mut max, mut sum2, mut n) = (0.0f64, 0.0, 0usize);
+    for r in &f.records {
+        let z = r.solar_zenith_deg.unwrap();
+        if z >= 90.0 {
+            continue;
+        }
+        let d = 90.0 - elevation_deg(r.time_utc + shift_s, latitude_deg, longitude_deg) - z;
+        max = max.max(d.abs());
+        sum2 += d * d;
+        n += 1;
+    }
+    (max, (sum2 / n as f64).sqrt(), n)
+}
+
 #[test]
 fn solar_elevation_matches_nsrdb_zenith_over_2017() {
-    let f = nsrdb::read_nsrdb(&nyc("nsrdb-1245973-2017.csv")).unwrap();
-    let stats = |shift_s: i64| {
-        let (mut max, mut sum2, mut n) = (0.0f64, 0.0, 0usize);
-        for r in &f.records {
-            let z = r.solar_zenith_deg.unwrap();
-            if z >= 90.0 {
-                continue;
-            }
-            let d = 90.0 - elevation_deg(r.time_utc + shift_s, 40.73, -73.98) - z;
-            max = max.max(d.abs());
-            sum2 += d * d;
-            n += 1;
-        }
-        (max, (sum2 / n as f64).sqrt(), n)
-    };
+    let f = nsrdb::read_nsrdb(&nyc("nsrdb-1245973-2017.csv.gz")).unwrap();
+    let stats = |shift_s: i64| zenith_error(&f, 40.73, -73.98, shift_s);
     let (max, rms, n) = stats(0);
     let (max_mid, rms_mid, _) = stats(15 * 60);
     println!("NSRDB 2017 daytime half-hours: {n}; at the timestamp: max |Δzenith| {max:.4}°, RMS {rms:.4}°");
@@ -100,6 +105,45 @@ fn solar_elevation_matches_nsrdb_zenith_over_2017() {
     // The zenith is the instantaneous value at the timestamp, not at the
     // centre of a 30-min interval (that would be ~2° off near the horizon).
     assert!(max_mid > 1.0 && rms_mid > 10.0 * rms, "{max_mid} {rms_mid}");
+}
+
+#[test]
+fn nsrdb_columns_are_read_by_name_in_either_order() {
+    // New York's files have `Cloud Type` before `Solar Zenith Angle`,
+    // Chicago's the other way round; both read the zenith column, checked
+    // against the solar position at each file's own grid cell.
+    for (path, latitude_deg, longitude_deg, time_zone_h) in [
+        (project().join("data/nyc/nsrdb-1245973-2016.csv.gz"), 40.73, -73.98, -5),
+        (
+            project().join("data/chicago/nsrdb-903523-2016.csv.gz"),
+            41.89,
+            -87.62,
+            -6,
+        ),
+        (
+            project().join("data/chicago/nsrdb-903523-2017.csv.gz"),
+            41.89,
+            -87.62,
+            -6,
+        ),
+    ] {
+        let f = nsrdb::read_nsrdb(&path).unwrap();
+        let name = path.display();
+        // 365 days of half hours: the 2016 files have no 29 February.
+        assert_eq!(f.records.len(), 365 * 48, "{name}");
+        assert_eq!(f.time_zone_h, time_zone_h, "{name}");
+        assert_eq!(
+            (f.latitude_deg, f.longitude_deg),
+            (Some(latitude_deg), Some(longitude_deg)),
+            "{name}"
+        );
+        let (max, _, n) = zenith_error(&f, latitude_deg, longitude_deg, 0);
+        assert!(
+            n > 8000 && n < 9500 && max < 0.5,
+            "{name}: {n} daytime half-hours, max {max}°"
+        );
+        assert!(f.records.iter().all(|r| r.ghi_w_m2 >= 0.0), "{name}");
+    }
 }
 
 #[test]
@@ -176,6 +220,37 @@ fn jfk_site_import_reproduces_the_raw_reports() {
 }
 
 #[test]
+fn validation_sites_import_their_earlier_seasons() {
+    // (site file, train hours, eval hours, LCD files): train Jan–Jun 2015
+    // (181 days) / evaluate Jan–May 2016 (152, a leap year); train Jan–Jun
+    // 2016 (182) / evaluate Jan–May 2017 (151).
+    for (name, train_h, eval_h, lcd_files) in [
+        ("nyc-jfk-2016.toml", 181 * 24, 152 * 24, 1),
+        ("nyc-jfk-2017.toml", 182 * 24, 151 * 24, 2),
+    ] {
+        let site = Site::load(&project().join("data/sites").join(name)).unwrap();
+        assert_eq!((site.train.hours(), site.eval.hours()), (train_h, eval_h), "{name}");
+        let (rows, report) = import_site(&site, ImportOptions { strict: true }).unwrap();
+        assert_eq!(rows.len(), train_h + eval_h, "{name}");
+        assert_eq!(report.files.len(), lcd_files, "{name}");
+        // jfk-lcd-2015-2016-jan-jun.csv: 13,068 lines, the header and 13,067 reports.
+        assert_eq!(report.files[0].lines, 13_067, "{name}");
+        // FM-15 reports cover nearly every hour, so few are filled.
+        let fh = report.filled_hours;
+        assert!(fh.temp < 24 && fh.cloud < 48, "{name}: {fh:?}");
+        // Solar from NSRDB except where its 2016 file has no 29 February: that
+        // local day and the hour before it (UTC−5: from 2016-02-29T04:00Z).
+        let from_cloud: Vec<i64> = rows
+            .iter()
+            .filter(|r| !r.ghi_from_irradiance)
+            .map(|r| r.time_utc)
+            .collect();
+        let expected: Vec<i64> = (0..25).map(|k| t("2016-02-29T04:00:00Z") + k * HOUR_S).collect();
+        assert_eq!(from_cloud, expected, "{name}");
+    }
+}
+
+#[test]
 fn chicago_site_import_and_cli() {
     let site_path = project().join("data/sites/chicago-ohare.toml");
     let site = Site::load(&site_path).unwrap();
@@ -183,11 +258,27 @@ fn chicago_site_import_and_cli() {
     println!("{report}");
     // Jan–Jun 2016 (leap year, 182 days) + Jan–May 2017 (151 days).
     assert_eq!(report.hours, (182 + 151) * 24);
-    assert!(rows.iter().all(|r| !r.ghi_from_irradiance));
+    // Solar from the NSRDB cell (data/chicago/) except where its 2016 file
+    // has no 29 February: the 24 hours of that local day and the hour before
+    // it, whose mean needs 00:00 of the 29th (Kasten–Czeplak on the cloud).
+    let from_cloud: Vec<i64> = rows
+        .iter()
+        .filter(|r| !r.ghi_from_irradiance)
+        .map(|r| r.time_utc)
+        .collect();
+    let expected: Vec<i64> = (0..25).map(|k| t("2016-02-29T05:00:00Z") + k * HOUR_S).collect();
+    assert_eq!(from_cloud, expected);
+    assert_eq!(report.ghi_from_cloud_hours, 25);
+    for &h in &from_cloud {
+        let r = row_at(&rows, &format_utc(h));
+        assert!(r.ghi_filled);
+        assert_eq!(r.ghi_w_m2, ghi_from_cloud_w_m2(h, r.cloud_okta, 41.89, -87.62));
+    }
     // 725300-2016.gz line 7: `2016 01 01 06   -44   -89 10242   250    77     6 …`, the first season hour.
     let r = row_at(&rows, "2016-01-01T06:00:00Z");
     assert_eq!((r.temp_c, r.cloud_okta, r.cloud_filled), (-4.4, 6.0, false));
-    assert_eq!(r.ghi_w_m2, ghi_from_cloud_w_m2(r.time_utc, 6.0, 41.960, -87.932));
+    // Local midnight: NSRDB's irradiance is 0.
+    assert!(r.ghi_from_irradiance && r.ghi_w_m2 == 0.0, "{r:?}");
     // Sky cover is absent at about half of ISD-Lite hours.
     assert!(report.filled_hours.cloud > 1000, "{:?}", report.filled_hours);
     assert!(report

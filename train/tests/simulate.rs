@@ -314,9 +314,5 @@ fn chicago_pipeline_short_window() {
 
 #[test]
 fn nyc_pipeline_short_window() {
-    if !root().join("../shared/data/nyc").is_dir() {
-        eprintln!("skipping: ../shared/data/nyc not found beside the checkout");
-        return;
-    }
     pipeline("data/sites/nyc-jfk.toml", "nyc-jfk", false);
 }

@@ -26,7 +26,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let site = Site::load(&args.site).context("loading the site file")?;
+    let site = Site::load(&args.site)?;
     let (rows, report) = import_site(&site, ImportOptions { strict: args.strict })
         .with_context(|| format!("importing site {}", site.name))?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;

@@ -66,10 +66,31 @@ pub fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("ddrmpc-train: error: {e:#}");
+            eprintln!("ddrmpc-train: error: {}", error_report(&e));
             ExitCode::from(exit_code_of(&e))
         }
     }
+}
+
+/// The error and its causes joined by `: `, each message once. Many error
+/// types print their source in their own message and also return it as
+/// `source()` (e.g. `{path}: {source}`); a cause whose text the message
+/// before it already contains is not printed again.
+pub fn error_report(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    let mut previous = String::new();
+    for cause in e.chain() {
+        let message = cause.to_string();
+        if previous.contains(&message) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&message);
+        previous = message;
+    }
+    out
 }
 
 /// The exit code of the first error in the chain that declares one, else 1.
@@ -80,4 +101,32 @@ fn exit_code_of(e: &anyhow::Error) -> u8 {
         }
     }
     1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("{path}: {source}")]
+    struct Embeds {
+        path: &'static str,
+        source: std::io::Error,
+    }
+
+    #[test]
+    fn error_report_prints_each_message_once() {
+        let io = || std::io::Error::new(std::io::ErrorKind::NotFound, "gone");
+        // A source embedded in its error's message and returned as its source.
+        let e = anyhow::Error::new(Embeds {
+            path: "a.toml",
+            source: io(),
+        })
+        .context("loading");
+        assert_eq!(format!("{e:#}"), "loading: a.toml: gone: gone");
+        assert_eq!(error_report(&e), "loading: a.toml: gone");
+        // A source that is not embedded is still printed.
+        let e = anyhow::Error::new(io()).context("reading a.toml");
+        assert_eq!(error_report(&e), "reading a.toml: gone");
+    }
 }
