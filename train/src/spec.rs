@@ -160,6 +160,9 @@ pub struct GreenhouseSpec {
     pub heater: Heater,
     pub ground: Ground,
     pub elements: Elements,
+    /// Written by `ddrmpc-train identify`: where the fitted values came from
+    /// (`crate::identify::record`); checked against the values above.
+    pub identification: Option<crate::identify::record::IdentificationRecord>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -180,6 +183,7 @@ struct RawSpec {
     heater: Heater,
     ground: Ground,
     elements: RawElements,
+    identification: Option<crate::identify::record::IdentificationRecord>,
 }
 
 impl GreenhouseSpec {
@@ -379,7 +383,7 @@ fn validate(raw: RawSpec, origin: &str) -> Result<GreenhouseSpec, SpecError> {
     c.cover("walls", &walls)?;
     c.floor(&floor)?;
 
-    Ok(GreenhouseSpec {
+    let spec = GreenhouseSpec {
         geometry: raw.geometry,
         air: raw.air,
         infiltration: raw.infiltration,
@@ -387,6 +391,14 @@ fn validate(raw: RawSpec, origin: &str) -> Result<GreenhouseSpec, SpecError> {
         heater: raw.heater,
         ground: raw.ground,
         elements: Elements { roof, walls, floor },
+        identification: None,
+    };
+    if let Some(record) = &raw.identification {
+        record.check(origin, &spec)?;
+    }
+    Ok(GreenhouseSpec {
+        identification: raw.identification,
+        ..spec
     })
 }
 

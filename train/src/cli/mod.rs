@@ -9,8 +9,10 @@ pub mod audit;
 pub mod data;
 pub mod fit;
 pub mod forecast;
+pub mod identify;
 pub mod import;
 pub mod inspect;
+pub mod log;
 pub mod model;
 pub mod run;
 pub mod simulate;
@@ -43,6 +45,10 @@ pub enum Command {
     Simulate(simulate::Args),
     /// The main job: import → forecast → fit → audit → simulate → report.
     Run(run::Args),
+    /// Fit the RC model's physical parameters to a greenhouse log; write the identified spec.
+    Identify(identify::Args),
+    /// Write the log of a simulated greenhouse that is not the model (thermostat, real weather).
+    Log(log::Args),
 }
 
 /// Error that carries its own process exit code (e.g. an unusable artifact).
@@ -62,6 +68,8 @@ pub fn main() -> ExitCode {
         Command::Audit(a) => audit::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Run(a) => run::run(a),
+        Command::Identify(a) => identify::run(a),
+        Command::Log(a) => log::run(a),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,392 @@
+//! The greenhouse log: what a grower's climate computer records, one row per
+//! UTC hour.
+//!
+//! ```text
+//! time_utc,air_c,heating_w,temp_c,ghi_w_m2
+//! 2017-02-01T00:00:00Z,18.42,61234.5,-3.9,0
+//! ```
+//!
+//! - `time_utc`: start of the hour t (`YYYY-MM-DDTHH:MM:SSZ`, on the hour);
+//! - `air_c`: greenhouse air temperature measured at t [°C];
+//! - `heating_w`: mean heating power delivered over [t, t + 1 h) [W];
+//! - `temp_c`, `ghi_w_m2`: outside air temperature [°C] and global horizontal
+//!   irradiance [W/m²] over the same hour (the weather station's hourly values).
+//!
+//! Columns are found by name and may come in any order; other columns are
+//! allowed and ignored (their names are reported). An empty field is a
+//! missing value. Rows must be sorted and on the hour; hours may be missing
+//! (a gap). [`LogReport`] counts both kinds of gap. Any other bad field is an
+//! error naming the file, the line and the column.
+
+use std::fmt::{self, Write as _};
+use std::path::{Path, PathBuf};
+
+use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
+
+/// The columns every log must have, in the order [`log_csv_string`] writes them.
+pub const LOG_COLUMNS: [&str; 5] = ["time_utc", "air_c", "heating_w", "temp_c", "ghi_w_m2"];
+
+/// Plausible ranges: a value outside is a unit or sensor error, refused with its line.
+const AIR_RANGE_C: (f64, f64) = (-40.0, 70.0);
+const TEMP_RANGE_C: (f64, f64) = (-60.0, 60.0);
+const GHI_MAX_W_M2: f64 = 1500.0;
+
+/// One hour of the log. `None` is a missing value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LogRow {
+    /// Start of the hour, Unix seconds (a multiple of 3600).
+    pub time_utc: i64,
+    pub air_c: Option<f64>,
+    pub heating_w: Option<f64>,
+    pub temp_c: Option<f64>,
+    pub ghi_w_m2: Option<f64>,
+}
+
+impl LogRow {
+    /// Heating, ambient and solar all present: the model can be stepped over this hour.
+    pub fn inputs(&self) -> Option<(f64, f64, f64)> {
+        Some((self.heating_w?, self.ghi_w_m2?, self.temp_c?))
+    }
+}
+
+/// A log on its hourly grid: `hours[i]` is the hour `start_utc + i h`; an hour
+/// the file did not list is a row with every value missing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GreenhouseLog {
+    pub path: PathBuf,
+    pub start_utc: i64,
+    pub hours: Vec<LogRow>,
+    pub report: LogReport,
+}
+
+/// What the reader found.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LogReport {
+    pub rows: usize,
+    /// Hours between the first and last row that no row lists.
+    pub missing_hours: usize,
+    /// Runs of missing hours: (first missing hour, number of hours).
+    pub gaps: Vec<(i64, usize)>,
+    /// Empty fields per column (`air_c`, `heating_w`, `temp_c`, `ghi_w_m2`).
+    pub empty_fields: [usize; 4],
+    /// Columns present but not used.
+    pub ignored_columns: Vec<String>,
+}
+
+impl fmt::Display for LogReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} rows, {} missing hours in {} gaps",
+            self.rows,
+            self.missing_hours,
+            self.gaps.len()
+        )?;
+        for (name, n) in LOG_COLUMNS[1..].iter().zip(self.empty_fields) {
+            if n > 0 {
+                write!(f, ", {n} empty {name}")?;
+            }
+        }
+        if !self.ignored_columns.is_empty() {
+            write!(f, "; columns ignored: {}", self.ignored_columns.join(", "))?;
+        }
+        for (start, n) in self.gaps.iter().take(5) {
+            write!(f, "\n  gap: {n} h from {}", format_utc(*start))?;
+        }
+        if self.gaps.len() > 5 {
+            write!(f, "\n  … and {} more gaps", self.gaps.len() - 5)?;
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    #[error("{path}: cannot read the log: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: line 1: the header lacks column `{column}` (a log needs {})", LOG_COLUMNS.join(", "))]
+    MissingColumn { path: PathBuf, column: &'static str },
+    #[error("{path}: line 1: column `{column}` appears twice")]
+    DuplicateColumn { path: PathBuf, column: String },
+    #[error("{path}: line {line}: {found} fields, the header has {expected}")]
+    FieldCount {
+        path: PathBuf,
+        line: usize,
+        found: usize,
+        expected: usize,
+    },
+    #[error("{path}: line {line}: field `{field}`: {reason}")]
+    Field {
+        path: PathBuf,
+        line: usize,
+        field: &'static str,
+        reason: String,
+    },
+    #[error("{path}: the log has no rows")]
+    Empty { path: PathBuf },
+}
+
+/// Read a log file.
+pub fn read_log(path: &Path) -> Result<GreenhouseLog, LogError> {
+    let text = std::fs::read_to_string(path).map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_log(path, &text)
+}
+
+fn parse_value(
+    raw: &str,
+    field: &'static str,
+    range: (f64, f64),
+    err: &dyn Fn(&'static str, String) -> LogError,
+) -> Result<Option<f64>, LogError> {
+    let t = raw.trim();
+    if t.is_empty() {
+        return Ok(None);
+    }
+    let v: f64 = t.parse().map_err(|_| err(field, format!("{t:?} is not a number")))?;
+    if !v.is_finite() {
+        return Err(err(field, format!("{t} is not a finite number")));
+    }
+    if v < range.0 || v > range.1 {
+        return Err(err(
+            field,
+            format!("{v} is outside the plausible range {} to {}", range.0, range.1),
+        ));
+    }
+    Ok(Some(v))
+}
+
+/// Parse the text of a log; `path` only names it in errors.
+pub fn parse_log(path: &Path, text: &str) -> Result<GreenhouseLog, LogError> {
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .unwrap_or("")
+        .trim_end_matches('\r')
+        .trim_start_matches('\u{feff}');
+    let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
+    for (i, n) in names.iter().enumerate() {
+        if names[..i].contains(n) {
+            return Err(LogError::DuplicateColumn {
+                path: path.to_path_buf(),
+                column: n.clone(),
+            });
+        }
+    }
+    let mut col = [0usize; 5];
+    for (k, want) in LOG_COLUMNS.iter().enumerate() {
+        col[k] = names
+            .iter()
+            .position(|n| n == want)
+            .ok_or_else(|| LogError::MissingColumn {
+                path: path.to_path_buf(),
+                column: want,
+            })?;
+    }
+    let mut report = LogReport {
+        ignored_columns: names
+            .iter()
+            .filter(|n| !LOG_COLUMNS.contains(&n.as_str()))
+            .cloned()
+            .collect(),
+        ..LogReport::default()
+    };
+    let mut rows: Vec<LogRow> = Vec::new();
+    for (i, raw) in lines.enumerate() {
+        let line = i + 2;
+        let raw = raw.trim_end_matches('\r');
+        if raw.trim().is_empty() {
+            continue;
+        }
+        let parts: Vec<&str> = raw.split(',').collect();
+        if parts.len() != names.len() {
+            return Err(LogError::FieldCount {
+                path: path.to_path_buf(),
+                line,
+                found: parts.len(),
+                expected: names.len(),
+            });
+        }
+        let err = |field: &'static str, reason: String| LogError::Field {
+            path: path.to_path_buf(),
+            line,
+            field,
+            reason,
+        };
+        let t_text = parts[col[0]].trim();
+        let time_utc = parse_utc(t_text).map_err(|e| err("time_utc", e.to_string()))?;
+        if time_utc.rem_euclid(HOUR_S) != 0 {
+            return Err(err("time_utc", format!("{t_text} is not on the hour")));
+        }
+        if let Some(prev) = rows.last() {
+            if time_utc <= prev.time_utc {
+                return Err(err(
+                    "time_utc",
+                    format!("{t_text} is not after the previous row's {}", format_utc(prev.time_utc)),
+                ));
+            }
+        }
+        let row = LogRow {
+            time_utc,
+            air_c: parse_value(parts[col[1]], "air_c", AIR_RANGE_C, &err)?,
+            heating_w: parse_value(parts[col[2]], "heating_w", (0.0, f64::MAX), &err)?,
+            temp_c: parse_value(parts[col[3]], "temp_c", TEMP_RANGE_C, &err)?,
+            ghi_w_m2: parse_value(parts[col[4]], "ghi_w_m2", (0.0, GHI_MAX_W_M2), &err)?,
+        };
+        for (k, v) in [row.air_c, row.heating_w, row.temp_c, row.ghi_w_m2].iter().enumerate() {
+            if v.is_none() {
+                report.empty_fields[k] += 1;
+            }
+        }
+        rows.push(row);
+    }
+    let (first, last) = match (rows.first(), rows.last()) {
+        (Some(f), Some(l)) => (f.time_utc, l.time_utc),
+        _ => {
+            return Err(LogError::Empty {
+                path: path.to_path_buf(),
+            })
+        }
+    };
+    report.rows = rows.len();
+    let n = ((last - first) / HOUR_S) as usize + 1;
+    let mut hours: Vec<LogRow> = (0..n)
+        .map(|i| LogRow {
+            time_utc: first + i as i64 * HOUR_S,
+            air_c: None,
+            heating_w: None,
+            temp_c: None,
+            ghi_w_m2: None,
+        })
+        .collect();
+    for r in &rows {
+        hours[((r.time_utc - first) / HOUR_S) as usize] = *r;
+    }
+    for w in rows.windows(2) {
+        let missing = ((w[1].time_utc - w[0].time_utc) / HOUR_S - 1) as usize;
+        if missing > 0 {
+            report.missing_hours += missing;
+            report.gaps.push((w[0].time_utc + HOUR_S, missing));
+        }
+    }
+    Ok(GreenhouseLog {
+        path: path.to_path_buf(),
+        start_utc: first,
+        hours,
+        report,
+    })
+}
+
+/// The text of a log with the five columns; missing values are empty fields
+/// and hours with every value missing are left out. Floats in Rust's
+/// shortest round-trip form.
+pub fn log_csv_string(rows: &[LogRow]) -> String {
+    let mut out = String::with_capacity(48 * (rows.len() + 1));
+    out.push_str(&LOG_COLUMNS.join(","));
+    out.push('\n');
+    let f = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
+    for r in rows {
+        if r.air_c.is_none() && r.heating_w.is_none() && r.temp_c.is_none() && r.ghi_w_m2.is_none() {
+            continue;
+        }
+        let _ = writeln!(
+            out,
+            "{},{},{},{},{}",
+            format_utc(r.time_utc),
+            f(r.air_c),
+            f(r.heating_w),
+            f(r.temp_c),
+            f(r.ghi_w_m2)
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const T0: i64 = 1_485_907_200; // 2017-02-01T00:00:00Z
+
+    fn row(i: i64) -> LogRow {
+        LogRow {
+            time_utc: T0 + i * HOUR_S,
+            air_c: Some(18.0 + 0.1 * i as f64),
+            heating_w: Some(50_000.0 + i as f64),
+            temp_c: Some(-3.25),
+            ghi_w_m2: Some(if i % 24 > 12 { 120.5 } else { 0.0 }),
+        }
+    }
+
+    #[test]
+    fn round_trip_is_exact_and_gaps_are_reported() {
+        let mut rows: Vec<LogRow> = (0..10).filter(|i| !(4..7).contains(i)).map(row).collect();
+        rows[1].air_c = None;
+        let text = log_csv_string(&rows);
+        let log = parse_log(Path::new("g.csv"), &text).unwrap();
+        assert_eq!(log.hours.len(), 10);
+        assert_eq!(log.report.rows, 7);
+        assert_eq!(log.report.missing_hours, 3);
+        assert_eq!(log.report.gaps, vec![(T0 + 4 * HOUR_S, 3)]);
+        assert_eq!(log.report.empty_fields, [1, 0, 0, 0]);
+        let back: Vec<LogRow> = log.hours.iter().filter(|r| r.temp_c.is_some()).copied().collect();
+        assert_eq!(back, rows);
+        assert!(log.hours[5].inputs().is_none());
+        let shown = log.report.to_string();
+        assert!(
+            shown.contains("3 missing hours in 1 gaps") && shown.contains("1 empty air_c"),
+            "{shown}"
+        );
+    }
+
+    #[test]
+    fn columns_by_name_extra_columns_reported() {
+        let text = "ghi_w_m2,vent_pct,time_utc,temp_c,heating_w,air_c\n0,5,2017-02-01T00:00:00Z,-1,1000,17.5\n";
+        let log = parse_log(Path::new("g.csv"), text).unwrap();
+        assert_eq!(log.hours[0].air_c, Some(17.5));
+        assert_eq!(log.hours[0].heating_w, Some(1000.0));
+        assert_eq!(log.report.ignored_columns, vec!["vent_pct".to_string()]);
+    }
+
+    #[test]
+    fn errors_name_file_line_and_field() {
+        let p = Path::new("g.csv");
+        let head = "time_utc,air_c,heating_w,temp_c,ghi_w_m2\n";
+        let cases = [
+            (format!("{head}2017-02-01T00:00:00Z,x,0,0,0\n"), "line 2: field `air_c`"),
+            (
+                format!("{head}2017-02-01T00:00:00Z,1,0,0,0\n2017-02-01T00:30:00Z,1,0,0,0\n"),
+                "line 3: field `time_utc`",
+            ),
+            (
+                format!("{head}2017-02-01T01:00:00Z,1,0,0,0\n2017-02-01T00:00:00Z,1,0,0,0\n"),
+                "line 3: field `time_utc`",
+            ),
+            (
+                format!("{head}2017-02-01T00:00:00Z,1,-5,0,0\n"),
+                "line 2: field `heating_w`",
+            ),
+            (
+                format!("{head}2017-02-01T00:00:00Z,1,0,0,2000\n"),
+                "line 2: field `ghi_w_m2`",
+            ),
+            (
+                format!("{head}2017-02-01T00:00:00Z,1,0,NaN,0\n"),
+                "line 2: field `temp_c`",
+            ),
+            (format!("{head}2017-02-01T00:00:00Z,1,0,0\n"), "line 2: 4 fields"),
+            (
+                "time_utc,air_c,temp_c,ghi_w_m2\n".to_string(),
+                "line 1: the header lacks column `heating_w`",
+            ),
+            ("time_utc,air_c,air_c\n".to_string(), "column `air_c` appears twice"),
+            (head.to_string(), "no rows"),
+        ];
+        for (text, want) in cases {
+            let e = parse_log(p, &text).unwrap_err().to_string();
+            assert!(e.starts_with("g.csv") && e.contains(want), "{e} (wanted {want})");
+        }
+    }
+}
