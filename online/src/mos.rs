@@ -165,21 +165,31 @@ impl TempFeature {
     }
 }
 
-/// The regressors of the solar model at lead `k` of decision hour `time_utc`.
+/// One lead of one decision hour, as the solar regressors see it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolarLead {
+    /// Decision hour t [Unix s].
+    pub time_utc: i64,
+    /// Lead k: the valid hour is t + k h.
+    pub lead: usize,
+    /// The provider's irradiance forecast of the valid hour [W/m²].
+    pub provider_w_m2: f64,
+    /// Mean measured irradiance over [t − 1, t) [W/m²].
+    pub ghi_before_w_m2: f64,
+}
+
+/// The regressors of the solar model at one lead.
 pub fn solar_regressors(
     features: &[SolarFeature],
-    time_utc: i64,
-    k: usize,
-    provider_w_m2: f64,
-    ghi_before_w_m2: f64,
+    at: SolarLead,
     (lat, lon): (f64, f64),
     floor_w_m2: f64,
     out: &mut Vec<f64>,
 ) {
-    let before = sun_before(time_utc, ghi_before_w_m2, lat, lon, floor_w_m2);
-    let r0 = clear_sky_of_hour(time_utc + 3600 * k as i64, lat, lon);
+    let before = sun_before(at.time_utc, at.ghi_before_w_m2, lat, lon, floor_w_m2);
+    let r0 = clear_sky_of_hour(at.time_utc + 3600 * at.lead as i64, lat, lon);
     out.clear();
-    out.extend(features.iter().map(|f| f.value(r0, provider_w_m2.max(0.0), before)));
+    out.extend(features.iter().map(|f| f.value(r0, at.provider_w_m2.max(0.0), before)));
 }
 
 /// The regressors of the temperature model at lead `k`.
@@ -222,16 +232,13 @@ impl PostProcessing {
         let solar = measured.ghi_w_m2.is_some_and(f64::is_finite);
         if let Some(g) = measured.ghi_w_m2.filter(|g| g.is_finite()) {
             for (k, (v, coef)) in ghi_w_m2.iter_mut().zip(&self.solar_coef).enumerate() {
-                solar_regressors(
-                    &self.solar_features,
+                let at = SolarLead {
                     time_utc,
-                    k,
-                    *v,
-                    g,
-                    location,
-                    self.floor_w_m2,
-                    &mut x,
-                );
+                    lead: k,
+                    provider_w_m2: *v,
+                    ghi_before_w_m2: g,
+                };
+                solar_regressors(&self.solar_features, at, location, self.floor_w_m2, &mut x);
                 let y = dot(coef, &x);
                 *v = if y > 0.0 { y } else { 0.0 };
             }
@@ -311,7 +318,7 @@ impl PostProcessing {
                 );
             }
         }
-        if !(self.floor_w_m2 > 0.0) {
+        if self.floor_w_m2.is_nan() || self.floor_w_m2 <= 0.0 {
             return err("floor_w_m2", format!("{} must be positive", self.floor_w_m2));
         }
         if self.held_out_hours_utc.windows(2).any(|w| w[0] >= w[1]) {

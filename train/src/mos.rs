@@ -27,7 +27,8 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use ddrmpc_online::mos::{
-    clear_sky_of_hour, solar_regressors, temp_regressors, Measured, PostProcessing, SolarFeature, TempFeature,
+    clear_sky_of_hour, solar_regressors, temp_regressors, Measured, PostProcessing, SolarFeature, SolarLead,
+    TempFeature,
 };
 use ddrmpc_online::solar::ghi_from_cloud_w_m2;
 use ddrmpc_online::time::{format_utc, HOUR_S};
@@ -184,7 +185,7 @@ pub fn issues(
     let as_of = |valid: i64, t: i64| -> Option<&ArchiveRow> {
         let rows = by_valid.get(&valid)?;
         let at = rows.partition_point(|r| r.issue_time_utc <= t);
-        (at > 0).then(|| rows[at - 1])
+        at.checked_sub(1).map(|i| rows[i])
     };
     let mut out = Vec::with_capacity(observations.len());
     'hours: for o in observations {
@@ -331,7 +332,7 @@ fn designs(
     solar: &[SolarFeature],
     options: &MosOptions,
     location: (f64, f64),
-    in_fit: &dyn Fn(i64) -> bool,
+    in_fit: InFit<'_>,
 ) -> (Vec<Design>, Vec<Design>) {
     let h = options.horizon;
     let p = if variable == Variable::Temp {
@@ -362,16 +363,13 @@ fn designs(
                     if clear_sky_of_hour(t + k as i64 * HOUR_S, location.0, location.1) <= 0.0 {
                         continue;
                     }
-                    solar_regressors(
-                        solar,
-                        t,
-                        k,
-                        issue.provider_ghi_w_m2[k],
-                        last_g,
-                        location,
-                        options.floor_w_m2,
-                        &mut x,
-                    );
+                    let at = SolarLead {
+                        time_utc: t,
+                        lead: k,
+                        provider_w_m2: issue.provider_ghi_w_m2[k],
+                        ghi_before_w_m2: last_g,
+                    };
+                    solar_regressors(solar, at, location, options.floor_w_m2, &mut x);
                     target[k].push(&x, g_obs[k]);
                 }
             }
@@ -430,14 +428,26 @@ impl MosReport {
     }
 }
 
+/// Which issues a design fits on (the others validate).
+type InFit<'a> = &'a dyn Fn(i64) -> bool;
+/// Per-lead fitting and validation designs of one candidate.
+type ToDesigns<'a, F> = &'a dyn Fn(&[F], InFit<'_>) -> (Vec<Design>, Vec<Design>);
+
+/// The chosen candidate: its name, its regressors and the coefficients per lead.
+struct Chosen<F> {
+    name: &'static str,
+    features: Vec<F>,
+    coef: Vec<Vec<f64>>,
+}
+
 fn fit_variable<F: Copy>(
     variable: Variable,
     candidates: &[(&'static str, &'static [F])],
     options: &MosOptions,
     season: &Season,
-    to_designs: &dyn Fn(&[F], &dyn Fn(i64) -> bool) -> (Vec<Design>, Vec<Design>),
+    to_designs: ToDesigns<'_, F>,
     scores: &mut Vec<CandidateScore>,
-) -> Result<(&'static str, Vec<F>, Vec<Vec<f64>>), MosError> {
+) -> Result<Chosen<F>, MosError> {
     let week = 7 * 86_400;
     let even_week = |t: i64| ((t - season.start_utc).div_euclid(week)) % 2 == 0;
     let name = if variable == Variable::Temp { "temp" } else { "solar" };
@@ -472,7 +482,11 @@ fn fit_variable<F: Copy>(
     let (_, c) = best.expect("at least one candidate");
     let (cname, features) = candidates[c];
     let (all, _) = to_designs(features, &|_| true);
-    Ok((cname, features.to_vec(), all.iter().map(Design::solve).collect()))
+    Ok(Chosen {
+        name: cname,
+        features: features.to_vec(),
+        coef: all.iter().map(Design::solve).collect(),
+    })
 }
 
 fn season_text(s: &Season) -> String {
@@ -494,13 +508,11 @@ pub fn fit_post_processing(
         .filter(|i| i.truth.is_some() && i.measured.temp_c.is_some() && i.measured.ghi_w_m2.is_some())
         .collect();
     let mut scores = Vec::new();
-    let temp_designs = |f: &[TempFeature], in_fit: &dyn Fn(i64) -> bool| {
-        designs(&eligible, Variable::Temp, f, &[], options, location, in_fit)
-    };
-    let solar_designs = |f: &[SolarFeature], in_fit: &dyn Fn(i64) -> bool| {
-        designs(&eligible, Variable::Solar, &[], f, options, location, in_fit)
-    };
-    let (temp_choice, temp_features, temp_coef) = fit_variable(
+    let temp_designs =
+        |f: &[TempFeature], in_fit: InFit<'_>| designs(&eligible, Variable::Temp, f, &[], options, location, in_fit);
+    let solar_designs =
+        |f: &[SolarFeature], in_fit: InFit<'_>| designs(&eligible, Variable::Solar, &[], f, options, location, in_fit);
+    let temp = fit_variable(
         Variable::Temp,
         &TEMP_CANDIDATES,
         options,
@@ -508,7 +520,7 @@ pub fn fit_post_processing(
         &temp_designs,
         &mut scores,
     )?;
-    let (solar_choice, solar_features, solar_coef) = fit_variable(
+    let solar = fit_variable(
         Variable::Solar,
         &SOLAR_CANDIDATES,
         options,
@@ -518,8 +530,8 @@ pub fn fit_post_processing(
     )?;
     let report = MosReport {
         scores,
-        temp_choice,
-        solar_choice,
+        temp_choice: temp.name,
+        solar_choice: solar.name,
         eligible_issues: eligible.len(),
         held_out_hours: held_out.len(),
         season: season_text(season),
@@ -541,8 +553,8 @@ pub fn fit_post_processing(
             "choice".to_string(),
             "lowest mean validation RMSE over leads, fitted on even weeks, scored on odd weeks".to_string(),
         ),
-        ("temp_choice".to_string(), temp_choice.to_string()),
-        ("solar_choice".to_string(), solar_choice.to_string()),
+        ("temp_choice".to_string(), temp.name.to_string()),
+        ("solar_choice".to_string(), solar.name.to_string()),
     ]
     .into_iter()
     .chain(report.scores.iter().map(|c| {
@@ -553,10 +565,10 @@ pub fn fit_post_processing(
     }))
     .collect();
     let pp = PostProcessing {
-        temp_features,
-        temp_coef,
-        solar_features,
-        solar_coef,
+        temp_features: temp.features,
+        temp_coef: temp.coef,
+        solar_features: solar.features,
+        solar_coef: solar.coef,
         floor_w_m2: options.floor_w_m2,
         provenance,
         held_out_hours_utc: held_out.to_vec(),
