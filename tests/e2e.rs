@@ -572,7 +572,10 @@ fn measured_requests_plan_with_the_archive_the_sets_were_learned_on() {
     let learned: HashMap<(i64, i64), f64> = lines
         .map(|line| {
             let c: Vec<&str> = line.split(',').collect();
-            ((parse_utc(c[0]).unwrap(), parse_utc(c[1]).unwrap()), c[4].parse().unwrap())
+            (
+                (parse_utc(c[0]).unwrap(), parse_utc(c[1]).unwrap()),
+                c[4].parse().unwrap(),
+            )
         })
         .collect();
     let h = f.artifact.horizon as i64;
@@ -608,7 +611,11 @@ fn measured_requests_plan_with_the_archive_the_sets_were_learned_on() {
         let used = f64s(a, "forecast_ghi_w_m2");
         for (k, g) in used.iter().enumerate() {
             let want = learned[&(t, t + 3600 * k as i64)];
-            assert_eq!(g.to_bits(), want.to_bits(), "hour {i} lead {k}: {g} against the archive's {want}");
+            assert_eq!(
+                g.to_bits(),
+                want.to_bits(),
+                "hour {i} lead {k}: {g} against the archive's {want}"
+            );
             sunlit += usize::from(*g > 0.0);
         }
     }
