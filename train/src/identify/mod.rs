@@ -258,6 +258,9 @@ pub fn part_rmse(windows: &[&Window], log: &GreenhouseLog, horizon: usize) -> Pa
     }
 }
 
+/// The last Jacobian: (z, residuals, J rows).
+type JacobianAt = (Vec<f64>, Vec<f64>, Vec<Vec<f64>>);
+
 struct FitProblem<'a> {
     base: &'a GreenhouseSpec,
     params: &'a [Param],
@@ -265,8 +268,7 @@ struct FitProblem<'a> {
     rules: WindowRules,
     plan: &'a WindowPlan,
     noise: NoiseAssumptions,
-    /// The last Jacobian: (z, residuals, J rows).
-    cache: Mutex<Option<(Vec<f64>, Vec<f64>, Vec<Vec<f64>>)>>,
+    cache: Mutex<Option<JacobianAt>>,
 }
 
 impl FitProblem<'_> {

@@ -2,9 +2,9 @@
 //! unmeasured nodes estimated by the controller's own steady-state Kalman
 //! predictor (`kalman.rs`, the one the online estimator runs).
 //!
-//! Along the log the predictor runs x̂_{t+1|t} = A x̂_{t|t−1} + B_u u_t + B_v v_t
-//! + L (y_t − x̂_air), with v_t the logged weather of hour t and the spec's
-//! ground temperature. The window at decision hour t predicts
+//! Along the log the predictor runs
+//! x̂_{t+1|t} = A x̂_{t|t−1} + B_u u_t + B_v v_t + L (y_t − x̂_air),
+//! with v_t the logged weather of hour t and the spec's ground temperature. The window at decision hour t predicts
 //! ŷ_{t+k|t}, k = 1..H, from x̂_{t+1|t} by the model alone, with the logged
 //! heating and weather of t..t+H−1 (what the controller's plan sees, with
 //! the forecast replaced by the measured weather). The error of lead k is
