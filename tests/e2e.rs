@@ -693,7 +693,11 @@ fn input_kinds_and_modes_agree_on_one_hour() {
     assert_eq!(alone[2]["estimator"], "initialised");
     same(3, 4, "RMPC with Ω = 0 vs CEMPC");
     // All six in one process at the same hour: each mode's controller is
-    // kept, and every answer is the one it gets alone.
+    // kept, and every answer is the one it gets alone, to the interior-point
+    // tolerance (1e-6 of u_max): a kept DDRMPC controller starts piece
+    // generation from the slots the request before left, so it reaches the
+    // same optimum by another sequence of slot LPs (2.2e-3 W apart at
+    // 145 kW with the post-processed artifact).
     let out = serve(
         &f.path,
         &[],
@@ -704,7 +708,7 @@ fn input_kinds_and_modes_agree_on_one_hour() {
     assert_eq!(together.len(), requests.len());
     for (i, a) in together.iter().enumerate() {
         assert!(
-            (num(a, "heating_w") - heating[i]).abs() <= SAME_HEATING_TOL_W,
+            (num(a, "heating_w") - heating[i]).abs() <= 1e-6 * art.u_max_w,
             "request {i}: {a} vs alone {}",
             alone[i]
         );
