@@ -412,10 +412,6 @@ pub fn validate(a: &Artifact) -> Result<(), ArtifactError> {
     if h == 0 || h > 24 * 14 {
         return bad(format!("horizon = {h} is outside [1, 336]"));
     }
-    if let Some(pp) = &a.post_processing {
-        pp.check(h)
-            .map_err(|(field, why)| ArtifactError::Inconsistent(format!("{field}: {why}")))?;
-    }
     if a.dt_s <= 0.0 {
         return bad(format!("dt_s = {} is not positive", a.dt_s));
     }
@@ -520,6 +516,11 @@ pub fn validate(a: &Artifact) -> Result<(), ArtifactError> {
     }
     if est.measurement_noise_k2 < 0.0 {
         return bad("estimator.measurement_noise_k2 is negative".into());
+    }
+    // Last, so that a horizon mismatch is reported on the sets first.
+    if let Some(pp) = &a.post_processing {
+        pp.check(h)
+            .map_err(|(field, why)| ArtifactError::Inconsistent(format!("{field}: {why}")))?;
     }
     Ok(())
 }

@@ -246,6 +246,14 @@ fn inconsistent(change: impl FnOnce(&mut Artifact), field: &str) {
 #[test]
 fn inconsistent_dimensions_are_named() {
     inconsistent(|a| a.rmpc_sigma.pop().map(drop).unwrap(), "rmpc_sigma");
+    inconsistent(
+        |a| a.post_processing.as_mut().unwrap().solar_coef[0].push(0.0),
+        "post_processing.solar_coef[0]",
+    );
+    inconsistent(
+        |a| a.post_processing.as_mut().unwrap().temp_coef.pop().map(drop).unwrap(),
+        "post_processing.temp_coef",
+    );
     inconsistent(|a| a.estimator.gain.push(0.1), "estimator.gain");
     inconsistent(|a| a.estimator.process_noise_k2.clear(), "estimator.process_noise_k2");
     inconsistent(|a| a.model.a[2].push(0.0), "model.a[2]");
