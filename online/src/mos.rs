@@ -229,8 +229,8 @@ impl PostProcessing {
         ghi_w_m2: &mut [f64],
     ) -> Applied {
         let mut x = Vec::with_capacity(self.solar_features.len().max(self.temp_features.len()));
-        let solar = measured.ghi_w_m2.is_some_and(f64::is_finite);
-        if let Some(g) = measured.ghi_w_m2.filter(|g| g.is_finite()) {
+        let ghi_before = measured.ghi_w_m2.filter(|g| g.is_finite());
+        if let Some(g) = ghi_before {
             for (k, (v, coef)) in ghi_w_m2.iter_mut().zip(&self.solar_coef).enumerate() {
                 let at = SolarLead {
                     time_utc,
@@ -243,14 +243,17 @@ impl PostProcessing {
                 *v = if y > 0.0 { y } else { 0.0 };
             }
         }
-        let temp = measured.temp_c.is_some_and(f64::is_finite);
-        if let Some(last) = measured.temp_c.filter(|t| t.is_finite()) {
+        let temp_before = measured.temp_c.filter(|t| t.is_finite());
+        if let Some(last) = temp_before {
             for (k, (v, coef)) in temp_c.iter_mut().zip(&self.temp_coef).enumerate() {
                 temp_regressors(&self.temp_features, time_utc, k, *v, last, location, &mut x);
                 *v = dot(coef, &x);
             }
         }
-        Applied { temp, solar }
+        Applied {
+            temp: temp_before.is_some(),
+            solar: ghi_before.is_some(),
+        }
     }
 
     /// The smart-persistence reference forecaster (ARCHITECTURE §3.5): the

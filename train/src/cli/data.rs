@@ -13,7 +13,7 @@ use ddrmpc_online::mos::{clear_sky_of_hour, PostProcessing};
 use ddrmpc_online::time::{format_utc, HOUR_S};
 use serde::Serialize;
 
-use crate::cli::fit::post_process;
+use crate::cli::fit::{post_process, work_dir};
 use crate::fit::FitOptions;
 use crate::forecast::{forecast_observations, write_forecast_csv, DEFAULT_HORIZON};
 use crate::import::{import_site, FilledHours, ImportOptions, ImportReport};
@@ -257,12 +257,7 @@ fn render(d: &DataSummary) -> String {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let site = Site::load(&args.site)?;
-    let work = args.work.clone().unwrap_or_else(|| {
-        let stem = args.site.file_stem().map(|s| s.to_string_lossy().into_owned());
-        std::env::temp_dir()
-            .join("ddrmpc-train-data")
-            .join(stem.unwrap_or_else(|| "site".to_string()))
-    });
+    let work = work_dir(&site, args.work.as_deref());
     let prepared = prepare_site(&site, &work, args.horizon)?;
     let options = FitOptions {
         horizon: args.horizon,
