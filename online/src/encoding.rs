@@ -146,7 +146,31 @@ pub fn decode(bytes: &[u8]) -> Result<Artifact, ArtifactError> {
 /// after the header has been checked, so a damaged length field never
 /// allocates more than [`MAX_PAYLOAD_BYTES`].
 pub fn load(path: impl AsRef<Path>) -> Result<Artifact, ArtifactError> {
+    load_identified(path).map(|l| l.artifact)
+}
+
+/// An artifact as loaded from a file, with the SHA-256 of the file's bytes
+/// (header and payload), which names it in the controller's answers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Loaded {
+    pub artifact: Artifact,
+    pub file_sha256: [u8; 32],
+}
+
+/// [`load`], also hashing the file's bytes as they are read.
+pub fn load_identified(path: impl AsRef<Path>) -> Result<Loaded, ArtifactError> {
     let path = path.as_ref();
+    let mut file = File::open(path).map_err(|source| ArtifactError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    read_identified(&mut file, path)
+}
+
+/// [`load_identified`] on a file already open at its start (`path` only
+/// names it in messages), so a caller can take the metadata of exactly the
+/// file it loads.
+pub fn read_identified(file: &mut File, path: &Path) -> Result<Loaded, ArtifactError> {
     let shown = path.display().to_string();
     let io_err = |source| ArtifactError::Io {
         path: shown.clone(),
@@ -156,15 +180,14 @@ pub fn load(path: impl AsRef<Path>) -> Result<Artifact, ArtifactError> {
         path: shown.clone(),
         inner: Box::new(inner),
     };
-    let mut file = File::open(path).map_err(io_err)?;
     let mut head = Vec::with_capacity(HEADER_BYTES);
-    (&mut file)
+    (&mut *file)
         .take(HEADER_BYTES as u64)
         .read_to_end(&mut head)
         .map_err(io_err)?;
     let header = parse_header(&head).map_err(in_file)?;
     let mut payload = Vec::with_capacity(header.payload_len as usize);
-    (&mut file)
+    (&mut *file)
         .take(header.payload_len + 1)
         .read_to_end(&mut payload)
         .map_err(io_err)?;
@@ -175,7 +198,14 @@ pub fn load(path: impl AsRef<Path>) -> Result<Artifact, ArtifactError> {
         available = file_len.saturating_sub(HEADER_BYTES as u64).max(available);
     }
     check_payload_length(&header, available).map_err(in_file)?;
-    decode_payload(&header, &payload).map_err(in_file)
+    let artifact = decode_payload(&header, &payload).map_err(in_file)?;
+    // The length check above leaves exactly header + payload in the file.
+    let mut hasher = Sha256::new();
+    hasher.update(&head);
+    hasher.update(&payload);
+    let mut file_sha256 = [0u8; 32];
+    file_sha256.copy_from_slice(&hasher.finalize());
+    Ok(Loaded { artifact, file_sha256 })
 }
 
 /// Write `bytes` to `path` so that a reader sees either the old file or the

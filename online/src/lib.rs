@@ -14,6 +14,7 @@ pub mod lp;
 pub mod model;
 pub mod mos;
 pub mod protocol;
+pub mod reload;
 pub mod schedule;
 pub mod sets;
 pub mod solar;

@@ -24,13 +24,24 @@
 //! Ranges: temperatures in [−60, 70] °C, okta in [0, 8], GHI in [0, 1500] W/m².
 //!
 //! Response: `{"id"?, "heating_w", "status": "optimal"|"soft"|"fallback",
-//! "predicted_air_c": [H], "worst_case_air_c": [H], "solve_ms", "iterations"}`,
+//! "predicted_air_c": [H], "worst_case_air_c": [H], "solve_ms", "iterations",
+//! "artifact": {"sha256", "created_at_utc"}}`,
 //! plus `"estimator": "initialised"|"predicted"|"repeated"` for `air_c`
 //! requests, plus with `--explain` `"policy": {"h": [H] W, "M": H × 2H}`
 //! (`M[j][2i]` W per K of ambient error at lead i, `M[j][2i+1]` W per W/m²
 //! of solar error) and the `state_c`, `floors_c` and `forecast_ghi_w_m2` the
-//! step used. A request that cannot be served gets `{"id"?, "error": "…"}`
-//! naming the field; the server keeps going.
+//! step used. A request that cannot be served gets
+//! `{"id"?, "error": "…", "artifact": {…}}` naming the field; the server
+//! keeps going.
+//!
+//! `"artifact"` ([`ArtifactId`]) says which artifact decided: `"sha256"` is
+//! the first 16 hex digits of the SHA-256 of the artifact file's bytes
+//! (`sha256sum FILE | cut -c1-16`), `"created_at_utc"` its provenance's
+//! creation time. Every line carries it, errors included, since a served
+//! artifact can be replaced while the server runs ([`crate::reload`]: the
+//! binary checks the file's metadata before each request and on SIGHUP,
+//! loads and validates a new file completely, and swaps only then; a file it
+//! refuses leaves the old artifact answering).
 //!
 //! State. With `air_c` the other nodes come from the steady-state Kalman
 //! predictor of [`crate::estimator`], which needs consecutive hours: a request
@@ -54,6 +65,7 @@ use serde::Serialize;
 use serde_json::{Map, Value};
 
 use crate::artifact::Artifact;
+use crate::encoding::{encode, hex, sha256, Loaded};
 use crate::estimator::{EstimateKind, StateEstimator};
 use crate::model::{AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 use crate::mos::{Applied, Measured};
@@ -133,6 +145,19 @@ enum ModeKey {
 }
 
 impl ModeKey {
+    fn mode(self) -> Mode {
+        match self {
+            ModeKey::Ddrmpc => Mode::Ddrmpc,
+            ModeKey::DdrmpcLead => Mode::DdrmpcLead,
+            ModeKey::DdrmpcLeadCs => Mode::DdrmpcLeadCs,
+            ModeKey::DdrmpcRegime => Mode::DdrmpcRegime,
+            ModeKey::Cempc => Mode::Cempc,
+            ModeKey::Rmpc(bits) => Mode::Rmpc {
+                omega: f64::from_bits(bits),
+            },
+        }
+    }
+
     fn of(mode: Mode) -> ModeKey {
         match mode {
             Mode::Ddrmpc => ModeKey::Ddrmpc,
@@ -172,6 +197,8 @@ struct Answer<'a> {
     worst_case_air_c: &'a [f64],
     solve_ms: f64,
     iterations: u32,
+    /// Which artifact decided.
+    artifact: &'a ArtifactId,
     #[serde(skip_serializing_if = "Option::is_none")]
     estimator: Option<&'static str>,
     /// With a post-processing in the artifact: which forecast the step used.
@@ -206,12 +233,46 @@ struct ErrorAnswer<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     id: Option<&'a Value>,
     error: &'a str,
+    artifact: &'a ArtifactId,
 }
 
-/// The controller behind the protocol: the artifact, the controllers built so
-/// far, the state estimator and the latest accepted time.
+/// Hex digits of the file's SHA-256 an answer carries: 64 bits, plenty to
+/// tell a site's artifacts apart, short enough to read in a log.
+pub const ARTIFACT_ID_HEX: usize = 16;
+
+/// The `"artifact"` of every answer: which artifact decided.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ArtifactId {
+    /// The first [`ARTIFACT_ID_HEX`] hex digits of the SHA-256 of the
+    /// artifact file's bytes (header and payload).
+    pub sha256: String,
+    /// The artifact's `provenance.created_at_utc`.
+    pub created_at_utc: String,
+}
+
+impl ArtifactId {
+    pub fn new(file_sha256: &[u8; 32], artifact: &Artifact) -> ArtifactId {
+        let mut sha256 = hex(file_sha256);
+        sha256.truncate(ARTIFACT_ID_HEX);
+        ArtifactId {
+            sha256,
+            created_at_utc: artifact.provenance.created_at_utc.clone(),
+        }
+    }
+}
+
+impl std::fmt::Display for ArtifactId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "artifact {} (created {})", self.sha256, self.created_at_utc)
+    }
+}
+
+/// The controller behind the protocol: the artifact and its id, the
+/// controllers built so far, the state estimator and the latest accepted time.
 pub struct Server {
     artifact: Artifact,
+    file_sha256: [u8; 32],
+    id: ArtifactId,
     options: ServeOptions,
     controllers: Vec<(ModeKey, Controller)>,
     estimator: StateEstimator,
@@ -220,17 +281,97 @@ pub struct Server {
 }
 
 impl Server {
+    /// A server for `artifact` as [`encode`] writes it: its id is the hash of
+    /// those bytes, which is the file's when the file was written by
+    /// `ddrmpc-train` (or [`encode`]). For a file read from disk use
+    /// [`Server::from_loaded`], which hashes the bytes actually read.
     pub fn new(artifact: Artifact, options: ServeOptions) -> Server {
+        let file_sha256 = sha256(&encode(&artifact));
+        Server::from_loaded(Loaded { artifact, file_sha256 }, options)
+    }
+
+    /// A server for an artifact loaded by [`crate::encoding::load_identified`].
+    pub fn from_loaded(loaded: Loaded, options: ServeOptions) -> Server {
+        let Loaded { artifact, file_sha256 } = loaded;
         let estimator = StateEstimator::new(&artifact);
         let step_s = artifact.model.dt_s.round() as i64;
         Server {
+            id: ArtifactId::new(&file_sha256, &artifact),
             artifact,
+            file_sha256,
             options,
             controllers: Vec::new(),
             estimator,
             latest_utc: None,
             step_s,
         }
+    }
+
+    /// The artifact being served.
+    pub fn artifact(&self) -> &Artifact {
+        &self.artifact
+    }
+
+    /// Which artifact answers (the `"artifact"` of every line).
+    pub fn artifact_id(&self) -> &ArtifactId {
+        &self.id
+    }
+
+    /// The SHA-256 of the served artifact's file bytes.
+    pub fn file_sha256(&self) -> &[u8; 32] {
+        &self.file_sha256
+    }
+
+    pub fn options(&self) -> &ServeOptions {
+        &self.options
+    }
+
+    /// A server for `new` that can take over from this one, built and
+    /// checked before anything is swapped: `new` must keep what the clients'
+    /// requests are shaped by (horizon, number of states, time step), and
+    /// every controller this server has built — and the default mode's —
+    /// must build from it; they are built here, so the first request after a
+    /// swap does not find out. The state estimator restarts (the next `air_c`
+    /// request initialises it, as at start-up); the latest accepted time
+    /// carries over, so time still never goes back. `Err` says why `new`
+    /// cannot serve in this one's place.
+    pub fn replacement(&self, new: Loaded) -> Result<Server, String> {
+        let (old_a, new_a) = (&self.artifact, &new.artifact);
+        if new_a.horizon != old_a.horizon {
+            return Err(format!(
+                "incompatible: horizon H = {} where the serving artifact has H = {}, so the clients' requests \
+                 (H forecast values) would all be refused; restart the controller to change the horizon",
+                new_a.horizon, old_a.horizon
+            ));
+        }
+        if new_a.model.n_states() != old_a.model.n_states() {
+            return Err(format!(
+                "incompatible: the model has {} states where the serving artifact's has {} (the length of \
+                 state_c); restart the controller to change the model's structure",
+                new_a.model.n_states(),
+                old_a.model.n_states()
+            ));
+        }
+        if new_a.model.dt_s != old_a.model.dt_s {
+            return Err(format!(
+                "incompatible: time step {} s where the serving artifact's is {} s; restart the controller \
+                 to change it",
+                new_a.model.dt_s, old_a.model.dt_s
+            ));
+        }
+        let mut next = Server::from_loaded(new, self.options);
+        let mut keys: Vec<ModeKey> = vec![ModeKey::Ddrmpc];
+        keys.extend(
+            self.controllers
+                .iter()
+                .map(|(k, _)| *k)
+                .filter(|k| *k != ModeKey::Ddrmpc),
+        );
+        for key in keys {
+            next.controller_index(key, key.mode())?;
+        }
+        next.latest_utc = self.latest_utc;
+        Ok(next)
     }
 
     /// The response line (without newline) to one request line.
@@ -247,15 +388,15 @@ impl Server {
             Err(e) if e.to_string().starts_with("number out of range") => {
                 match serde_json::from_str(&quote_huge_numbers(line)) {
                     Ok(v) => v,
-                    Err(_) => return (error_line(None, &format!("malformed JSON: {e}")), true),
+                    Err(_) => return (self.error_line(None, &format!("malformed JSON: {e}")), true),
                 }
             }
-            Err(e) => return (error_line(None, &format!("malformed JSON: {e}")), true),
+            Err(e) => return (self.error_line(None, &format!("malformed JSON: {e}")), true),
         };
         let id = value.as_object().and_then(|o| o.get("id")).cloned();
         match self.answer(&value, id.as_ref()) {
             Ok(line) => (line, false),
-            Err(msg) => (error_line(id.as_ref(), &msg), true),
+            Err(msg) => (self.error_line(id.as_ref(), &msg), true),
         }
     }
 
@@ -332,6 +473,7 @@ impl Server {
             worst_case_air_c: &out.worst_case_air_c,
             solve_ms: out.solve_ms,
             iterations: out.iterations,
+            artifact: &self.id,
             estimator: kind.as_ref().map(|(k, _)| k.as_str()),
             forecast: forecast_used,
             regime: regime.map(|(g, _)| g.name()),
@@ -440,40 +582,63 @@ fn mode_name(mode: Mode) -> String {
     }
 }
 
-fn error_line(id: Option<&Value>, msg: &str) -> String {
-    serde_json::to_string(&ErrorAnswer { id, error: msg }).expect("an error answer serialises")
+impl Server {
+    fn error_line(&self, id: Option<&Value>, msg: &str) -> String {
+        serde_json::to_string(&ErrorAnswer {
+            id,
+            error: msg,
+            artifact: &self.id,
+        })
+        .expect("an error answer serialises")
+    }
 }
 
 /// Serve every line of `reader`, answering on `writer` (flushed per line),
 /// until end of input or until the output is closed.
-pub fn serve<R: BufRead, W: Write>(
+pub fn serve<R: BufRead, W: Write>(server: &mut Server, reader: R, writer: W) -> io::Result<(ServeEnd, ServeStats)> {
+    serve_with(server, reader, writer, |_| {})
+}
+
+/// [`serve`], calling `before_each` with the server after each line that
+/// will be answered has been read and before it is answered (not for blank
+/// lines): the place to swap in a new artifact ([`crate::reload`]) between
+/// requests without losing one.
+pub fn serve_with<R: BufRead, W: Write>(
     server: &mut Server,
     mut reader: R,
     mut writer: W,
+    mut before_each: impl FnMut(&mut Server),
 ) -> io::Result<(ServeEnd, ServeStats)> {
     let mut stats = ServeStats::default();
     let mut buf = Vec::new();
     let mut line_no = 0u64;
     loop {
-        let line = match read_line_limited(&mut reader, &mut buf, server.options.max_line_bytes)? {
+        let max_line_bytes = server.options.max_line_bytes;
+        let line = match read_line_limited(&mut reader, &mut buf, max_line_bytes)? {
             Line::Eof => return Ok((ServeEnd::Eof, stats)),
             Line::TooLong(len) => {
                 line_no += 1;
+                before_each(server);
                 Err(format!(
-                    "line {line_no} is {len} bytes long, above the limit of {} bytes; skipped",
-                    server.options.max_line_bytes
+                    "line {line_no} is {len} bytes long, above the limit of {max_line_bytes} bytes; skipped"
                 ))
             }
             Line::Complete => {
                 line_no += 1;
                 match std::str::from_utf8(&buf) {
                     Ok(text) if text.trim().is_empty() => continue,
-                    Ok(text) => Ok(server.reply(text)),
-                    Err(e) => Err(format!("line {line_no} is not UTF-8: {e}")),
+                    Ok(text) => {
+                        before_each(server);
+                        Ok(server.reply(text))
+                    }
+                    Err(e) => {
+                        before_each(server);
+                        Err(format!("line {line_no} is not UTF-8: {e}"))
+                    }
                 }
             }
         };
-        let (text, is_error) = line.unwrap_or_else(|msg| (error_line(None, &msg), true));
+        let (text, is_error) = line.unwrap_or_else(|msg| (server.error_line(None, &msg), true));
         if is_error {
             stats.errors += 1;
         } else {

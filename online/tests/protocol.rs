@@ -5,7 +5,8 @@ use std::io::{self, Cursor, Write};
 
 use ddrmpc_online::artifact::Artifact;
 use ddrmpc_online::encoding::fixture::example_artifact;
-use ddrmpc_online::protocol::{serve, ServeEnd, ServeOptions, Server};
+use ddrmpc_online::encoding::{encode, hex, sha256, Loaded};
+use ddrmpc_online::protocol::{serve, serve_with, ServeEnd, ServeOptions, Server};
 use ddrmpc_online::solar::ghi_from_cloud_w_m2;
 use ddrmpc_online::time::{format_utc, parse_utc};
 use serde_json::{json, Value};
@@ -165,6 +166,7 @@ fn cloud_forecast_and_floors_follow_the_hour_and_site() {
     assert_eq!(
         keys,
         [
+            "artifact",
             "forecast",
             "heating_w",
             "iterations",
@@ -342,6 +344,11 @@ fn long_lines_blank_lines_crlf_and_bad_utf8() {
     assert!(answers[2]["error"].as_str().unwrap().contains("UTF-8"));
     assert!(answers[3].get("heating_w").is_some());
     assert_eq!((stats.answered, stats.errors), (2, 2));
+    // Every line, the stream errors included, says which artifact decided.
+    let id = expected_id(&artifact());
+    for a in &answers {
+        assert_eq!(a["artifact"], id, "{a}");
+    }
 }
 
 #[test]
@@ -468,4 +475,111 @@ fn regime_mode_without_the_regimes_is_an_error_naming_them() {
         "the next request is served: {}",
         answers[1]
     );
+}
+
+/// `"artifact"` of an answer from `a` as written by `encode`.
+fn expected_id(a: &Artifact) -> Value {
+    json!({
+        "sha256": hex(&sha256(&encode(a)))[..16],
+        "created_at_utc": a.provenance.created_at_utc,
+    })
+}
+
+#[test]
+fn every_answer_says_which_artifact_decided() {
+    let a = artifact();
+    let id = expected_id(&a);
+    assert_eq!(id["created_at_utc"], "2018-04-01T00:00:00Z");
+    let mut bad_mode = request(t0(), "cempc");
+    bad_mode["mode"] = json!("nonsense");
+    bad_mode["id"] = json!(9);
+    let answers = run(
+        &mut Server::new(a, ServeOptions::default()),
+        &[
+            request(t0(), "ddrmpc").to_string(),
+            "not json".into(),
+            bad_mode.to_string(),
+        ],
+    );
+    assert!(answers[0].get("heating_w").is_some(), "{}", answers[0]);
+    assert!(answers[1]["error"].is_string() && answers[2]["error"].is_string());
+    assert_eq!(answers[2]["id"], 9);
+    for ans in &answers {
+        assert_eq!(ans["artifact"], id, "{ans}");
+    }
+}
+
+/// A replacement server is checked and built before `serve_with`'s hook
+/// swaps it in: the answer after the swap is the new artifact's, the
+/// time rule carries over, and an incompatible artifact is refused.
+#[test]
+fn a_replacement_swapped_between_requests_answers_the_next_one() {
+    let old = artifact();
+    let mut new = artifact();
+    new.provenance.created_at_utc = "2018-05-01T00:00:00Z".into();
+    new.site.ground_c = 5.0;
+    let loaded = |a: &Artifact| Loaded {
+        artifact: a.clone(),
+        file_sha256: sha256(&encode(a)),
+    };
+    let server = Server::new(old.clone(), ServeOptions::default());
+    let short = example_artifact(3);
+    let err = server
+        .replacement(loaded(&short))
+        .err()
+        .expect("another horizon is refused");
+    assert!(err.contains("incompatible: horizon H = 3"), "{err}");
+    // A mode in use must build from the replacement.
+    let mut server = Server::new(old.clone(), ServeOptions::default());
+    let ans: Value = serde_json::from_str(&server.respond(&request(t0(), "ddrmpc-lead-cs").to_string())).unwrap();
+    assert!(ans.get("heating_w").is_some(), "{ans}");
+    let mut no_cs = new.clone();
+    no_cs.sets.solar_clear_sky = None;
+    no_cs.sets.solar_regimes = None;
+    let err = server
+        .replacement(loaded(&no_cs))
+        .err()
+        .expect("a mode in use must build");
+    assert!(err.contains("cannot build the ddrmpc-lead-cs controller"), "{err}");
+
+    let mut server = Server::new(old.clone(), ServeOptions::default());
+    let lines = [
+        request(t0(), "rmpc").to_string(),
+        request(t0() + 3600, "ddrmpc").to_string(),
+        request(t0(), "cempc").to_string(),
+    ];
+    let mut seen = 0;
+    let mut out = Vec::new();
+    let input = lines.join("\n") + "\n";
+    serve_with(&mut server, Cursor::new(input.into_bytes()), &mut out, |s| {
+        seen += 1;
+        if seen == 2 {
+            *s = s.replacement(loaded(&new)).expect("a compatible artifact");
+        }
+    })
+    .unwrap();
+    let answers: Vec<Value> = String::from_utf8(out)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(answers.len(), 3);
+    assert_eq!(answers[0]["artifact"], expected_id(&old));
+    assert_eq!(answers[1]["artifact"], expected_id(&new));
+    let fresh = Server::new(new.clone(), ServeOptions::default()).respond(&lines[1]);
+    let fresh: Value = serde_json::from_str(&fresh).unwrap();
+    let heating = |v: &Value| v["heating_w"].as_f64().unwrap();
+    assert!(
+        (heating(&answers[1]) - heating(&fresh)).abs() <= 1e-3,
+        "{} vs {fresh}",
+        answers[1]
+    );
+    assert!(
+        answers[2]["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("goes backwards")),
+        "{}",
+        answers[2]
+    );
+    assert_eq!(answers[2]["artifact"], expected_id(&new));
 }
