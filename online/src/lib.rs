@@ -11,8 +11,10 @@ pub mod estimator;
 #[doc(hidden)]
 pub mod fuzz_checks;
 pub mod lp;
+pub mod mode;
 pub mod model;
 pub mod mos;
+pub mod policy;
 pub mod protocol;
 pub mod reload;
 pub mod schedule;

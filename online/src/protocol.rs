@@ -13,6 +13,8 @@
 //!  "omega": 6,                                    with "rmpc" only, in [0, 100]
 //!  "id": anything}                                optional, echoed back
 //! ```
+//! The six mode names are those of [`crate::mode`]'s table ([`Mode::name`],
+//! [`Mode::from_name`]), which this module reads rather than spelling them.
 //! With a post-processing in the artifact ([`crate::mos`]) the forecast is
 //! the provider's and the step plans with its post-processed version, each
 //! variable whose measurement the request gives; the answer's `"forecast"`
@@ -67,10 +69,12 @@ use serde_json::{Map, Value};
 use crate::artifact::Artifact;
 use crate::encoding::{encode, hex, sha256, Loaded};
 use crate::estimator::{EstimateKind, StateEstimator};
+use crate::mode::Mode;
 use crate::model::{AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 use crate::mos::{Applied, Measured};
+use crate::policy::Policy;
 use crate::solar::ghi_from_cloud_w_m2;
-use crate::step::{Controller, ControllerOptions, Mode, Policy, StepInput, StepOutput, FALLBACK_MARGIN_K};
+use crate::step::{Controller, ControllerOptions, StepInput, StepOutput, FALLBACK_MARGIN_K};
 use crate::time::{format_utc, parse_utc};
 
 /// Longest request line served [bytes]: an H = 48 request is under 2 KiB.
@@ -133,39 +137,16 @@ pub struct ServeStats {
     pub errors: u64,
 }
 
-/// A mode as the cache key of its controller (Ω by its bits: equal Ω, same LP).
+/// A mode as the cache key of its controller: its name, and Ω by its bits
+/// (equal Ω, same LP).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum ModeKey {
-    Ddrmpc,
-    DdrmpcLead,
-    DdrmpcLeadCs,
-    DdrmpcRegime,
-    Cempc,
-    Rmpc(u64),
-}
+struct ModeKey(&'static str, u64);
 
 impl ModeKey {
-    fn mode(self) -> Mode {
-        match self {
-            ModeKey::Ddrmpc => Mode::Ddrmpc,
-            ModeKey::DdrmpcLead => Mode::DdrmpcLead,
-            ModeKey::DdrmpcLeadCs => Mode::DdrmpcLeadCs,
-            ModeKey::DdrmpcRegime => Mode::DdrmpcRegime,
-            ModeKey::Cempc => Mode::Cempc,
-            ModeKey::Rmpc(bits) => Mode::Rmpc {
-                omega: f64::from_bits(bits),
-            },
-        }
-    }
-
     fn of(mode: Mode) -> ModeKey {
         match mode {
-            Mode::Ddrmpc => ModeKey::Ddrmpc,
-            Mode::DdrmpcLead => ModeKey::DdrmpcLead,
-            Mode::DdrmpcLeadCs => ModeKey::DdrmpcLeadCs,
-            Mode::DdrmpcRegime => ModeKey::DdrmpcRegime,
-            Mode::Cempc => ModeKey::Cempc,
-            Mode::Rmpc { omega } => ModeKey::Rmpc(omega.to_bits()),
+            Mode::Rmpc { omega } => ModeKey(mode.name(), omega.to_bits()),
+            _ => ModeKey(mode.name(), 0),
         }
     }
 }
@@ -360,15 +341,16 @@ impl Server {
             ));
         }
         let mut next = Server::from_loaded(new, self.options);
-        let mut keys: Vec<ModeKey> = vec![ModeKey::Ddrmpc];
-        keys.extend(
+        let default = ModeKey::of(Mode::Ddrmpc);
+        let mut modes: Vec<Mode> = vec![Mode::Ddrmpc];
+        modes.extend(
             self.controllers
                 .iter()
-                .map(|(k, _)| *k)
-                .filter(|k| *k != ModeKey::Ddrmpc),
+                .filter(|(k, _)| *k != default)
+                .map(|(_, c)| c.mode()),
         );
-        for key in keys {
-            next.controller_index(key, key.mode())?;
+        for mode in modes {
+            next.controller_index(ModeKey::of(mode), mode)?;
         }
         next.latest_utc = self.latest_utc;
         Ok(next)
@@ -500,7 +482,7 @@ impl Server {
             Err(_) => {
                 eprintln!(
                     "ddrmpc-online: the {} step panicked; answering with the safe rule",
-                    mode_name(mode)
+                    mode
                 );
                 self.controllers.remove(idx);
                 Ok(self.safe_rule(mode, input))
@@ -520,11 +502,8 @@ impl Server {
                 self.controllers.push((key, c));
                 Ok(self.controllers.len() - 1)
             }
-            Ok(Err(e)) => Err(format!(
-                "cannot build the {} controller from this artifact: {e}",
-                mode_name(mode)
-            )),
-            Err(_) => Err(format!("building the {} controller panicked", mode_name(mode))),
+            Ok(Err(e)) => Err(format!("cannot build the {} controller from this artifact: {e}", mode)),
+            Err(_) => Err(format!("building the {} controller panicked", mode)),
         }
     }
 
@@ -568,17 +547,6 @@ impl Server {
                 m: vec![vec![0.0; 2 * h]; h],
             },
         }
-    }
-}
-
-fn mode_name(mode: Mode) -> String {
-    match mode {
-        Mode::Ddrmpc => "ddrmpc".into(),
-        Mode::DdrmpcLead => "ddrmpc-lead".into(),
-        Mode::DdrmpcLeadCs => "ddrmpc-lead-cs".into(),
-        Mode::DdrmpcRegime => "ddrmpc-regime".into(),
-        Mode::Cempc => "cempc".into(),
-        Mode::Rmpc { omega } => format!("rmpc (omega {omega})"),
     }
 }
 
@@ -779,31 +747,24 @@ fn parse_request(value: &Value, artifact: &Artifact) -> Result<Request, String> 
     };
     let (forecast_ambient_c, forecast_solar_w_m2) = parse_forecast(forecast, h, time_utc, step_s, artifact)?;
     let mode_text = match obj.get("mode") {
-        None => "ddrmpc",
+        None => Mode::Ddrmpc.name(),
         Some(Value::String(s)) => s.as_str(),
         Some(other) => return Err(format!("mode must be a string, got {}", type_name(other))),
     };
     let omega = obj.get("omega");
-    let mode = match mode_text {
-        "ddrmpc" | "ddrmpc-lead" | "ddrmpc-lead-cs" | "ddrmpc-regime" | "cempc" if omega.is_some() => {
-            return Err(format!("omega is only used with mode \"rmpc\", not {mode_text:?}"))
+    let mode = match Mode::from_name(mode_text, f64::NAN) {
+        None => {
+            let names: Vec<String> = Mode::names().map(|n| format!("{n:?}")).collect();
+            return Err(format!("mode {mode_text:?} is not one of {}", names.join(", ")));
         }
-        "ddrmpc" => Mode::Ddrmpc,
-        "ddrmpc-lead" => Mode::DdrmpcLead,
-        "ddrmpc-lead-cs" => Mode::DdrmpcLeadCs,
-        "ddrmpc-regime" => Mode::DdrmpcRegime,
-        "cempc" => Mode::Cempc,
-        "rmpc" => match omega {
+        Some(Mode::Rmpc { .. }) => match omega {
             Some(o) => Mode::Rmpc {
                 omega: number("omega", o, OMEGA_RANGE, "")?,
             },
             None => return Err("mode \"rmpc\" needs omega (the budget Ω, e.g. 6)".into()),
         },
-        other => {
-            return Err(format!(
-                "mode {other:?} is not one of \"ddrmpc\", \"ddrmpc-lead\", \"ddrmpc-lead-cs\", \"ddrmpc-regime\", \"cempc\", \"rmpc\""
-            ))
-        }
+        Some(_) if omega.is_some() => return Err(format!("omega is only used with mode \"rmpc\", not {mode_text:?}")),
+        Some(mode) => mode,
     };
     let measured = Measured {
         temp_c: obj

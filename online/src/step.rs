@@ -15,30 +15,8 @@ use crate::sets::{BudgetSet, SetError, SvcPolytope, WScale};
 use crate::solar::SolarRegime;
 use crate::worst_case::{Method, OracleSet, WorstCase, WorstCaseError, WorstCaseReport};
 
-/// Which uncertainty the step guards against.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Mode {
-    /// Data-driven sets D_amb × D_sol (SVC-WGIK), ARCHITECTURE §4.1.
-    Ddrmpc,
-    /// Lead-aware data-driven sets: a row that depends on the first k leads
-    /// is robust over the calibrated sets of the first k leads
-    /// (`SvcSet::prefixes`) instead of the projection of the joint set.
-    DdrmpcLead,
-    /// Lead-aware sets with the solar sets in clear-sky units
-    /// (`Sets::solar_clear_sky`): the solar error a row faces scales with
-    /// the clear-sky irradiance of each lead's hour (nearly nothing at night).
-    DdrmpcLeadCs,
-    /// Context-conditioned (Mondrian) clear-sky-unit solar sets
-    /// (`Sets::solar_regimes`): each hour the regime of the decision hour
-    /// ([`crate::solar::solar_regime`]) picks the lead-aware clear-sky set
-    /// fitted and calibrated on that regime; a regime without a set of its
-    /// own uses the pooled clear-sky set of `ddrmpc-lead-cs`.
-    DdrmpcRegime,
-    /// Certainty equivalence: w ≡ 0.
-    Cempc,
-    /// Budget set W_Ω = {Σ_m |w_m|/σ_m ≤ Ω}, ARCHITECTURE §4.3.
-    Rmpc { omega: f64 },
-}
+pub use crate::mode::Mode;
+pub use crate::policy::Policy;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ControllerOptions {
@@ -94,16 +72,6 @@ impl Status {
             Status::Fallback => "fallback",
         }
     }
-}
-
-/// Affine disturbance feedback u_j = h_j + Σ_{i<j} M_{j,i} w_i.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Policy {
-    /// h_j [W], j = 0..H−1.
-    pub h_w: Vec<f64>,
-    /// H rows of 2H entries: `m[j][2i]` [W per K of ambient error at lead i],
-    /// `m[j][2i + 1]` [W per W/m² of solar error at lead i]; zero for i ≥ j.
-    pub m: Vec<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]

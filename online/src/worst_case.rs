@@ -31,8 +31,8 @@ use crate::lp::robust::{svc_knapsack, Affine, PieceRows, Pieces};
 use crate::lp::sparse::LpBuilder;
 use crate::lp::{resolve_groups, GENERATED_SLOTS};
 use crate::model::{DiscreteModel, AIR, V_AMBIENT, V_GROUND, V_SOLAR, W_AMBIENT, W_SOLAR};
+use crate::policy::Policy;
 use crate::sets::SvcPolytope;
-use crate::step::Policy;
 
 /// The set a worst case is taken over, in physical units.
 #[derive(Debug, Clone, Copy)]
