@@ -514,6 +514,7 @@ fn recorded_winter_day_is_answered_hour_by_hour() {
         let mut keys: Vec<&str> = p.as_object().unwrap().keys().map(String::as_str).collect();
         keys.sort_unstable();
         let mut want = vec![
+            "artifact",
             "heating_w",
             "id",
             "iterations",
@@ -1009,13 +1010,15 @@ fn malformed_lines_between_valid_ones_get_one_error_each() {
                     .as_str()
                     .unwrap_or_else(|| panic!("expected an error line, got {a}"));
                 assert!(msg.contains(contains), "error {msg:?} does not say {contains:?}");
+                // The error, the artifact that answered, and the request's id if it had one.
                 let keys = a.as_object().unwrap().len();
+                assert!(a["artifact"]["sha256"].is_string(), "{a}");
                 match id {
                     Some(id) => {
                         assert_eq!(&a["id"], id, "{msg}");
-                        assert_eq!(keys, 2, "{a}");
+                        assert_eq!(keys, 3, "{a}");
                     }
-                    None => assert_eq!(keys, 1, "{a}"),
+                    None => assert_eq!(keys, 2, "{a}"),
                 }
             }
             Expect::Nothing => unreachable!(),

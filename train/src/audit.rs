@@ -29,7 +29,7 @@ use serde::Serialize;
 
 use crate::calibrate::{self, log_binomial_upper_tail, CALIB_SPACING_S};
 use crate::samples::{error_samples, ErrorSamples, SamplesError};
-use crate::site::Site;
+use crate::site::{Season, Site};
 
 /// Relative tolerance of the score recomputation (the fit and the audit run
 /// the same f on the same numbers; this only allows for another platform's libm).
@@ -42,6 +42,9 @@ pub const COVERAGE_CONFIDENCE: f64 = 0.95;
 pub enum AuditSeason {
     Train,
     Eval,
+    /// The hours of this span that the artifact neither trained nor
+    /// calibrated on (the deploy gate's check on the most recent days).
+    Unseen(Season),
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -420,10 +423,11 @@ pub fn audit(
     season: AuditSeason,
 ) -> Result<AuditReport, AuditError> {
     let h = artifact.horizon;
-    let train = error_samples(observations, forecasts, site, &site.train, h).map_err(|source| AuditError::Samples {
-        season: "train",
-        source,
-    })?;
+    let train =
+        crate::history::training_samples(observations, forecasts, site, h).map_err(|source| AuditError::Samples {
+            season: "train",
+            source,
+        })?;
     let (season_range, measured) = match season {
         AuditSeason::Train => (site.train, None),
         AuditSeason::Eval => (
@@ -433,6 +437,21 @@ pub fn audit(
                     .map_err(|source| AuditError::Samples { season: "eval", source })?,
             ),
         ),
+        AuditSeason::Unseen(range) => {
+            // Only the hours the artifact neither trained nor calibrated on.
+            let sets = &artifact.sets;
+            let seen: std::collections::HashSet<i64> = [&sets.ambient, &sets.solar]
+                .iter()
+                .flat_map(|s| s.train_hours_utc.iter().chain(&s.calib_hours_utc))
+                .copied()
+                .collect();
+            let all =
+                error_samples(observations, forecasts, site, &range, h).map_err(|source| AuditError::Samples {
+                    season: "recent",
+                    source,
+                })?;
+            (range, Some(crate::history::retain(all, |t| !seen.contains(&t))))
+        }
     };
     let measured = measured.as_ref().unwrap_or(&train);
     let (ambient, amb_in) = audit_set(
@@ -680,12 +699,65 @@ fn write_set(f: &mut std::fmt::Formatter<'_>, s: &SetAudit) -> std::fmt::Result 
     Ok(())
 }
 
+impl AuditReport {
+    /// Every check of the report, its own and each set's.
+    pub fn all_checks(&self) -> Vec<&Check> {
+        self.checks
+            .iter()
+            .chain(&self.ambient.checks)
+            .chain(&self.solar.checks)
+            .chain(self.solar_clear_sky.iter().flat_map(|s| &s.checks))
+            .chain(
+                self.solar_regimes
+                    .iter()
+                    .flat_map(|g| g.checks.iter().chain(g.set.iter().flat_map(|s| &s.checks))),
+            )
+            .collect()
+    }
+
+    /// The failed checks as `name: detail`, in report order.
+    pub fn failed_checks(&self) -> Vec<String> {
+        self.all_checks()
+            .into_iter()
+            .filter(|c| !c.ok)
+            .map(|c| format!("{}: {}", c.name, c.detail))
+            .collect()
+    }
+
+    /// One line: the measured coverage of each set.
+    pub fn coverage_line(&self) -> String {
+        let mut parts = vec![
+            format!(
+                "ambient {}/{}",
+                self.ambient.coverage.inside, self.ambient.coverage.samples
+            ),
+            format!("solar {}/{}", self.solar.coverage.inside, self.solar.coverage.samples),
+        ];
+        if let Some(cs) = &self.solar_clear_sky {
+            parts.push(format!("clear-sky {}/{}", cs.coverage.inside, cs.coverage.samples));
+        }
+        format!(
+            "coverage on {} .. {}: {} inside",
+            self.season_utc[0],
+            self.season_utc[1],
+            parts.join(", ")
+        )
+    }
+}
+
 impl std::fmt::Display for AuditReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
             f,
-            "audit of site {} on the {:?} season {} .. {}",
-            self.site, self.season, self.season_utc[0], self.season_utc[1]
+            "audit of site {} on the {} season {} .. {}",
+            self.site,
+            match self.season {
+                AuditSeason::Train => "Train",
+                AuditSeason::Eval => "Eval",
+                AuditSeason::Unseen(_) => "unseen recent",
+            },
+            self.season_utc[0],
+            self.season_utc[1]
         )?;
         let mark = |ok: bool| if ok { "ok  " } else { "FAIL" };
         for c in &self.checks {

@@ -28,7 +28,7 @@ use crate::discretize::{greenhouse_model, ModelError};
 use crate::kalman::{steady_state_estimator, KalmanError, NoiseAssumptions};
 use crate::observations::{read_observations_csv, ObservationsError};
 use crate::rc::NodeResolution;
-use crate::samples::{error_samples, ErrorSamples, SamplesError};
+use crate::samples::{ErrorSamples, SamplesError};
 use crate::site::{Season, Site};
 use crate::svc::{self, fit_svc, SmoSettings, SvcError};
 
@@ -75,6 +75,9 @@ pub struct FitOptions {
     /// Also solve each training QP with clarabel and report the objective
     /// difference (slow for large N: P is dense).
     pub check_solver: bool,
+    /// The history rule of a rolling fit (recorded in the provenance; the
+    /// spans themselves are the site's `train_spans`).
+    pub history: Option<crate::history::HistoryRule>,
 }
 
 impl Default for FitOptions {
@@ -95,6 +98,7 @@ impl Default for FitOptions {
             regime_clear_index_min: 0.9,
             regime_min_train: 100,
             check_solver: false,
+            history: None,
         }
     }
 }
@@ -399,11 +403,10 @@ fn season_text(s: &Season) -> String {
 
 /// The training season's error samples (the same call the audit makes).
 pub fn training_samples(site: &Site, inputs: &FitInputs, horizon: usize) -> Result<ErrorSamples, FitError> {
-    Ok(error_samples(
+    Ok(crate::history::training_samples(
         &inputs.observations,
         &inputs.forecasts,
         site,
-        &site.train,
         horizon,
     )?)
 }
@@ -481,7 +484,7 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         CalibrationDesign::Fixed(n) => format!("fixed {n}"),
         CalibrationDesign::Daily => "daily (25 h stride)".to_string(),
     };
-    let settings: Vec<(String, String)> = vec![
+    let mut settings: Vec<(String, String)> = vec![
         ("nu".into(), options.nu.to_string()),
         ("max_train".into(), options.max_train.to_string()),
         ("calibration".into(), design),
@@ -521,6 +524,13 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
             options.noise.measurement_std_k.to_string(),
         ),
     ];
+    if site.train_spans != [site.train] {
+        // A rolling fit (ARCHITECTURE §3.6): the spans it learned from.
+        settings.push(("train_spans_utc".into(), crate::history::spans_text(&site.train_spans)));
+        if let Some(rule) = &options.history {
+            settings.push(("history_rule".into(), rule.to_string()));
+        }
+    }
     let dt_s = model.dt_s;
     let artifact = Artifact {
         format_version: FORMAT_VERSION,

@@ -38,7 +38,7 @@ use faer::Mat;
 use crate::calibrate::{self, CalibrationDesign, CalibrationError};
 use crate::fit::FitOptions;
 use crate::observations::{read_observations_csv, write_file_atomic, ObservationRow, ObservationsError};
-use crate::samples::{error_samples, SamplesError};
+use crate::samples::SamplesError;
 use crate::simulate::data::{read_forecast_archive, ArchiveRow, DataError};
 use crate::site::{Season, Site};
 
@@ -444,12 +444,13 @@ fn fit_variable<F: Copy>(
     variable: Variable,
     candidates: &[(&'static str, &'static [F])],
     options: &MosOptions,
-    season: &Season,
+    spans: &[Season],
     to_designs: ToDesigns<'_, F>,
     scores: &mut Vec<CandidateScore>,
 ) -> Result<Chosen<F>, MosError> {
     let week = 7 * 86_400;
-    let even_week = |t: i64| ((t - season.start_utc).div_euclid(week)) % 2 == 0;
+    let first = spans.first().map_or(0, |s| s.start_utc);
+    let even_week = |t: i64| ((t - first).div_euclid(week)) % 2 == 0;
     let name = if variable == Variable::Temp { "temp" } else { "solar" };
     let clip = variable == Variable::Solar;
     let mut best: Option<(f64, usize)> = None;
@@ -463,7 +464,7 @@ fn fit_variable<F: Copy>(
                     lead: k,
                     n: f.len(),
                     p: f.p,
-                    season: season_text(season),
+                    season: spans_text(spans),
                 });
             }
             rmse.push(v.rmse(&f.solve(), clip));
@@ -489,14 +490,14 @@ fn fit_variable<F: Copy>(
     })
 }
 
-fn season_text(s: &Season) -> String {
-    format!("{} .. {}", format_utc(s.start_utc), format_utc(s.end_utc))
+fn spans_text(spans: &[Season]) -> String {
+    crate::history::spans_text(spans)
 }
 
 /// Fit the post-processing on the training season's issues (see the module docs).
 pub fn fit_post_processing(
     all_issues: &[Issue],
-    season: &Season,
+    spans: &[Season],
     held_out: &[i64],
     location: (f64, f64),
     options: &MosOptions,
@@ -504,7 +505,7 @@ pub fn fit_post_processing(
     let h = options.horizon;
     let eligible: Vec<&Issue> = all_issues
         .iter()
-        .filter(|i| season.contains(i.time_utc) && !near_held_out(i.time_utc, held_out, h))
+        .filter(|i| spans.iter().any(|s| s.contains(i.time_utc)) && !near_held_out(i.time_utc, held_out, h))
         .filter(|i| i.truth.is_some() && i.measured.temp_c.is_some() && i.measured.ghi_w_m2.is_some())
         .collect();
     let mut scores = Vec::new();
@@ -516,7 +517,7 @@ pub fn fit_post_processing(
         Variable::Temp,
         &TEMP_CANDIDATES,
         options,
-        season,
+        spans,
         &temp_designs,
         &mut scores,
     )?;
@@ -524,7 +525,7 @@ pub fn fit_post_processing(
         Variable::Solar,
         &SOLAR_CANDIDATES,
         options,
-        season,
+        spans,
         &solar_designs,
         &mut scores,
     )?;
@@ -534,7 +535,7 @@ pub fn fit_post_processing(
         solar_choice: solar.name,
         eligible_issues: eligible.len(),
         held_out_hours: held_out.len(),
-        season: season_text(season),
+        season: spans_text(spans),
     };
     let provenance = vec![
         ("method".to_string(), "ordinary least squares per lead".to_string()),
@@ -665,12 +666,12 @@ pub fn prepare_post_processing(
     options: &MosOptions,
 ) -> Result<PostProcessedSite, MosError> {
     let location = (site.latitude_deg, site.longitude_deg);
-    let train = error_samples(observations, provider, site, &site.train, options.horizon)?;
+    let train = crate::history::training_samples(observations, provider, site, options.horizon)?;
     let held_out = held_out_hours(&train.decision_hours_utc, options)?;
     let rows = read_observations_csv(observations)?;
     let archive = read_forecast_archive(provider)?;
     let all = issues(&rows, &archive, location, options.horizon);
-    let (model, report) = fit_post_processing(&all, &site.train, &held_out, location, options)?;
+    let (model, report) = fit_post_processing(&all, &site.train_spans, &held_out, location, options)?;
     let forecasts_path = work.join(POST_PROCESSED_FILE);
     let text = archive_csv(&post_processed_rows(&model, &all, location));
     write_file_atomic(&forecasts_path, text.as_bytes()).map_err(|source| MosError::Write {

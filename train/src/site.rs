@@ -40,7 +40,7 @@ use thiserror::Error;
 pub const DEFAULT_GROUND_C: f64 = 18.0;
 
 /// A span of decision hours, UTC, [start_utc, end_utc).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct Season {
     pub start_utc: i64,
     /// Exclusive.
@@ -114,10 +114,18 @@ pub struct Site {
     /// Local standard time = UTC + `utc_offset_h` hours (no daylight saving).
     pub utc_offset_h: i32,
     pub ground_c: f64,
+    /// The training season of the site file, or for a rolling fit the hull
+    /// of its history spans.
     pub train: Season,
+    /// The decision hours the sets are trained and calibrated on, sorted and
+    /// disjoint: `[train]` for the site file's season, the history rule's
+    /// spans for a rolling fit ([`crate::history`]).
+    pub train_spans: Vec<Season>,
     pub eval: Season,
     pub weather: WeatherSource,
     pub irradiance: Option<IrradianceSource>,
+    /// Hours to import besides the seasons (empty for a site file as it is).
+    pub extra_import: Vec<Season>,
     /// The site file this was loaded from.
     pub path: PathBuf,
 }
@@ -379,17 +387,45 @@ impl Site {
             utc_offset_h: raw.utc_offset_h,
             ground_c,
             train,
+            train_spans: vec![train],
             eval,
             weather,
             irradiance,
+            extra_import: Vec::new(),
             path: path.to_path_buf(),
         })
     }
 
-    /// The seasons whose hours the importer must produce: train and eval,
-    /// merged where they overlap or touch, sorted.
+    /// The site trained on `spans` (sorted, disjoint, not empty) instead of
+    /// its training season: a rolling fit.
+    pub fn with_train_spans(&self, spans: Vec<Season>) -> Site {
+        assert!(!spans.is_empty(), "a site trains on at least one span");
+        let hull = Season {
+            start_utc: spans[0].start_utc,
+            end_utc: spans[spans.len() - 1].end_utc,
+        };
+        Site {
+            train: hull,
+            train_spans: spans,
+            ..self.clone()
+        }
+    }
+
+    /// The site with `extra` hours imported besides its seasons (a rolling
+    /// evaluation's history before the evaluation season).
+    pub fn with_extra_import(&self, extra: Vec<Season>) -> Site {
+        Site {
+            extra_import: extra,
+            ..self.clone()
+        }
+    }
+
+    /// The seasons whose hours the importer must produce: the training
+    /// spans, eval and any extra hours, merged where they overlap or touch, sorted.
     pub fn import_seasons(&self) -> Vec<Season> {
-        let mut s = vec![self.train, self.eval];
+        let mut s = vec![self.eval];
+        s.extend(self.train_spans.iter().copied());
+        s.extend(self.extra_import.iter().copied());
         s.sort_by_key(|x| x.start_utc);
         let mut out: Vec<Season> = Vec::new();
         for x in s {

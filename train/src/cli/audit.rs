@@ -52,6 +52,11 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let artifact = load(&args.artifact)?;
     let site = Site::load(&args.site)?;
+    // A rolling artifact is audited on the spans it learned from.
+    let site = match crate::history::recorded_spans(&artifact) {
+        Some(spans) if !spans.is_empty() => site.with_train_spans(spans),
+        _ => site,
+    };
     let (observations, forecasts) = site_inputs(
         &site,
         args.observations.as_deref(),

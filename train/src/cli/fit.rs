@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use ddrmpc_online::encoding::{encode, validate, write_atomic};
-use ddrmpc_online::time::parse_utc;
+use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
 
 use crate::calibrate::{self, CalibrationDesign};
 use crate::cli::data::prepare_site;
@@ -16,6 +16,7 @@ use ddrmpc_online::artifact::Artifact;
 
 use crate::cli::data::Forecaster;
 use crate::fit::{fit, FitInputs, FitOptions, PostProcessed, SetSummary};
+use crate::history::{parse_window, rolling_site, spans_text, HistoryRule};
 use crate::mos::{
     prepare_post_processing, write_post_processed_archive, MosOptions, PostProcessedSite, POST_PROCESSED_FILE,
 };
@@ -85,9 +86,58 @@ pub struct Args {
     /// Also solve each training QP with clarabel and print how far SMO is from it.
     #[arg(long)]
     pub check_solver: bool,
+    /// A rolling fit: train on the hours observed up to this time
+    /// (`YYYY-MM-DDTHH:MM:SSZ`, on the hour) by the history rule of
+    /// `--window` / `--prior-years`, instead of the site file's training season.
+    #[arg(long)]
+    pub until: Option<String>,
+    /// Rolling fit: the recent window before `--until` (`60d`), or `all`
+    /// (every hour from the start of the site file's training season).
+    #[arg(long, default_value = "60d", requires = "until")]
+    pub window: String,
+    /// Rolling fit: also the same calendar weeks of this many earlier years.
+    #[arg(long, default_value_t = 0, requires = "until")]
+    pub prior_years: u32,
+    /// Rolling fit: length of each earlier year's window, centred on the same date.
+    #[arg(long, default_value = "60d", requires = "until")]
+    pub prior_window: String,
     /// Artifact to write.
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
+}
+
+/// A rolling fit's time and history rule, from the arguments.
+pub fn rolling_args(args: &Args) -> anyhow::Result<Option<(i64, HistoryRule)>> {
+    let Some(text) = &args.until else {
+        return Ok(None);
+    };
+    let until = parse_utc(text).with_context(|| format!("--until {text:?}"))?;
+    if until % HOUR_S != 0 {
+        anyhow::bail!("--until {text:?}: must be on the hour");
+    }
+    let recent = parse_window(&args.window)?;
+    let prior = if args.prior_years > 0 {
+        parse_window(&args.prior_window)?.ok_or_else(|| anyhow::anyhow!("--prior-window must be a number of days"))?
+    } else {
+        0
+    };
+    Ok(Some((until, HistoryRule::new(recent, args.prior_years, prior)?)))
+}
+
+/// What a fit wrote and what its sets are about.
+pub struct FitDone {
+    pub artifact: Artifact,
+    pub bytes: usize,
+    /// The site as trained: the rolling spans for a rolling fit.
+    pub site: Site,
+    pub observations: PathBuf,
+    /// The archive the sets are about (post-processed unless `--forecaster baseline`).
+    pub forecasts: PathBuf,
+    pub rolling: Option<(i64, HistoryRule)>,
+    /// Decision hours the sets were learned from (training and calibration).
+    pub samples: usize,
+    /// One line per set (SV counts, θ, k*, SMO).
+    pub summary: String,
 }
 
 /// Observation and forecast files for `site`: the given ones, or imported and
@@ -177,10 +227,49 @@ fn summary_line(s: &SetSummary) -> String {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
+    let done = fit_to_file(&args)?;
+    let a = &done.artifact;
+    let site = &done.site;
+    println!(
+        "site {}: {} training samples, seed {}",
+        site.name, done.samples, args.seed
+    );
+    if let Some((until, rule)) = &done.rolling {
+        println!(
+            "rolling fit up to {}: history {rule}; spans {}",
+            format_utc(*until),
+            spans_text(&site.train_spans)
+        );
+    }
+    print!("{}", done.summary);
+    for (name, s) in [("ambient", &a.sets.ambient), ("solar", &a.sets.solar)] {
+        println!(
+            "{}",
+            calibrate::guarantee_statement(name, s.n_calib, s.order_statistic_k, s.epsilon, s.beta)
+        );
+    }
+    println!(
+        "{}",
+        calibrate::joint_guarantee_statement(
+            a.sets.ambient.epsilon,
+            a.sets.solar.epsilon,
+            a.sets.ambient.beta,
+            a.sets.solar.beta
+        )
+    );
+    println!("wrote {} ({} bytes)", args.output.display(), done.bytes);
+    eprintln!("fit took {:.2} s", started.elapsed().as_secs_f64());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Fit as `args` say and write the artifact to `args.output` atomically.
+pub fn fit_to_file(args: &Args) -> anyhow::Result<FitDone> {
     let site = Site::load(&args.site)?;
-    let created_at_utc = match &args.created_at {
-        Some(text) => Some(parse_utc(text).with_context(|| format!("--created-at {text:?}"))?),
-        None => None,
+    let rolling = rolling_args(args)?;
+    let created_at_utc = match (&args.created_at, &rolling) {
+        (Some(text), _) => Some(parse_utc(text).with_context(|| format!("--created-at {text:?}"))?),
+        (None, Some((until, _))) => Some(*until),
+        (None, None) => None,
     };
     let options = FitOptions {
         nu: args.nu,
@@ -196,16 +285,34 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         created_at_utc,
         check_solver: args.check_solver,
         regimes: args.regimes,
+        history: rolling.map(|(_, rule)| rule),
         ..FitOptions::default()
     };
     options.check()?;
-    let (observations, forecasts) = site_inputs(
-        &site,
-        args.observations.as_deref(),
-        args.forecasts.as_deref(),
-        args.work.as_deref(),
-        args.horizon,
-    )?;
+    let (site, observations, forecasts) = match &rolling {
+        None => {
+            let (o, f) = site_inputs(
+                &site,
+                args.observations.as_deref(),
+                args.forecasts.as_deref(),
+                args.work.as_deref(),
+                args.horizon,
+            )?;
+            (site, o, f)
+        }
+        Some((until, rule)) => {
+            let spans = rule.spans(*until, args.horizon, site.train.start_utc);
+            let wide = site.with_train_spans(if spans.is_empty() { vec![site.train] } else { spans });
+            let (o, f, gaps) = match (args.observations.as_deref(), args.forecasts.as_deref()) {
+                (Some(o), Some(f)) => (o.to_path_buf(), f.to_path_buf(), Vec::new()),
+                _ => {
+                    let p = prepare_site(&wide, &work_dir(&site, args.work.as_deref()), args.horizon)?;
+                    (p.observations_path, p.forecasts_path, p.import_report.long_gaps)
+                }
+            };
+            (rolling_site(&site, rule, *until, args.horizon, &gaps)?, o, f)
+        }
+    };
     let (forecasts, post_processing) = match args.forecaster {
         Forecaster::Baseline => (forecasts, None),
         Forecaster::Mos => {
@@ -227,41 +334,39 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         spec: args.spec.clone().unwrap_or_else(default_spec_path),
         post_processing,
     };
-    let fitted = fit(&site, &inputs, &options).with_context(|| format!("fitting site {}", args.site.display()))?;
+    let sets_forecasts = inputs.forecasts.clone();
+    let fitted = fit(&site, &inputs, &options).with_context(|| match &rolling {
+        Some((until, rule)) => format!(
+            "fitting site {} on history {rule} up to {} (spans {})",
+            args.site.display(),
+            format_utc(*until),
+            spans_text(&site.train_spans)
+        ),
+        None => format!("fitting site {}", args.site.display()),
+    })?;
     validate(&fitted.artifact).context("the fitted artifact does not validate")?;
     let bytes = encode(&fitted.artifact);
     write_atomic(&args.output, &bytes).with_context(|| format!("writing {}", args.output.display()))?;
-
-    let a = &fitted.artifact;
-    println!(
-        "site {}: {} training-season samples, seed {}",
-        site.name, fitted.samples, options.seed
-    );
-    println!("{}", summary_line(&fitted.ambient));
-    println!("{}", summary_line(&fitted.solar));
-    println!("{}", summary_line(&fitted.solar_clear_sky));
+    let mut summary = String::new();
+    for s in [&fitted.ambient, &fitted.solar, &fitted.solar_clear_sky] {
+        summary.push_str(&summary_line(s));
+        summary.push('\n');
+    }
     for (g, s) in &fitted.regimes {
         match s {
-            Ok(s) => println!("{}", summary_line(s)),
-            Err(why) => println!("solar regime {}: pooled clear-sky set ({why})", g.name()),
+            Ok(s) => summary.push_str(&summary_line(s)),
+            Err(why) => summary.push_str(&format!("solar regime {}: pooled clear-sky set ({why})", g.name())),
         }
+        summary.push('\n');
     }
-    for (name, s) in [("ambient", &a.sets.ambient), ("solar", &a.sets.solar)] {
-        println!(
-            "{}",
-            calibrate::guarantee_statement(name, s.n_calib, s.order_statistic_k, s.epsilon, s.beta)
-        );
-    }
-    println!(
-        "{}",
-        calibrate::joint_guarantee_statement(
-            a.sets.ambient.epsilon,
-            a.sets.solar.epsilon,
-            a.sets.ambient.beta,
-            a.sets.solar.beta
-        )
-    );
-    println!("wrote {} ({} bytes)", args.output.display(), bytes.len());
-    eprintln!("fit took {:.2} s", started.elapsed().as_secs_f64());
-    Ok(ExitCode::SUCCESS)
+    Ok(FitDone {
+        samples: fitted.samples,
+        artifact: fitted.artifact,
+        bytes: bytes.len(),
+        site,
+        observations: inputs.observations,
+        forecasts: sets_forecasts,
+        rolling,
+        summary,
+    })
 }

@@ -14,6 +14,7 @@ pub mod import;
 pub mod inspect;
 pub mod log;
 pub mod model;
+pub mod retrain;
 pub mod run;
 pub mod simulate;
 
@@ -37,6 +38,8 @@ pub enum Command {
     Data(data::Args),
     /// Fit and calibrate the uncertainty sets; write the artifact.
     Fit(fit::Args),
+    /// The cron job: a rolling fit, a deploy gate (audit and recent coverage), an atomic replace with history.
+    Retrain(retrain::Args),
     /// Print an artifact, for people or (with --json) for tools.
     Inspect(inspect::Args),
     /// Recompute and check an artifact's calibration guarantee.
@@ -64,6 +67,7 @@ pub fn main() -> ExitCode {
         Command::Forecast(a) => forecast::run(a),
         Command::Data(a) => data::run(a),
         Command::Fit(a) => fit::run(a),
+        Command::Retrain(a) => retrain::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Audit(a) => audit::run(a),
         Command::Simulate(a) => simulate::run(a),

@@ -7,7 +7,7 @@
 //! `simulate` (tables, trajectories, `summary.json`).
 
 use std::num::NonZeroUsize;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Instant;
@@ -21,10 +21,19 @@ use crate::cli::data::{prepare_site, Forecaster};
 use crate::cli::fit::post_process;
 use crate::cli::simulate::{default_threads, evaluate, strategy_names, EvalRequest};
 use crate::fit::{fit, FitInputs, FitOptions, PostProcessed};
+use crate::history::{parse_window, spans_text, HistoryRule};
+use crate::nightly::{
+    aci_scales, history_import, midnights, nightly_strategies, report_markdown, retrain_nightly, scaled,
+    season_coverage, spliced_weather, Aci, NightlyInputs, NightlyOptions,
+};
 use crate::observations::write_file_atomic;
+use crate::simulate::progress::Progress;
+use crate::simulate::report::{write_reports, ReportContext};
+use crate::simulate::simulate_strategies;
 use crate::simulate::SimulateConfig;
 use crate::site::Site;
 use crate::spec::default_spec_path;
+use ddrmpc_online::time::{format_utc, HOUR_S};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -67,6 +76,38 @@ pub struct Args {
     /// Worker threads for the simulation [default: available cores].
     #[arg(long)]
     pub threads: Option<NonZeroUsize>,
+    /// `nightly`: refit the post-processing and every set at each local
+    /// midnight of the evaluation season on the history rule below, and let
+    /// each night's artifacts decide the next day (ARCHITECTURE §8.3).
+    #[arg(long, value_enum, default_value_t = Retrain::Frozen)]
+    pub retrain: Retrain,
+    /// Nightly retraining: the recent window (`60d`, or `all` since the training season).
+    #[arg(long, default_value = "60d")]
+    pub window: String,
+    /// Nightly retraining: also the same calendar weeks of this many earlier years.
+    #[arg(long, default_value_t = 0)]
+    pub prior_years: u32,
+    /// Nightly retraining: length of each earlier year's window.
+    #[arg(long, default_value = "60d")]
+    pub prior_window: String,
+    /// Nightly retraining: also run DDRMPC, DDRMPC_lead and DDRMPC_lcs (those
+    /// given) with each set's θ steered by the realized misses of the days
+    /// before, one variant `<name>_aci<γ>` per adaptive step γ (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub aci_gamma: Vec<f64>,
+}
+
+/// The strategies `--aci-gamma` runs adapted: the ε = 0.05 points of each
+/// family on the 45-sample artifact (the `_e10` … points recalibrate θ
+/// from the stored scores, the `_wide` ones use the daily artifact).
+const ADAPTED: [&str; 3] = ["DDRMPC", "DDRMPC_lead", "DDRMPC_lcs"];
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Retrain {
+    /// The sets fitted once on the training season decide the whole season.
+    Frozen,
+    /// Refit every night on the history rule.
+    Nightly,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -81,6 +122,29 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     options.check()?;
 
+    let nightly = match args.retrain {
+        Retrain::Frozen => None,
+        Retrain::Nightly => {
+            let recent = parse_window(&args.window)?;
+            let prior = if args.prior_years > 0 {
+                parse_window(&args.prior_window)?
+                    .ok_or_else(|| anyhow::anyhow!("--prior-window must be a number of days"))?
+            } else {
+                0
+            };
+            let rule = HistoryRule::new(recent, args.prior_years, prior)?;
+            if let Some(g) = args.aci_gamma.iter().find(|g| !(g.is_finite() && **g > 0.0)) {
+                anyhow::bail!("--aci-gamma {g}: must be a positive number");
+            }
+            let season_hours = site.eval.hours();
+            let nights = midnights(&site.eval, args.hours.unwrap_or(season_hours).min(season_hours));
+            Some((rule, nights))
+        }
+    };
+    let site = match &nightly {
+        Some((rule, nights)) => site.with_extra_import(history_import(&site, rule, nights, options.horizon)),
+        None => site,
+    };
     let prepared = prepare_site(&site, out, options.horizon)?;
     eprintln!(
         "imported {} observation hours into {}",
@@ -164,24 +228,152 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         );
     }
 
+    let config = SimulateConfig {
+        strategies: strategy_names(&args.strategies, true, args.regimes),
+        ventilation: !args.no_ventilation,
+        physical_bounds: !args.no_physical_bounds,
+        plant_nodes_per_layer: args.plant_nodes_per_layer,
+        spec_path: spec.clone(),
+        threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),
+    };
+    if let Some((rule, nights)) = nightly {
+        let inputs = NightlyInputs {
+            site: &site,
+            observations: &prepared.observations_path,
+            observation_rows: &prepared.observations,
+            provider_forecasts: &prepared.forecasts_path,
+            spec: &spec,
+            gaps: &prepared.import_report.long_gaps,
+            options: &options,
+            work: &out.join("nights"),
+            frozen: (artifact.clone(), wide.clone()),
+        };
+        let opts = NightlyOptions {
+            rule,
+            aci: args
+                .aci_gamma
+                .iter()
+                .map(|&gamma| Aci {
+                    gamma,
+                    target: options.epsilon,
+                })
+                .collect(),
+            post_process: args.forecaster == Forecaster::Mos,
+            threads: config.threads,
+        };
+        return run_nightly(&inputs, &opts, &nights, &config, out, started);
+    }
     let req = EvalRequest {
         site: &site,
         observations: &prepared.observations_path,
         forecasts: &forecasts,
         season: site.eval,
         hours: args.hours,
-        config: SimulateConfig {
-            strategies: strategy_names(&args.strategies, true, args.regimes),
-            ventilation: !args.no_ventilation,
-            physical_bounds: !args.no_physical_bounds,
-            plant_nodes_per_layer: args.plant_nodes_per_layer,
-            spec_path: spec,
-            threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),
-        },
+        config,
         out,
     };
     let (_, written) = evaluate(&req, artifact, Some(wide))?;
     print!("{}", written.tables_markdown);
+    eprintln!(
+        "run took {:.1} s; reports in {}",
+        started.elapsed().as_secs_f64(),
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The evaluation with nightly retraining: retrain, simulate with the
+/// nights' artifacts, write the usual reports plus `nightly.md` / `nightly.json`.
+fn run_nightly(
+    inputs: &NightlyInputs,
+    opts: &NightlyOptions,
+    nights: &[(i64, usize)],
+    config: &SimulateConfig,
+    out: &Path,
+    started: Instant,
+) -> anyhow::Result<ExitCode> {
+    let t0 = Instant::now();
+    let mut last = usize::MAX;
+    let retrained = retrain_nightly(inputs, opts, nights, |done, total| {
+        if done != last && (done % 10 == 0 || done == total) {
+            eprintln!("retrained {done}/{total} nights");
+            last = done;
+        }
+    })?;
+    eprintln!("nightly retraining took {:.1} s", t0.elapsed().as_secs_f64());
+    let epsilon = inputs.options.epsilon;
+    let coverage = season_coverage(&retrained, None, epsilon);
+    let mut list = nightly_strategies(&config.strategies, &retrained)?;
+    let mut adapted = Vec::new();
+    for aci in &opts.aci {
+        let scales = aci_scales(&retrained, aci);
+        let cov = season_coverage(&retrained, Some(&scales), epsilon);
+        let nights: Vec<_> = retrained
+            .iter()
+            .enumerate()
+            .map(|(j, n)| {
+                let mut n = n.clone();
+                n.artifact = Arc::new(scaled(
+                    &n.artifact,
+                    scales.ambient[j],
+                    scales.solar[j],
+                    scales.clear_sky[j],
+                ));
+                n
+            })
+            .collect();
+        let names: Vec<String> = config
+            .strategies
+            .iter()
+            .filter(|n| ADAPTED.contains(&n.as_str()))
+            .cloned()
+            .collect();
+        if !names.is_empty() {
+            for mut s in nightly_strategies(&names, &nights)? {
+                s.name = format!("{}_aci{}", s.name, aci.gamma);
+                list.push(s);
+            }
+        }
+        adapted.push((*aci, scales, cov));
+    }
+    let weather = spliced_weather(&retrained);
+    let reference = retrained[0].artifact.clone();
+    let mut progress = Progress::stderr(list.len(), weather.len());
+    let sim = simulate_strategies(&reference, list, weather, config, |done, _| progress.tick(done))?;
+    progress.finish();
+    let site = inputs.site;
+    let end = nights
+        .last()
+        .map_or(site.eval.start_utc, |&(m, h)| m + h as i64 * HOUR_S);
+    let ctx = ReportContext {
+        site: site.name.clone(),
+        train_season: [
+            format!("nightly: {}", opts.rule),
+            format_utc(nights.first().map_or(site.eval.start_utc, |n| n.0)),
+        ],
+        eval_season: [format_utc(site.eval.start_utc), format_utc(end)],
+    };
+    let written = write_reports(out, &sim, &reference, &ctx)
+        .with_context(|| format!("writing the reports into {}", out.display()))?;
+    let md = report_markdown(&retrained, &opts.rule, &coverage, &adapted);
+    let md_path = out.join("nightly.md");
+    write_file_atomic(&md_path, md.as_bytes()).with_context(|| format!("writing {}", md_path.display()))?;
+    let json = serde_json::json!({
+        "history_rule": opts.rule.to_string(),
+        "aci": adapted.iter().map(|(a, s, c)| serde_json::json!({"rule": a, "scales": s, "coverage": c})).collect::<Vec<_>>(),
+        "coverage": coverage,
+        "nights": retrained.iter().map(|n| serde_json::json!({
+            "start_utc": format_utc(n.start_utc),
+            "fit_s": n.fit_s,
+            "spans": spans_text(&n.spans),
+            "kept_previous": n.kept_previous,
+        })).collect::<Vec<_>>(),
+    });
+    let json_path = out.join("nightly.json");
+    write_file_atomic(&json_path, format!("{json:#}\n").as_bytes())
+        .with_context(|| format!("writing {}", json_path.display()))?;
+    print!("{}", written.tables_markdown);
+    print!("\n{md}");
     eprintln!(
         "run took {:.1} s; reports in {}",
         started.elapsed().as_secs_f64(),

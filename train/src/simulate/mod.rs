@@ -157,13 +157,28 @@ pub fn simulate(
     wide: Option<&Arc<Artifact>>,
     weather: EvalWeather,
     config: &SimulateConfig,
-    mut on_tick: impl FnMut(usize, usize),
+    on_tick: impl FnMut(usize, usize),
 ) -> Result<Simulation, SimulateError> {
     if config.strategies.is_empty() {
         return Err(SimulateError::NoStrategies);
     }
-    let plant = build_plant(artifact, config)?;
     let list: Vec<Strategy> = strategies::strategies(&config.strategies, artifact, wide)?;
+    simulate_strategies(artifact, list, weather, config, on_tick)
+}
+
+/// Run the given strategies (built already, e.g. with nightly switches) over
+/// `weather`; `artifact` gives the plant's model, the schedule and Δt.
+pub fn simulate_strategies(
+    artifact: &Arc<Artifact>,
+    list: Vec<Strategy>,
+    weather: EvalWeather,
+    config: &SimulateConfig,
+    mut on_tick: impl FnMut(usize, usize),
+) -> Result<Simulation, SimulateError> {
+    if list.is_empty() {
+        return Err(SimulateError::NoStrategies);
+    }
+    let plant = build_plant(artifact, config)?;
     // The closed loop applies the heating only: no worst-case report.
     let options = ControllerOptions {
         physical_bounds: config.physical_bounds,

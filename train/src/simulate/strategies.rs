@@ -86,6 +86,9 @@ pub struct Strategy {
     pub kind: Kind,
     /// The controller's artifact (for RBC: only its schedule is used).
     pub artifact: Arc<Artifact>,
+    /// Nightly retraining: from each hour (sorted), the controller is
+    /// rebuilt from that artifact; empty for frozen sets.
+    pub switches: Vec<(i64, Arc<Artifact>)>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -156,6 +159,7 @@ pub fn strategies(
             name: name.clone(),
             kind,
             artifact: artifact.clone(),
+            switches: Vec::new(),
         };
         let s = match name.as_str() {
             "PB" => mk(Kind::PerfectForecast, artifact),
@@ -240,16 +244,20 @@ pub fn run_strategy(
     let artifact = &*strategy.artifact;
     let schedule: &Schedule = &artifact.schedule;
     let h = weather.horizon;
-    let mut controller = match &strategy.kind {
-        Kind::PerfectForecast => Some(Controller::new(artifact, Mode::Cempc, options)),
-        Kind::Mpc(mode) => Some(Controller::new(artifact, *mode, options)),
-        Kind::RuleBased { .. } => None,
-    }
-    .transpose()
-    .map_err(|source| StrategyError::Controller {
-        name: strategy.name.clone(),
-        source,
-    })?;
+    let build = |artifact: &Artifact| {
+        match &strategy.kind {
+            Kind::PerfectForecast => Some(Controller::new(artifact, Mode::Cempc, options)),
+            Kind::Mpc(mode) => Some(Controller::new(artifact, *mode, options)),
+            Kind::RuleBased { .. } => None,
+        }
+        .transpose()
+        .map_err(|source| StrategyError::Controller {
+            name: strategy.name.clone(),
+            source,
+        })
+    };
+    let mut controller = build(artifact)?;
+    let mut next_switch = 0;
     if let Some(c) = &controller {
         if c.horizon() != h {
             return Err(StrategyError::Controller {
@@ -278,6 +286,17 @@ pub fn run_strategy(
     let mut scratch = Vec::with_capacity(x.len());
     for i in 0..n {
         let t = weather.hours_utc[i];
+        let mut switched = None;
+        while let Some((from, a)) = strategy.switches.get(next_switch) {
+            if *from > t {
+                break;
+            }
+            switched = Some(a);
+            next_switch += 1;
+        }
+        if let Some(a) = switched {
+            controller = build(a)?;
+        }
         plant.controller_state(&x, &mut xc);
         for (k, f) in floors.iter_mut().enumerate() {
             *f = schedule.floor_c(t + (k as i64 + 1) * HOUR_S);

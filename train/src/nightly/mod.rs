@@ -1,0 +1,539 @@
+//! Evaluation with nightly retraining (ARCHITECTURE §8.3): at each local
+//! midnight of the evaluation season the forecast post-processing and every
+//! set (both calibration designs, and so RMPC's σ) are refitted on the
+//! hours a rolling fit at that midnight may see ([`crate::history`]), and
+//! the closed loop runs the next day with the new artifacts, as a deployed
+//! controller that reloads its artifact each night would.
+//!
+//! Each night also records the scores of the next day's errors under its
+//! sets, so the season's coverage of "each night's set on the next day" is
+//! measured, and an adaptive calibration can be replayed over them:
+//!
+//! **Adaptive θ (after Gibbs & Candès 2021, adaptive conformal inference).**
+//! Each set's threshold is scaled, θ_d = s_d · θ_d^cal (all of its lead
+//! prefixes alike), and after each day log s_{d+1} = log s_d + γ (m_d − ε),
+//! where m_d is the fraction of day d's decision hours whose error fell
+//! outside the scaled set. Whatever the data, the average daily miss rate
+//! over D days then satisfies |(1/D) Σ m_d − ε| ≤ (log s_max − log s_min + γ) / (γ D)
+//! as long as s stays inside [s_min, s_max] (Gibbs & Candès, Prop. 4.1: a
+//! long-run frequency, not a per-day probability, and not the β-confidence
+//! statement of the calibrated set). The clamp [1/4, 4] keeps every set
+//! non-empty; the report counts the days spent at it, where the bound does
+//! not hold.
+//!
+//! A night whose history is too short for the calibration rule keeps the
+//! previous night's artifact (the first nights: the frozen artifact fitted
+//! on the site file's training season), and the report says so.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::Context;
+use ddrmpc_online::artifact::{Artifact, SvcSet};
+use ddrmpc_online::time::{format_utc, HOUR_S};
+use serde::Serialize;
+
+use crate::calibrate::CalibrationDesign;
+use crate::cli::fit::post_process;
+use crate::fit::{clear_sky_units, fit, FitInputs, FitOptions, PostProcessed};
+use crate::history::{rolling_site, HistoryRule};
+use crate::import::LongGap;
+use crate::observations::ObservationRow;
+use crate::samples::error_samples;
+use crate::simulate::data::{eval_weather, read_forecast_archive, EvalWeather, Location};
+use crate::simulate::strategies::{strategies, Strategy, StrategyError};
+use crate::site::{Season, Site};
+
+pub mod report;
+
+pub use report::{report_markdown, season_coverage, SeasonCoverage};
+
+const DAY_S: i64 = 86_400;
+/// Bounds of the adaptive scale s (see the module docs).
+pub const ACI_SCALE_MIN: f64 = 0.25;
+pub const ACI_SCALE_MAX: f64 = 4.0;
+
+/// The adaptive calibration rule.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Aci {
+    /// Step γ of log s per unit of miss-rate gap.
+    pub gamma: f64,
+    /// Target long-run miss rate (the sets' ε).
+    pub target: f64,
+}
+
+/// How the evaluation retrains.
+#[derive(Debug, Clone)]
+pub struct NightlyOptions {
+    pub rule: HistoryRule,
+    /// Adaptive rules replayed over the nights (each one more strategy variant).
+    pub aci: Vec<Aci>,
+    /// Post-process the forecast each night (else the provider's archive).
+    pub post_process: bool,
+    pub threads: usize,
+}
+
+/// The scores of one day's errors under one night's set, relative to its
+/// calibrated θ (inside when ≤ 1, or ≤ s under an adaptive scale s).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct DayScores {
+    pub ambient: Vec<f64>,
+    pub solar: Vec<f64>,
+    pub clear_sky: Vec<f64>,
+}
+
+/// One night's retraining.
+#[derive(Debug, Clone)]
+pub struct Night {
+    /// The midnight (UTC) from which its artifacts decide.
+    pub start_utc: i64,
+    pub artifact: Arc<Artifact>,
+    pub wide: Arc<Artifact>,
+    pub spans: Vec<Season>,
+    /// `Some(reason)`: this night's fit was refused and the previous artifacts kept.
+    pub kept_previous: Option<String>,
+    pub fit_s: f64,
+    /// The day's weather with this night's forecast.
+    pub weather: EvalWeather,
+    pub scores: DayScores,
+}
+
+/// Per-set adaptive scales, one per night.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Scales {
+    pub ambient: Vec<f64>,
+    pub solar: Vec<f64>,
+    pub clear_sky: Vec<f64>,
+}
+
+/// The midnights of the evaluation (local midnight = the season's start + whole days).
+pub fn midnights(eval: &Season, hours: usize) -> Vec<(i64, usize)> {
+    let end = eval.start_utc + hours as i64 * HOUR_S;
+    let mut out = Vec::new();
+    let mut m = eval.start_utc;
+    while m < end {
+        out.push((m, (((end - m) / HOUR_S) as usize).min(24)));
+        m += DAY_S;
+    }
+    out
+}
+
+/// Every span any night of the evaluation may learn from (to import).
+pub fn history_import(site: &Site, rule: &HistoryRule, nights: &[(i64, usize)], horizon: usize) -> Vec<Season> {
+    let spans: Vec<Season> = nights
+        .iter()
+        .flat_map(|&(m, _)| rule.spans(m, horizon, site.train.start_utc))
+        .collect();
+    crate::history::merge(spans)
+}
+
+/// The inputs every night shares.
+pub struct NightlyInputs<'a> {
+    pub site: &'a Site,
+    pub observations: &'a Path,
+    pub observation_rows: &'a [ObservationRow],
+    pub provider_forecasts: &'a Path,
+    pub spec: &'a Path,
+    pub gaps: &'a [LongGap],
+    pub options: &'a FitOptions,
+    /// Where each night's post-processed archive is written (and removed).
+    pub work: &'a Path,
+    /// The frozen artifacts, kept while the history is too short.
+    pub frozen: (Arc<Artifact>, Arc<Artifact>),
+}
+
+struct Fitted {
+    artifact: Arc<Artifact>,
+    wide: Arc<Artifact>,
+    spans: Vec<Season>,
+    forecasts: PathBuf,
+}
+
+fn fit_night(inp: &NightlyInputs, opts: &NightlyOptions, m: i64, dir: &Path) -> anyhow::Result<Fitted> {
+    let h = inp.options.horizon;
+    let site = rolling_site(inp.site, &opts.rule, m, h, inp.gaps)?;
+    let options = FitOptions {
+        created_at_utc: Some(m),
+        history: Some(opts.rule),
+        ..inp.options.clone()
+    };
+    let (forecasts, post_processing) = if opts.post_process {
+        let pp = post_process(&site, inp.observations, inp.provider_forecasts, dir, &options)?;
+        (
+            pp.forecasts_path,
+            Some(PostProcessed {
+                model: pp.model,
+                provider_forecasts: inp.provider_forecasts.to_path_buf(),
+            }),
+        )
+    } else {
+        (inp.provider_forecasts.to_path_buf(), None)
+    };
+    let inputs = FitInputs {
+        observations: inp.observations.to_path_buf(),
+        forecasts: forecasts.clone(),
+        spec: inp.spec.to_path_buf(),
+        post_processing,
+    };
+    let mut out = Vec::with_capacity(2);
+    for calibration in [options.calibration, CalibrationDesign::Daily] {
+        let o = FitOptions {
+            calibration,
+            ..options.clone()
+        };
+        out.push(Arc::new(fit(&site, &inputs, &o)?.artifact));
+    }
+    let wide = out.pop().expect("two fits");
+    let artifact = out.pop().expect("two fits");
+    Ok(Fitted {
+        artifact,
+        wide,
+        spans: site.train_spans.clone(),
+        forecasts,
+    })
+}
+
+/// Relative scores (score / θ) of `w` under `set`.
+fn relative_scores(set: &SvcSet, w: &[Vec<f64>]) -> Vec<f64> {
+    w.iter().map(|u| set.score(u) / set.theta).collect()
+}
+
+fn day_scores(inp: &NightlyInputs, artifact: &Artifact, forecasts: &Path, day: Season) -> anyhow::Result<DayScores> {
+    let h = artifact.horizon;
+    let s = match error_samples(inp.observations, forecasts, inp.site, &day, h) {
+        Ok(s) => s,
+        // A day at the end of the data may hold no complete sample.
+        Err(crate::samples::SamplesError::EmptySeason { .. }) => return Ok(DayScores::default()),
+        Err(e) => return Err(e).context("the day's error samples"),
+    };
+    let mut out = DayScores {
+        ambient: relative_scores(&artifact.sets.ambient, &s.ambient),
+        solar: relative_scores(&artifact.sets.solar, &s.solar),
+        clear_sky: Vec::new(),
+    };
+    if let Some(cs) = &artifact.sets.solar_clear_sky {
+        let r = clear_sky_units(
+            &s.solar,
+            &s.decision_hours_utc,
+            artifact.site.latitude_deg,
+            artifact.site.longitude_deg,
+            cs.floor_w_m2,
+        );
+        out.clear_sky = relative_scores(&cs.set, &r);
+    }
+    Ok(out)
+}
+
+/// Retrain at every midnight of `nights` (in parallel on `opts.threads`),
+/// each night's artifacts deciding its day. `on_night(done, total)` reports progress.
+pub fn retrain_nightly(
+    inp: &NightlyInputs,
+    opts: &NightlyOptions,
+    nights: &[(i64, usize)],
+    mut on_night: impl FnMut(usize, usize),
+) -> anyhow::Result<Vec<Night>> {
+    let archive = read_forecast_archive(inp.provider_forecasts)?;
+    let location = Location {
+        latitude_deg: inp.site.latitude_deg,
+        longitude_deg: inp.site.longitude_deg,
+    };
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    type Slot = Option<anyhow::Result<(Option<Fitted>, Option<String>, f64, EvalWeather, DayScores)>>;
+    let mut slots: Vec<Slot> = (0..nights.len()).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let work = || {
+            let mut mine = Vec::new();
+            loop {
+                let j = next.fetch_add(1, Ordering::Relaxed);
+                let Some(&(m, hours)) = nights.get(j) else {
+                    break;
+                };
+                let r = (|| -> anyhow::Result<_> {
+                    let dir = inp.work.join(format!("night-{j:03}"));
+                    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+                    let started = Instant::now();
+                    let fitted = fit_night(inp, opts, m, &dir);
+                    let fit_s = started.elapsed().as_secs_f64();
+                    let day = Season {
+                        start_utc: m,
+                        end_utc: m + hours as i64 * HOUR_S,
+                    };
+                    let (fitted, why) = match fitted {
+                        Ok(f) => (Some(f), None),
+                        Err(e) => (None, Some(crate::cli::error_report(&e))),
+                    };
+                    // The day's weather and error scores with this night's forecast
+                    // (a refused night: the frozen artifact's, replaced below by the previous night's).
+                    let (weather, scores) = match &fitted {
+                        Some(f) => {
+                            let rows = if opts.post_process {
+                                read_forecast_archive(&f.forecasts)?
+                            } else {
+                                archive.clone()
+                            };
+                            let w = eval_weather(inp.observation_rows, &rows, location, m, hours, inp.options.horizon)?;
+                            let sc = day_scores(inp, &f.artifact, &f.forecasts, day)?;
+                            (w, sc)
+                        }
+                        None => (
+                            eval_weather(inp.observation_rows, &archive, location, m, hours, inp.options.horizon)?,
+                            DayScores::default(),
+                        ),
+                    };
+                    let _ = std::fs::remove_dir_all(&dir);
+                    Ok((fitted, why, fit_s, weather, scores))
+                })();
+                mine.push((j, r));
+                done.fetch_add(1, Ordering::Relaxed);
+            }
+            mine
+        };
+        let handles: Vec<_> = (0..opts.threads.clamp(1, nights.len().max(1)))
+            .map(|_| scope.spawn(work))
+            .collect();
+        while !handles.iter().all(|h| h.is_finished()) {
+            on_night(done.load(Ordering::Relaxed), nights.len());
+            std::thread::sleep(std::time::Duration::from_millis(250));
+        }
+        for h in handles {
+            match h.join() {
+                Ok(mine) => {
+                    for (j, r) in mine {
+                        slots[j] = Some(r);
+                    }
+                }
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        }
+    });
+    on_night(nights.len(), nights.len());
+
+    // In night order: a refused night keeps the previous night's artifacts.
+    let mut out: Vec<Night> = Vec::with_capacity(nights.len());
+    let mut previous: Option<(Arc<Artifact>, Arc<Artifact>, Vec<Season>, PathBuf)> = None;
+    for (j, slot) in slots.into_iter().enumerate() {
+        let (m, _) = nights[j];
+        let (fitted, why, fit_s, weather, scores) = slot
+            .expect("every night was taken")
+            .with_context(|| format!("night {}", format_utc(m)))?;
+        let night = match fitted {
+            Some(f) => {
+                previous = Some((f.artifact.clone(), f.wide.clone(), f.spans.clone(), f.forecasts.clone()));
+                Night {
+                    start_utc: m,
+                    artifact: f.artifact,
+                    wide: f.wide,
+                    spans: f.spans,
+                    kept_previous: None,
+                    fit_s,
+                    weather,
+                    scores,
+                }
+            }
+            None => {
+                let (artifact, wide, spans) = match &previous {
+                    Some((a, w, s, _)) => (a.clone(), w.clone(), s.clone()),
+                    None => (inp.frozen.0.clone(), inp.frozen.1.clone(), vec![inp.site.train]),
+                };
+                Night {
+                    start_utc: m,
+                    artifact,
+                    wide,
+                    spans,
+                    kept_previous: why,
+                    fit_s,
+                    weather,
+                    scores,
+                }
+            }
+        };
+        out.push(night);
+    }
+    // Refused nights: their day is decided with the kept artifact's forecast.
+    // The kept artifact's post-processing is re-applied for those days only.
+    for j in 0..out.len() {
+        if out[j].kept_previous.is_some() {
+            let (m, hours) = nights[j];
+            let a = out[j].artifact.clone();
+            let (w, sc) = kept_day(inp, &a, &archive, location, m, hours)?;
+            out[j].weather = w;
+            out[j].scores = sc;
+        }
+    }
+    Ok(out)
+}
+
+/// The weather and scores of a day decided by a kept artifact: its own
+/// post-processing applied to the provider's archive.
+fn kept_day(
+    inp: &NightlyInputs,
+    artifact: &Artifact,
+    archive: &[crate::simulate::data::ArchiveRow],
+    location: Location,
+    m: i64,
+    hours: usize,
+) -> anyhow::Result<(EvalWeather, DayScores)> {
+    let day = Season {
+        start_utc: m,
+        end_utc: m + hours as i64 * HOUR_S,
+    };
+    let h = inp.options.horizon;
+    match &artifact.post_processing {
+        None => Ok((
+            eval_weather(inp.observation_rows, archive, location, m, hours, h)?,
+            day_scores(inp, artifact, inp.provider_forecasts, day)?,
+        )),
+        Some(pp) => {
+            let path = inp.work.join(format!("kept-{m}.csv"));
+            crate::mos::write_post_processed_archive(
+                pp,
+                (location.latitude_deg, location.longitude_deg),
+                inp.observations,
+                inp.provider_forecasts,
+                &path,
+            )?;
+            let rows = read_forecast_archive(&path)?;
+            let w = eval_weather(inp.observation_rows, &rows, location, m, hours, h)?;
+            let sc = day_scores(inp, artifact, &path, day)?;
+            let _ = std::fs::remove_file(&path);
+            Ok((w, sc))
+        }
+    }
+}
+
+/// The season's weather: each day's slice with its night's forecast.
+pub fn spliced_weather(nights: &[Night]) -> EvalWeather {
+    let h = nights.first().map_or(1, |n| n.weather.horizon);
+    let mut w = EvalWeather {
+        horizon: h,
+        hours_utc: Vec::new(),
+        ambient_c: Vec::new(),
+        ghi_w_m2: Vec::new(),
+        forecast_ambient_c: Vec::new(),
+        forecast_solar_w_m2: Vec::new(),
+        true_ambient_c: Vec::new(),
+        true_solar_w_m2: Vec::new(),
+        complete_sample: Vec::new(),
+    };
+    for n in nights {
+        let d = &n.weather;
+        w.hours_utc.extend(&d.hours_utc);
+        w.ambient_c.extend(&d.ambient_c);
+        w.ghi_w_m2.extend(&d.ghi_w_m2);
+        w.forecast_ambient_c.extend(&d.forecast_ambient_c);
+        w.forecast_solar_w_m2.extend(&d.forecast_solar_w_m2);
+        w.true_ambient_c.extend(&d.true_ambient_c);
+        w.true_solar_w_m2.extend(&d.true_solar_w_m2);
+        w.complete_sample.extend(&d.complete_sample);
+    }
+    w
+}
+
+/// The adaptive scales for a sequence of days' relative scores: s_0 = 1,
+/// log s_{d+1} = clamp(log s_d + γ (m_d − ε)), m_d the share of day d's
+/// scores above s_d (a day without samples leaves s unchanged).
+pub fn aci_path(days: &[&[f64]], aci: &Aci) -> Vec<f64> {
+    let mut log_s = 0.0f64;
+    let mut out = Vec::with_capacity(days.len());
+    for day in days {
+        let s = log_s.exp();
+        out.push(s);
+        if !day.is_empty() {
+            let miss = day.iter().filter(|&&r| r > s).count() as f64 / day.len() as f64;
+            log_s = (log_s + aci.gamma * (miss - aci.target)).clamp(ACI_SCALE_MIN.ln(), ACI_SCALE_MAX.ln());
+        }
+    }
+    out
+}
+
+/// Replay the adaptive rule over the nights: the scale each night's set
+/// decides with (see the module docs).
+pub fn aci_scales(nights: &[Night], aci: &Aci) -> Scales {
+    let path = |get: fn(&DayScores) -> &Vec<f64>| {
+        let days: Vec<&[f64]> = nights.iter().map(|n| get(&n.scores).as_slice()).collect();
+        aci_path(&days, aci)
+    };
+    Scales {
+        ambient: path(|d| &d.ambient),
+        solar: path(|d| &d.solar),
+        clear_sky: path(|d| &d.clear_sky),
+    }
+}
+
+fn scale_set(set: &mut SvcSet, s: f64) {
+    set.theta *= s;
+    for p in set.prefixes.iter_mut() {
+        p.theta *= s;
+    }
+}
+
+/// `artifact` with each set's θ (and its prefixes') scaled.
+pub fn scaled(artifact: &Artifact, ambient: f64, solar: f64, clear_sky: f64) -> Artifact {
+    let mut a = artifact.clone();
+    scale_set(&mut a.sets.ambient, ambient);
+    scale_set(&mut a.sets.solar, solar);
+    if let Some(cs) = a.sets.solar_clear_sky.as_mut() {
+        scale_set(&mut cs.set, clear_sky);
+    }
+    a
+}
+
+/// The named strategies, each switching to its night's artifact at midnight.
+pub fn nightly_strategies(names: &[String], nights: &[Night]) -> Result<Vec<Strategy>, StrategyError> {
+    let per_night: Vec<Vec<Strategy>> = nights
+        .iter()
+        .map(|n| strategies(names, &n.artifact, Some(&n.wide)))
+        .collect::<Result<_, _>>()?;
+    let mut out = per_night[0].clone();
+    for (j, s) in out.iter_mut().enumerate() {
+        s.switches = per_night
+            .iter()
+            .zip(nights)
+            .map(|(list, n)| (n.start_utc, list[j].artifact.clone()))
+            .collect();
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn midnights_cover_the_hours_in_days() {
+        let eval = Season {
+            start_utc: 5 * HOUR_S,
+            end_utc: 5 * HOUR_S + 100 * DAY_S,
+        };
+        let m = midnights(&eval, 50);
+        assert_eq!(
+            m,
+            vec![(5 * HOUR_S, 24), (5 * HOUR_S + DAY_S, 24), (5 * HOUR_S + 2 * DAY_S, 2)]
+        );
+    }
+
+    #[test]
+    fn aci_steps_by_the_miss_gap_by_hand() {
+        let aci = Aci {
+            gamma: 0.5,
+            target: 0.25,
+        };
+        // Day 0 at s = 1: 2 of 4 above 1 → log s = 0.5 (0.5 − 0.25) = 0.125.
+        // Day 1 at s = e^0.125 ≈ 1.133: scores 1.1 and 0.5 inside, 1.2 and 3 out
+        // → miss 0.5 → log s = 0.25. Day 2 empty: unchanged. Day 3 at e^0.25:
+        // nothing above → log s = 0.25 − 0.125 = 0.125.
+        let days: [&[f64]; 5] = [&[0.5, 0.9, 1.5, 2.0], &[1.1, 1.2, 0.5, 3.0], &[], &[0.1, 0.2], &[]];
+        let s = aci_path(&days, &aci);
+        let want = [0.0, 0.125, 0.25, 0.25, 0.125].map(f64::exp);
+        for (got, want) in s.iter().zip(want) {
+            assert!((got - want).abs() < 1e-12, "{s:?}");
+        }
+        // Always missing: s climbs to the clamp and stays there.
+        let always: Vec<&[f64]> = (0..200).map(|_| &[1e9][..]).collect();
+        let s = aci_path(&always, &aci);
+        assert!((s[199] - ACI_SCALE_MAX).abs() < 1e-9);
+    }
+}
