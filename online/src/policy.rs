@@ -11,3 +11,19 @@ pub struct Policy {
     /// `m[j][2i + 1]` [W per W/m² of solar error at lead i]; zero for i ≥ j.
     pub m: Vec<Vec<f64>>,
 }
+
+impl Policy {
+    /// The plan `h_w` without feedback (M = 0).
+    pub fn open_loop(h_w: Vec<f64>) -> Policy {
+        let h = h_w.len();
+        Policy {
+            h_w,
+            m: vec![vec![0.0; 2 * h]; h],
+        }
+    }
+
+    /// The same power `u_w` [W] at every hour of an H-hour plan, M = 0.
+    pub fn constant(u_w: f64, h: usize) -> Policy {
+        Policy::open_loop(vec![u_w; h])
+    }
+}

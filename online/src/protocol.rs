@@ -542,10 +542,7 @@ impl Server {
             iterations,
             max_slack_k: f64::NAN,
             objective_kwh: f64::NAN,
-            policy: Policy {
-                h_w: vec![heating_w; h],
-                m: vec![vec![0.0; 2 * h]; h],
-            },
+            policy: Policy::constant(heating_w, h),
         }
     }
 }

@@ -1,0 +1,233 @@
+//! Building a controller: the artifact's checks, the mode's sets in LP form
+//! (`robust_sets.rs`), the MPC LP (with its all-pieces twin and the CEMPC LP
+//! of the fallback) and the independent worst case, all once per
+//! controller; for `ddrmpc-regime`, one lead-cs controller per regime.
+
+use super::clear_sky::clear_sky_scale;
+use super::controller::{Controller, RegimeSwitch};
+use super::io::{artifact_error, ControllerOptions, StepError};
+use super::robust_sets::RobustSets;
+use super::solve::SolvedLp;
+use crate::artifact::Artifact;
+use crate::lp::horizon::Horizon;
+use crate::lp::{Formulation, LpSet, LpSpec, MpcLp};
+use crate::mode::Mode;
+use crate::sets::WScale;
+use crate::solar::SolarRegime;
+use crate::worst_case::{Method, OracleSet, WorstCase, WorstCaseReport};
+
+impl Controller {
+    pub fn new(artifact: &Artifact, mode: Mode, options: ControllerOptions) -> Result<Controller, StepError> {
+        Controller::with_formulation(artifact, mode, options, Formulation::Generated)
+    }
+
+    /// Like [`Controller::new`] with a chosen SVC formulation (the plain one is the reference).
+    pub fn with_formulation(
+        artifact: &Artifact,
+        mode: Mode,
+        options: ControllerOptions,
+        formulation: Formulation,
+    ) -> Result<Controller, StepError> {
+        if mode == Mode::DdrmpcRegime {
+            return Controller::with_regimes(artifact, options, formulation);
+        }
+        check_artifact(artifact, mode)?;
+        let h = artifact.horizon;
+        let sigma_ok = artifact.rmpc_sigma.len() == 2 * h;
+        let mut scale = if sigma_ok {
+            WScale::from_sigma(&artifact.rmpc_sigma)
+        } else {
+            WScale::unit(2 * h)
+        };
+        if mode == Mode::DdrmpcLeadCs && matches!(formulation, Formulation::Plain | Formulation::Substituted) {
+            // The per-step solar scale rewrites the knapsack form's equalities.
+            return Err(StepError::Formulation { mode, formulation });
+        }
+        let clear_sky = clear_sky_scale(artifact, mode, &mut scale)?;
+        let horizon = Horizon::new(&artifact.model, h, artifact.site.ground_c);
+        let sets = RobustSets::new(artifact, mode, &scale, sigma_ok)?;
+        let spec = LpSpec {
+            horizon: &horizon,
+            u_max_kw: artifact.u_max_w / 1e3,
+            dt_h: artifact.model.dt_s / 3600.0,
+            penalty_kwh_per_k: artifact.cost.penalty_kwh_per_k,
+            set: sets.lp_set(mode),
+            physical_bounds: options.physical_bounds,
+            scale: &scale,
+            formulation,
+            solar_scale_per_step: clear_sky.is_some(),
+        };
+        let (main, cempc) = build_lps(&spec, mode)?;
+        let oracle = oracle_set(artifact, mode);
+        let worst = WorstCase::with_method(
+            &artifact.model,
+            h,
+            artifact.site.ground_c,
+            artifact.u_max_w,
+            oracle,
+            options.physical_bounds,
+            Method::Knapsack,
+        )?;
+        Ok(Controller {
+            mode,
+            h,
+            n: artifact.model.n_states(),
+            u_max_w: artifact.u_max_w,
+            horizon,
+            scale,
+            clear_sky,
+            regimes: None,
+            main,
+            cempc,
+            worst,
+            worst_case_report: options.worst_case_report,
+            free_air_c: vec![0.0; h],
+            solar_w_m2: vec![0.0; h],
+            report: WorstCaseReport {
+                air_min_c: vec![0.0; h],
+                u_min_w: vec![0.0; h],
+                u_max_w: vec![0.0; h],
+            },
+        })
+    }
+
+    /// Mode `ddrmpc-regime`: the pooled clear-sky controller, which holds
+    /// one controller per regime that has a set of its own.
+    pub(super) fn with_regimes(
+        artifact: &Artifact,
+        options: ControllerOptions,
+        formulation: Formulation,
+    ) -> Result<Controller, StepError> {
+        let Some(regimes) = &artifact.sets.solar_regimes else {
+            return Err(artifact_error(
+                "sets.solar_regimes",
+                "is missing: mode ddrmpc-regime needs an artifact fitted with solar regimes (refit with this version)",
+            ));
+        };
+        if regimes.regimes.len() != SolarRegime::ALL.len() {
+            return Err(artifact_error(
+                "sets.solar_regimes.regimes",
+                format!(
+                    "has {} entries, expected {}",
+                    regimes.regimes.len(),
+                    SolarRegime::ALL.len()
+                ),
+            ));
+        }
+        let mut pooled = Controller::with_formulation(artifact, Mode::DdrmpcLeadCs, options, formulation)?;
+        let mut controllers = Vec::with_capacity(regimes.regimes.len());
+        for (i, g) in regimes.regimes.iter().enumerate() {
+            controllers.push(match &g.set {
+                Some(cs) => {
+                    let mut own = artifact.clone();
+                    own.sets.solar_clear_sky = Some(cs.clone());
+                    own.sets.solar_regimes = None;
+                    let c =
+                        Controller::with_formulation(&own, Mode::DdrmpcLeadCs, options, formulation).map_err(|e| {
+                            match e {
+                                StepError::Artifact { field, reason } => StepError::Artifact {
+                                    field: field.replacen(
+                                        "sets.solar_clear_sky",
+                                        &format!("sets.solar_regimes.regimes[{i}].set"),
+                                        1,
+                                    ),
+                                    reason,
+                                },
+                                other => other,
+                            }
+                        })?;
+                    Some(c)
+                }
+                None => None,
+            });
+        }
+        pooled.mode = Mode::DdrmpcRegime;
+        pooled.regimes = Some(Box::new(RegimeSwitch {
+            latitude_deg: artifact.site.latitude_deg,
+            longitude_deg: artifact.site.longitude_deg,
+            sun_min_w_m2: regimes.sun_min_w_m2,
+            clear_index_min: regimes.clear_index_min,
+            controllers,
+            last: None,
+            last_used_own_set: false,
+        }));
+        Ok(pooled)
+    }
+}
+
+/// What every mode's LP relies on, beyond [`crate::encoding::validate`]
+/// (an artifact built in memory has not been through it), and Ω of RMPC.
+fn check_artifact(artifact: &Artifact, mode: Mode) -> Result<(), StepError> {
+    if artifact.horizon == 0 {
+        return Err(artifact_error("horizon", "must be at least 1"));
+    }
+    artifact.model.check().map_err(|e| artifact_error("model", e))?;
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    if !positive(artifact.u_max_w) {
+        return Err(artifact_error(
+            "u_max_w",
+            format!("{} is not a positive number", artifact.u_max_w),
+        ));
+    }
+    if !positive(artifact.model.dt_s) {
+        return Err(artifact_error("model.dt_s", "is not a positive number"));
+    }
+    if !positive(artifact.cost.penalty_kwh_per_k) {
+        return Err(artifact_error("cost.penalty_kwh_per_k", "is not a positive number"));
+    }
+    if !artifact.site.ground_c.is_finite() {
+        return Err(artifact_error("site.ground_c", "is not finite"));
+    }
+    if let Mode::Rmpc { omega } = mode {
+        if !(omega.is_finite() && omega >= 0.0) {
+            return Err(StepError::BadOmega(omega));
+        }
+    }
+    Ok(())
+}
+
+/// The mode's LP (with every piece beside it for piece generation) and,
+/// for a robust mode, the CEMPC LP of its fallback.
+fn build_lps(spec: &LpSpec, mode: Mode) -> Result<(SolvedLp, Option<SolvedLp>), StepError> {
+    let mut main = SolvedLp::new("MPC", MpcLp::build(spec))?;
+    if !main.slots.is_empty() {
+        let full = MpcLp::build(&LpSpec {
+            formulation: Formulation::Knapsack,
+            ..*spec
+        });
+        main.full = Some(Box::new(SolvedLp::new("MPC (all pieces)", full)?));
+    }
+    let cempc = match mode {
+        Mode::Cempc => None,
+        _ => Some(SolvedLp::new(
+            "CEMPC fallback",
+            MpcLp::build(&LpSpec {
+                set: LpSet::Nominal,
+                solar_scale_per_step: false,
+                ..*spec
+            }),
+        )?),
+    };
+    Ok((main, cempc))
+}
+
+/// The set a mode's worst case is taken over, in physical units.
+pub fn oracle_set(artifact: &Artifact, mode: Mode) -> OracleSet<'_> {
+    let (ambient, solar) = (&artifact.sets.ambient, &artifact.sets.solar);
+    match mode {
+        Mode::Ddrmpc => OracleSet::Svc { ambient, solar },
+        Mode::DdrmpcLead => OracleSet::SvcLead { ambient, solar },
+        // In clear-sky units: the worst case scales the solar block per step
+        // (`WorstCase::set_solar_gain`). Without the set the controller refuses
+        // the mode; the pooled set is the harmless stand-in here.
+        Mode::DdrmpcLeadCs | Mode::DdrmpcRegime => OracleSet::SvcLead {
+            ambient,
+            solar: artifact.sets.solar_clear_sky.as_ref().map_or(solar, |c| &c.set),
+        },
+        Mode::Rmpc { omega } => OracleSet::Budget {
+            sigma: &artifact.rmpc_sigma,
+            omega,
+        },
+        Mode::Cempc => OracleSet::Nominal,
+    }
+}
