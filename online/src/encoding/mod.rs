@@ -1,0 +1,51 @@
+//! The artifact file: a 52-byte header, then a bincode payload (ARCHITECTURE §6).
+//!
+//! ```text
+//! offset  size  field
+//!      0     8  magic  b"\x89DDRMPC\n"  (a non-ASCII first byte and a newline,
+//!                      as in PNG: 7-bit or text-mode transfers break it visibly)
+//!      8     4  format version, u32 little endian (this build reads FORMAT_VERSION)
+//!     12     8  payload length in bytes, u64 little endian (at most MAX_PAYLOAD_BYTES)
+//!     20    32  SHA-256 of the payload
+//!     52     n  payload: `Artifact` in bincode 2 serde mode, standard config
+//!               (varint integers, little endian), decoded with a byte limit
+//! ```
+//!
+//! This module (its `codec.rs`) is the only one that knows bincode, so the
+//! byte format can move without touching the artifact types' users. The loader refuses a file it
+//! cannot trust, each reason with its own message and process exit code:
+//!
+//! | code | refusal |
+//! |---|---|
+//! | 10 | I/O: the file is missing or unreadable |
+//! | 11 | empty file |
+//! | 12 | truncated: header or payload shorter than declared |
+//! | 13 | wrong magic (not an artifact) |
+//! | 14 | format version this build does not read |
+//! | 15 | declared payload length above `MAX_PAYLOAD_BYTES` (checked before allocating) |
+//! | 16 | checksum mismatch (the payload was changed or damaged) |
+//! | 17 | bincode cannot decode the payload |
+//! | 18 | trailing bytes after the payload |
+//! | 19 | inconsistent contents (dimensions, ranges, versions) |
+//! | 20 | a non-finite number (the field is named) |
+//!
+//! One idea a file: `error.rs` (the refusals and their codes), `digest.rs`
+//! (SHA-256 and hex), `finite.rs` (the non-finite check), `validate.rs`
+//! (the semantic checks), `codec.rs` (the byte format), `atomic.rs` (the atomic writer) and `fixture.rs` (an
+//! example artifact for tests).
+
+mod atomic;
+mod codec;
+mod digest;
+mod error;
+mod finite;
+pub mod fixture;
+mod validate;
+
+pub use atomic::{write_atomic, write_atomic_with, WriteStage};
+pub use codec::{
+    decode, encode, load, load_identified, read_identified, Loaded, HEADER_BYTES, MAGIC, MAX_PAYLOAD_BYTES,
+};
+pub use digest::{hex, sha256};
+pub use error::ArtifactError;
+pub use validate::validate;
