@@ -13,8 +13,10 @@
 //!  "omega": 6,                                    with "rmpc" only, in [0, 100]
 //!  "id": anything}                                optional, echoed back
 //! ```
-//! The six mode names are those of [`crate::mode`]'s table ([`Mode::name`],
-//! [`Mode::from_name`]), which this module reads rather than spelling them.
+//! The six mode names are those of [`crate::mode`]'s table
+//! ([`Mode::name`](crate::mode::Mode::name),
+//! [`Mode::from_name`](crate::mode::Mode::from_name)), which this module
+//! reads rather than spelling them.
 //! With a post-processing in the artifact ([`crate::mos`]) the forecast is
 //! the provider's and the step plans with its post-processed version, each
 //! variable whose measurement the request gives; the answer's `"forecast"`
@@ -29,7 +31,10 @@
 //! "predicted_air_c": [H], "worst_case_air_c": [H], "solve_ms", "iterations",
 //! "artifact": {"sha256", "created_at_utc"}}`,
 //! plus `"estimator": "initialised"|"predicted"|"repeated"` for `air_c`
-//! requests, plus with `--explain` `"policy": {"h": [H] W, "M": H × 2H}`
+//! requests, plus `"forecast"` with a post-processing (above), plus in mode
+//! `ddrmpc-regime` `"regime"` (the decision hour's solar regime) and
+//! `"regime_set": "own"|"pooled"` (whether that regime's own set decided),
+//! plus with `--explain` `"policy": {"h": [H] W, "M": H × 2H}`
 //! (`M[j][2i]` W per K of ambient error at lead i, `M[j][2i+1]` W per W/m²
 //! of solar error) and the `state_c`, `floors_c` and `forecast_ghi_w_m2` the
 //! step used. A request that cannot be served gets

@@ -51,7 +51,7 @@ pub enum Status {
     Optimal,
     /// Solved, but some floor could only be met with slack.
     Soft,
-    /// The solver failed; the safe rule of [`Controller::step`](super::Controller::step) decided.
+    /// The solver failed; the safe rule of [`Controller::step`](super::controller::Controller::step) decided.
     Fallback,
 }
 

@@ -31,7 +31,7 @@ pub enum OracleSet<'a> {
     },
 }
 
-/// How [`WorstCase`](super::WorstCase) takes the SVC minima.
+/// How [`WorstCase`](super::evaluator::WorstCase) takes the SVC minima.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Method {
     /// Primal LP over the lifted polytope.
