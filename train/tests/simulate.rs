@@ -220,7 +220,7 @@ fn pipeline(site: &str, name: &str, regimes: bool) {
     let mut c = train_bin();
     c.args(["run", "--site", site, "--out"])
         .arg(&out)
-        .args(["--hours", &HOURS.to_string()]);
+        .args(["--hours", &HOURS.to_string(), "--strategies", "all"]);
     if regimes {
         c.arg("--regimes");
     }

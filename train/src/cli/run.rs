@@ -70,7 +70,8 @@ pub struct Args {
     /// previous hour's measured temperature and irradiance.
     #[arg(long, value_enum, default_value_t = Forecaster::Mos)]
     pub forecaster: Forecaster,
-    /// Comma-separated strategy names to simulate [default: all].
+    /// Comma-separated strategy names to simulate [default: PB, RBC, CEMPC,
+    /// RMPC_0..6, DDRMPC and the DDRMPC_lcs family; `all`: every strategy].
     #[arg(long, value_delimiter = ',')]
     pub strategies: Vec<String>,
     /// Worker threads for the simulation [default: available cores].

@@ -17,7 +17,7 @@ use crate::observations::read_observations_csv;
 use crate::simulate::data::{eval_weather, read_forecast_archive, Location};
 use crate::simulate::progress::Progress;
 use crate::simulate::report::{write_reports, ReportContext, Written};
-use crate::simulate::strategies::all_names;
+use crate::simulate::strategies::{all_names, default_names};
 use crate::simulate::{simulate, SimulateConfig, Simulation};
 use crate::site::{Season, Site};
 use crate::spec::default_spec_path;
@@ -55,7 +55,8 @@ pub struct Args {
     /// Only the first N decision hours of the season.
     #[arg(long)]
     pub hours: Option<usize>,
-    /// Comma-separated strategy names [default: all; DDRMPC_wide only with --artifact-wide].
+    /// Comma-separated strategy names [default: PB, RBC, CEMPC, RMPC_0..6, DDRMPC and the
+    /// DDRMPC_lcs family; `all`: every strategy; the `_wide` ones only with --artifact-wide].
     #[arg(long, value_delimiter = ',')]
     pub strategies: Vec<String>,
     /// The paper's plant: no vents.
@@ -95,11 +96,19 @@ pub fn default_threads() -> usize {
     std::thread::available_parallelism().map_or(1, NonZeroUsize::get)
 }
 
-/// The strategy list: the given names, or every strategy (the `_wide` ones
-/// only with a wide artifact, the `DDRMPC_reg` family only with regimes).
+/// The strategy list: the given names; none given, the default set
+/// ([`default_names`]); `all`, every strategy (the `_wide` ones only with a
+/// wide artifact, the `DDRMPC_reg` family only with regimes).
 pub fn strategy_names(given: &[String], have_wide: bool, have_regimes: bool) -> Vec<String> {
-    if given.is_empty() || given.iter().any(|s| s == "all") {
+    let listed = if given.iter().any(|s| s == "all") {
         all_names()
+    } else if given.is_empty() {
+        default_names()
+    } else {
+        Vec::new()
+    };
+    if !listed.is_empty() {
+        listed
             .into_iter()
             .filter(|n| have_wide || !crate::simulate::strategies::needs_wide(n))
             .filter(|n| have_regimes || !crate::simulate::strategies::needs_regimes(n))

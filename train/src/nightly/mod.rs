@@ -42,7 +42,7 @@ use crate::history::{rolling_site, HistoryRule};
 use crate::import::LongGap;
 use crate::observations::ObservationRow;
 use crate::samples::error_samples;
-use crate::simulate::data::{eval_weather, read_forecast_archive, EvalWeather, Location};
+use crate::simulate::data::{eval_weather, read_forecast_archive, ArchiveRow, EvalWeather, Location};
 use crate::simulate::strategies::{strategies, Strategy, StrategyError};
 use crate::site::{Season, Site};
 
@@ -241,7 +241,7 @@ pub fn retrain_nightly(
     };
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    type Slot = Option<anyhow::Result<(Option<Fitted>, Option<String>, f64, EvalWeather, DayScores)>>;
+    type Slot = Option<anyhow::Result<NightResult>>;
     let mut slots: Vec<Slot> = (0..nights.len()).map(|_| None).collect();
     std::thread::scope(|scope| {
         let work = || {
@@ -251,41 +251,7 @@ pub fn retrain_nightly(
                 let Some(&(m, hours)) = nights.get(j) else {
                     break;
                 };
-                let r = (|| -> anyhow::Result<_> {
-                    let dir = inp.work.join(format!("night-{j:03}"));
-                    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-                    let started = Instant::now();
-                    let fitted = fit_night(inp, opts, m, &dir);
-                    let fit_s = started.elapsed().as_secs_f64();
-                    let day = Season {
-                        start_utc: m,
-                        end_utc: m + hours as i64 * HOUR_S,
-                    };
-                    let (fitted, why) = match fitted {
-                        Ok(f) => (Some(f), None),
-                        Err(e) => (None, Some(crate::cli::error_report(&e))),
-                    };
-                    // The day's weather and error scores with this night's forecast
-                    // (a refused night: the frozen artifact's, replaced below by the previous night's).
-                    let (weather, scores) = match &fitted {
-                        Some(f) => {
-                            let rows = if opts.post_process {
-                                read_forecast_archive(&f.forecasts)?
-                            } else {
-                                archive.clone()
-                            };
-                            let w = eval_weather(inp.observation_rows, &rows, location, m, hours, inp.options.horizon)?;
-                            let sc = day_scores(inp, &f.artifact, &f.forecasts, day)?;
-                            (w, sc)
-                        }
-                        None => (
-                            eval_weather(inp.observation_rows, &archive, location, m, hours, inp.options.horizon)?,
-                            DayScores::default(),
-                        ),
-                    };
-                    let _ = std::fs::remove_dir_all(&dir);
-                    Ok((fitted, why, fit_s, weather, scores))
-                })();
+                let r = one_night(inp, opts, &archive, location, j, m, hours);
                 mine.push((j, r));
                 done.fetch_add(1, Ordering::Relaxed);
             }
@@ -354,13 +320,12 @@ pub fn retrain_nightly(
     }
     // Refused nights: their day is decided with the kept artifact's forecast.
     // The kept artifact's post-processing is re-applied for those days only.
-    for j in 0..out.len() {
-        if out[j].kept_previous.is_some() {
-            let (m, hours) = nights[j];
-            let a = out[j].artifact.clone();
+    for (night, &(m, hours)) in out.iter_mut().zip(nights) {
+        if night.kept_previous.is_some() {
+            let a = night.artifact.clone();
             let (w, sc) = kept_day(inp, &a, &archive, location, m, hours)?;
-            out[j].weather = w;
-            out[j].scores = sc;
+            night.weather = w;
+            night.scores = sc;
         }
     }
     Ok(out)
@@ -371,7 +336,7 @@ pub fn retrain_nightly(
 fn kept_day(
     inp: &NightlyInputs,
     artifact: &Artifact,
-    archive: &[crate::simulate::data::ArchiveRow],
+    archive: &[ArchiveRow],
     location: Location,
     m: i64,
     hours: usize,
@@ -402,6 +367,56 @@ fn kept_day(
             Ok((w, sc))
         }
     }
+}
+
+type NightResult = (Option<Fitted>, Option<String>, f64, EvalWeather, DayScores);
+
+/// Night `j` (midnight `m`, `hours` decision hours): fit, and the day's
+/// weather and error scores with this night's forecast (a refused night:
+/// the provider's, replaced later by the kept artifact's).
+fn one_night(
+    inp: &NightlyInputs,
+    opts: &NightlyOptions,
+    archive: &[ArchiveRow],
+    location: Location,
+    j: usize,
+    m: i64,
+    hours: usize,
+) -> anyhow::Result<NightResult> {
+    let dir = inp.work.join(format!("night-{j:03}"));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let started = Instant::now();
+    let fitted = fit_night(inp, opts, m, &dir);
+    let fit_s = started.elapsed().as_secs_f64();
+    let day = Season {
+        start_utc: m,
+        end_utc: m + hours as i64 * HOUR_S,
+    };
+    let (fitted, why) = match fitted {
+        Ok(f) => (Some(f), None),
+        Err(e) => (None, Some(crate::cli::error_report(&e))),
+    };
+    // The day's weather and error scores with this night's forecast
+    // (a refused night: the frozen artifact's, replaced below by the previous night's).
+    let (weather, scores) = match &fitted {
+        Some(f) => {
+            let h = inp.options.horizon;
+            let w = if opts.post_process {
+                let rows = read_forecast_archive(&f.forecasts)?;
+                eval_weather(inp.observation_rows, &rows, location, m, hours, h)?
+            } else {
+                eval_weather(inp.observation_rows, archive, location, m, hours, h)?
+            };
+            let sc = day_scores(inp, &f.artifact, &f.forecasts, day)?;
+            (w, sc)
+        }
+        None => (
+            eval_weather(inp.observation_rows, archive, location, m, hours, inp.options.horizon)?,
+            DayScores::default(),
+        ),
+    };
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok((fitted, why, fit_s, weather, scores))
 }
 
 /// The season's weather: each day's slice with its night's forecast.

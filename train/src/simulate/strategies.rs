@@ -59,6 +59,20 @@ pub fn all_names() -> Vec<String> {
     v
 }
 
+/// The strategies run when none are named: the bounds and baselines, the
+/// RMPC Ω sweep, the paper's DDRMPC, and the lead-aware clear-sky family
+/// with its frontier (the project's best sets on the training seasons);
+/// `--strategies all` runs [`all_names`].
+pub fn default_names() -> Vec<String> {
+    all_names()
+        .into_iter()
+        .filter(|n| {
+            !(n.starts_with("DDRMPC_") && !n.starts_with("DDRMPC_lcs") && !n.starts_with("DDRMPC_reg"))
+                && !(n.starts_with("DDRMPC_e"))
+        })
+        .collect()
+}
+
 /// Strategies that need artifacts fitted with `--regimes`.
 pub fn needs_regimes(name: &str) -> bool {
     name.starts_with("DDRMPC_reg")
@@ -476,5 +490,13 @@ mod tests {
         assert_eq!(n[29], "DDRMPC_reg_wide");
         assert_eq!(n.iter().filter(|s| needs_wide(s)).count(), 4);
         assert_eq!(n.iter().filter(|s| needs_regimes(s)).count(), 5);
+        let d = default_names();
+        let without_regimes: Vec<&String> = d.iter().filter(|s| !needs_regimes(s)).collect();
+        assert_eq!(without_regimes.len(), 16, "{d:?}");
+        assert!(d.contains(&"DDRMPC".to_string()) && d.contains(&"DDRMPC_lcs_wide".to_string()));
+        assert!(d
+            .iter()
+            .all(|s| !s.starts_with("DDRMPC_lead") && !s.starts_with("DDRMPC_e")));
+        assert!(d.iter().all(|s| n.contains(s)));
     }
 }
