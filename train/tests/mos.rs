@@ -106,9 +106,15 @@ fn calibration_windows_do_not_enter_the_fit() {
     let archive = read_forecast_archive(&f.prepared.forecasts_path).unwrap();
     let refit = |obs: &[ddrmpc_train::observations::ObservationRow]| -> PostProcessing {
         let all = issues(obs, &archive, location(&f.site), h);
-        fit_post_processing(&all, &f.site.train, &pp.held_out_hours_utc, location(&f.site), &options)
-            .unwrap()
-            .0
+        fit_post_processing(
+            &all,
+            &f.site.train_spans,
+            &pp.held_out_hours_utc,
+            location(&f.site),
+            &options,
+        )
+        .unwrap()
+        .0
     };
     let base = refit(&f.prepared.observations);
     assert_eq!(base, *pp, "the fit is deterministic");

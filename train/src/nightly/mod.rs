@@ -279,7 +279,8 @@ pub fn retrain_nightly(
 
     // In night order: a refused night keeps the previous night's artifacts.
     let mut out: Vec<Night> = Vec::with_capacity(nights.len());
-    let mut previous: Option<(Arc<Artifact>, Arc<Artifact>, Vec<Season>, PathBuf)> = None;
+    // The last night whose fit succeeded.
+    let mut previous: Option<usize> = None;
     for (j, slot) in slots.into_iter().enumerate() {
         let (m, _) = nights[j];
         let (fitted, why, fit_s, weather, scores) = slot
@@ -287,7 +288,7 @@ pub fn retrain_nightly(
             .with_context(|| format!("night {}", format_utc(m)))?;
         let night = match fitted {
             Some(f) => {
-                previous = Some((f.artifact.clone(), f.wide.clone(), f.spans.clone(), f.forecasts.clone()));
+                previous = Some(j);
                 Night {
                     start_utc: m,
                     artifact: f.artifact,
@@ -300,8 +301,8 @@ pub fn retrain_nightly(
                 }
             }
             None => {
-                let (artifact, wide, spans) = match &previous {
-                    Some((a, w, s, _)) => (a.clone(), w.clone(), s.clone()),
+                let (artifact, wide, spans) = match previous {
+                    Some(p) => (out[p].artifact.clone(), out[p].wide.clone(), out[p].spans.clone()),
                     None => (inp.frozen.0.clone(), inp.frozen.1.clone(), vec![inp.site.train]),
                 };
                 Night {

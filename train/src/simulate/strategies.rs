@@ -67,8 +67,8 @@ pub fn default_names() -> Vec<String> {
     all_names()
         .into_iter()
         .filter(|n| {
-            !(n.starts_with("DDRMPC_") && !n.starts_with("DDRMPC_lcs") && !n.starts_with("DDRMPC_reg"))
-                && !(n.starts_with("DDRMPC_e"))
+            let family = n.starts_with("DDRMPC_lcs") || n.starts_with("DDRMPC_reg");
+            n == "DDRMPC" || !n.starts_with("DDRMPC") || family
         })
         .collect()
 }
