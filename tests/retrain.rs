@@ -156,7 +156,14 @@ fn a_rolling_fit_learns_only_from_what_was_observed_by_until() {
     );
 }
 
-fn retrain(until: &str, deployed: &Path, work: &Path, extra: &[&str]) -> Command {
+/// The deploy tests' dates: with a 120-day history (from January on the
+/// 2016 data) their candidates pass the gate on the real data; most other
+/// spring weeks are refused (the sets of the weeks before do not cover the
+/// days after them, which is what the gate is for).
+const FIRST: &str = "2016-04-27T06:00:00Z";
+const SECOND: &str = "2016-05-04T06:00:00Z";
+
+fn retrain_with(window: &str, until: &str, deployed: &Path, work: &Path, extra: &[&str]) -> Command {
     let mut cmd = train(
         &[
             "retrain",
@@ -164,6 +171,8 @@ fn retrain(until: &str, deployed: &Path, work: &Path, extra: &[&str]) -> Command
             "300",
             "--seed",
             "7",
+            "--window",
+            window,
             "--until",
             until,
             "--site",
@@ -174,6 +183,10 @@ fn retrain(until: &str, deployed: &Path, work: &Path, extra: &[&str]) -> Command
     cmd
 }
 
+fn retrain(until: &str, deployed: &Path, work: &Path, extra: &[&str]) -> Command {
+    retrain_with("120d", until, deployed, work, extra)
+}
+
 #[test]
 fn retrain_deploys_through_the_gate_and_keeps_history() {
     let dir = tempfile::tempdir().unwrap();
@@ -181,27 +194,24 @@ fn retrain_deploys_through_the_gate_and_keeps_history() {
     let deployed = dir.path().join("srv/controller.ddrmpc");
     std::fs::create_dir_all(deployed.parent().unwrap()).unwrap();
 
-    let o = output(retrain(UNTIL, &deployed, &work, &[]));
+    let o = output(retrain(FIRST, &deployed, &work, &[]));
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).starts_with("deployed "));
     let first = std::fs::read(&deployed).unwrap();
-    assert_eq!(load(&deployed).unwrap().provenance.created_at_utc, UNTIL);
+    assert_eq!(load(&deployed).unwrap().provenance.created_at_utc, FIRST);
 
-    let o = output(retrain("2016-03-08T06:00:00Z", &deployed, &work, &[]));
+    let o = output(retrain(SECOND, &deployed, &work, &[]));
     assert!(o.status.success(), "{}", stderr(&o));
     let kept = deployed
         .parent()
         .unwrap()
-        .join("history/controller-20160301T060000Z.ddrmpc");
+        .join("history/controller-20160427T060000Z.ddrmpc");
     assert_eq!(std::fs::read(&kept).unwrap(), first, "the replaced artifact is kept");
     let second = std::fs::read(&deployed).unwrap();
-    assert_eq!(
-        load(&deployed).unwrap().provenance.created_at_utc,
-        "2016-03-08T06:00:00Z"
-    );
+    assert_eq!(load(&deployed).unwrap().provenance.created_at_utc, SECOND);
 
     // A fit that cannot be made: 20 days hold no 45 calibration hours 24 h apart.
-    let o = output(retrain("2016-03-15T06:00:00Z", &deployed, &work, &["--window", "20d"]));
+    let o = output(retrain_with("20d", "2016-05-11T06:00:00Z", &deployed, &work, &[]));
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let e = stderr(&o);
     let last = e.lines().last().unwrap();
@@ -213,14 +223,15 @@ fn retrain_deploys_through_the_gate_and_keeps_history() {
     assert_eq!(std::fs::read(&deployed).unwrap(), second);
 
     // A candidate whose sets miss the most recent days: the provider's
-    // forecasts of the unseen hours of the last 7 days are 15 K off.
-    let until = parse_utc("2016-03-15T06:00:00Z").unwrap();
-    let o = output(retrain(
-        "2016-03-15T06:00:00Z",
-        &dir.path().join("probe.ddrmpc"),
+    // forecasts of the unseen hours of the last 7 days are 15 K off. The
+    // probe is the same fit (same hours, same split) on the true forecasts.
+    let until = parse_utc(SECOND).unwrap();
+    let o = rolling_fit(
+        SECOND,
         &work,
-        &["--forecaster", "baseline"],
-    ));
+        &dir.path().join("probe.ddrmpc"),
+        &["--window", "120d", "--forecaster", "baseline"],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let probe = load(dir.path().join("probe.ddrmpc")).unwrap();
     let seen: std::collections::HashSet<i64> = probe
@@ -250,7 +261,7 @@ fn retrain_deploys_through_the_gate_and_keeps_history() {
     assert!(off > 50, "{off} forecast rows changed");
     let bad_fc = dir.path().join("bad-forecasts.csv");
     std::fs::write(&bad_fc, bad).unwrap();
-    let mut cmd = retrain("2016-03-15T06:00:00Z", &deployed, &work, &["--forecaster", "baseline"]);
+    let mut cmd = retrain(SECOND, &deployed, &work, &["--forecaster", "baseline"]);
     cmd.arg("--observations")
         .arg(work.join("observations.csv"))
         .arg("--forecasts")
@@ -277,10 +288,10 @@ fn a_killed_retrain_leaves_a_whole_artifact() {
     let dir = tempfile::tempdir().unwrap();
     let work = dir.path().join("work");
     let deployed = dir.path().join("controller.ddrmpc");
-    let o = output(retrain(UNTIL, &deployed, &work, &[]));
+    let o = output(retrain(FIRST, &deployed, &work, &[]));
     assert!(o.status.success(), "{}", stderr(&o));
     let old = std::fs::read(&deployed).unwrap();
-    let next = "2016-03-08T06:00:00Z";
+    let next = SECOND;
     let started = std::time::Instant::now();
     let reference = dir.path().join("reference.ddrmpc");
     std::fs::write(&reference, &old).unwrap();

@@ -524,7 +524,7 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
             options.noise.measurement_std_k.to_string(),
         ),
     ];
-    if site.train_spans != [site.train] {
+    if options.history.is_some() || site.train_spans != [site.train] {
         // A rolling fit (ARCHITECTURE §3.6): the spans it learned from.
         settings.push(("train_spans_utc".into(), crate::history::spans_text(&site.train_spans)));
         if let Some(rule) = &options.history {
