@@ -11,18 +11,24 @@
 //!
 //! A decision hour is kept only if every lead has a forecast and every hour
 //! t..t+H−1 is observed; valid hours may run past the season's end.
+//!
+//! Both files are read by the project's own readers, which refuse what their
+//! writers would not write and name the file, line and column of what they
+//! refuse: [`read_observations_csv`] and the forecast archive's
+//! [`parse_forecast_archive`]. On top of those, the archive must have a
+//! `cloud_okta` column, a value in every row of its `ghi_w_m2` column when
+//! it has one, times on the hour and no repeated (issue, valid) pair.
 
 use std::path::{Path, PathBuf};
 
 use ddrmpc_online::solar::ghi_from_cloud_w_m2;
-use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
-use polars::prelude::*;
+use ddrmpc_online::time::{format_utc, HOUR_S};
+use polars::prelude::{AsofJoinBy, AsofStrategy, Column, DataFrame, PolarsError};
 use thiserror::Error;
 
+use crate::observations::{read_observations_csv, ObservationRow, ObservationsError};
+use crate::simulate::data::{parse_forecast_archive, ArchiveRow, DataError};
 use crate::site::{Season, Site};
-
-/// Join keys are i64 milliseconds, polars' datetime resolution.
-const MS_PER_S: i64 = 1000;
 
 /// Forecast errors of one season, one row per kept decision hour, in time order.
 #[derive(Debug, Clone, PartialEq)]
@@ -74,161 +80,235 @@ pub enum SamplesError {
     ZeroHorizon(usize),
     #[error("season {start} .. {end} holds no hour")]
     EmptySeason { start: String, end: String },
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
     #[error("{path}: header lacks column `{column}` (found {found:?})")]
     MissingColumn {
         path: PathBuf,
         column: &'static str,
         found: Vec<String>,
     },
-    #[error("{path}: line {line}: column `{column}`: {text:?} is not {expected}")]
+    #[error("{path}: line {line}: column `{column}`: {reason}")]
     BadValue {
         path: PathBuf,
         line: usize,
         column: &'static str,
-        text: String,
-        expected: &'static str,
+        reason: String,
     },
     #[error("{path}: line {line}: {reason}")]
     BadRow { path: PathBuf, line: usize, reason: String },
-    #[error("{path}: {source}")]
+    /// What the observation reader refuses besides a value (header, field count).
+    #[error(transparent)]
+    Observations(ObservationsError),
+    /// What the archive reader refuses besides a value.
+    #[error(transparent)]
+    Archive(DataError),
+    #[error("{path}: as-of join: {source}")]
     Polars { path: PathBuf, source: PolarsError },
 }
 
-/// What a column must hold.
-#[derive(Clone, Copy)]
-enum Kind {
-    Time,
-    Number,
+impl From<ObservationsError> for SamplesError {
+    fn from(e: ObservationsError) -> Self {
+        match e {
+            ObservationsError::Io { path, source } => SamplesError::Io { path, source },
+            ObservationsError::Field {
+                path,
+                line,
+                field,
+                reason,
+            } => SamplesError::BadValue {
+                path,
+                line,
+                column: field,
+                reason,
+            },
+            e => SamplesError::Observations(e),
+        }
+    }
 }
 
-/// Read `columns` of the CSV at `path` (lazy scan, every field as text, then
-/// parsed), refusing any field that does not parse; `optional` columns are
-/// read when present. Columns come back renamed with the prefix `prefix`,
-/// times as i64 milliseconds (parsed by [`parse_utc`], which names the
-/// offending text), numbers as f64.
-fn read_columns(
-    path: &Path,
-    prefix: &str,
-    columns: &[(&'static str, Kind)],
-    optional: &[(&'static str, Kind)],
-) -> Result<(DataFrame, Vec<&'static str>), SamplesError> {
-    let polars_err = |source| SamplesError::Polars {
+impl From<DataError> for SamplesError {
+    fn from(e: DataError) -> Self {
+        match e {
+            DataError::Io { path, source } => SamplesError::Io { path, source },
+            DataError::Field {
+                path,
+                line,
+                field,
+                reason,
+            } => SamplesError::BadValue {
+                path,
+                line,
+                column: field,
+                reason,
+            },
+            e => SamplesError::Archive(e),
+        }
+    }
+}
+
+/// Columns the archive must have here: `cloud_okta` too, since forecast solar
+/// comes from it when the archive has no `ghi_w_m2`.
+const ARCHIVE_COLUMNS: [&str; 4] = ["issue_time_utc", "valid_time_utc", "temp_c", "cloud_okta"];
+
+/// The forecast archive's rows, the file line of each, and whether it has a
+/// `ghi_w_m2` column (then every row has a value there).
+struct Archive {
+    rows: Vec<ArchiveRow>,
+    lines: Vec<usize>,
+    has_ghi: bool,
+}
+
+fn read_archive(path: &Path) -> Result<Archive, SamplesError> {
+    let text = std::fs::read_to_string(path).map_err(|source| SamplesError::Io {
         path: path.to_path_buf(),
         source,
-    };
-    let source = PlRefPath::try_from_path(path).map_err(polars_err)?;
-    let mut lf = LazyCsvReader::new(source)
-        .with_has_header(true)
-        .with_infer_schema_length(Some(0))
-        .finish()
-        .map_err(polars_err)?;
-    let schema = lf.collect_schema().map_err(polars_err)?;
-    let found: Vec<String> = schema.iter_names().map(|n| n.to_string()).collect();
-    let mut present: Vec<(&'static str, Kind)> = Vec::new();
-    for &(column, kind) in columns {
-        if !found.iter().any(|f| f == column) {
+    })?;
+    let mut lines = text.lines();
+    // The header as the archive reader splits it.
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
+    for column in ARCHIVE_COLUMNS {
+        if !header.contains(&column) {
             return Err(SamplesError::MissingColumn {
                 path: path.to_path_buf(),
                 column,
-                found,
+                found: header.iter().map(|h| h.to_string()).collect(),
             });
         }
-        present.push((column, kind));
     }
-    present.extend(optional.iter().filter(|(c, _)| found.iter().any(|f| f == c)));
-    let mut exprs = Vec::new();
-    for &(column, kind) in &present {
-        if let Kind::Number = kind {
-            exprs.push(col(column).cast(DataType::Float64).alias(format!("{prefix}{column}")));
+    let ghi_col = header.iter().position(|h| *h == "ghi_w_m2");
+    let rows = parse_forecast_archive(path, &text)?;
+    // The reader skips blank lines; row i comes from the i-th other line.
+    let body: Vec<(usize, &str)> = lines
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| (i + 2, l))
+        .collect();
+    debug_assert_eq!(body.len(), rows.len());
+    if let Some(c) = ghi_col {
+        // The reader takes an empty `ghi_w_m2` for "use the cloud cover"; the
+        // samples take the column for the forecast solar and refuse a hole in it.
+        if let Some(i) = rows.iter().position(|r| r.ghi_w_m2.is_none()) {
+            let (line, raw) = body[i];
+            let text = raw.split(',').nth(c).unwrap_or("").trim();
+            return Err(SamplesError::BadValue {
+                path: path.to_path_buf(),
+                line,
+                column: "ghi_w_m2",
+                reason: format!("{text:?} is not a finite number"),
+            });
         }
-        exprs.push(col(column).alias(format!("raw_{column}")));
     }
-    let mut df = lf.select(exprs).collect().map_err(polars_err)?;
-    for &(column, kind) in &present {
-        let raw = df.column(&format!("raw_{column}")).map_err(polars_err)?;
-        let raw = raw.str().map_err(polars_err)?;
-        let bad = |i: usize, text: Option<&str>| SamplesError::BadValue {
+    Ok(Archive {
+        rows,
+        lines: body.into_iter().map(|(line, _)| line).collect(),
+        has_ghi: ghi_col.is_some(),
+    })
+}
+
+/// Refuse times off the hour; `times[i]` sits on line `lines[i]`.
+fn check_hours(path: &Path, column: &str, times: &[i64], lines: &[usize]) -> Result<(), SamplesError> {
+    match times.iter().position(|t| t.rem_euclid(HOUR_S) != 0) {
+        Some(i) => Err(SamplesError::BadRow {
             path: path.to_path_buf(),
-            line: i + 2,
-            column,
-            text: text.unwrap_or("").to_string(),
-            expected: match kind {
-                Kind::Time => "a UTC time YYYY-MM-DDTHH:MM:SSZ",
-                Kind::Number => "a finite number",
-            },
-        };
-        match kind {
-            Kind::Time => {
-                let mut times_ms = Vec::with_capacity(raw.len());
-                for (i, text) in raw.iter().enumerate() {
-                    match text.map(parse_utc) {
-                        Some(Ok(t)) => times_ms.push(t * MS_PER_S),
-                        _ => return Err(bad(i, text)),
-                    }
-                }
-                df.with_column(Column::new(format!("{prefix}{column}").into(), times_ms))
-                    .map_err(polars_err)?;
-            }
-            Kind::Number => {
-                let parsed = df.column(&format!("{prefix}{column}")).map_err(polars_err)?;
-                let parsed = parsed.f64().map_err(polars_err)?;
-                if let Some(i) = parsed.iter().position(|x| !x.is_some_and(f64::is_finite)) {
-                    return Err(bad(i, raw.get(i)));
-                }
-            }
-        }
+            line: lines[i],
+            reason: format!("{column} {} is not on the hour", format_utc(times[i])),
+        }),
+        None => Ok(()),
     }
-    let keep: Vec<String> = present.iter().map(|(c, _)| format!("{prefix}{c}")).collect();
-    let df = df.select(keep).map_err(polars_err)?;
-    Ok((df, present.iter().map(|(c, _)| *c).collect()))
 }
 
-fn i64_values(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<i64>, SamplesError> {
-    let polars_err = |source| SamplesError::Polars {
-        path: path.to_path_buf(),
-        source,
-    };
-    let c = df.column(name).map_err(polars_err)?;
-    Ok(c.i64()
-        .map_err(polars_err)?
-        .iter()
-        .map(|v| v.unwrap_or(i64::MIN))
-        .collect())
-}
-
-fn f64_values(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<Option<f64>>, SamplesError> {
-    let polars_err = |source| SamplesError::Polars {
-        path: path.to_path_buf(),
-        source,
-    };
-    let c = df.column(name).map_err(polars_err)?;
-    Ok(c.f64().map_err(polars_err)?.iter().collect())
-}
-
-/// Refuse times off the hour, and (when `strictly_increasing`) times that do
-/// not increase; `times_ms[i]` sits on line i + 2.
-fn check_hours(path: &Path, column: &str, times_ms: &[i64], strictly_increasing: bool) -> Result<(), SamplesError> {
-    for (i, &t) in times_ms.iter().enumerate() {
-        let reason = if t.rem_euclid(HOUR_S * MS_PER_S) != 0 {
-            Some(format!("{column} {} is not on the hour", format_utc(t / MS_PER_S)))
-        } else if strictly_increasing && i > 0 && t <= times_ms[i - 1] {
-            Some(format!(
-                "{column} {} is not after the previous row's {}",
-                format_utc(t / MS_PER_S),
-                format_utc(times_ms[i - 1] / MS_PER_S)
-            ))
-        } else {
-            None
-        };
-        if let Some(reason) = reason {
+/// Refuse forecast rows off the hour or repeating an (issue, valid) pair (the
+/// as-of join would pick one of them arbitrarily); valid before issue the
+/// reader refuses. Returns the row indices in (issue, valid) order.
+fn sorted_forecast_keys(path: &Path, archive: &Archive) -> Result<Vec<usize>, SamplesError> {
+    let issue: Vec<i64> = archive.rows.iter().map(|r| r.issue_time_utc).collect();
+    let valid: Vec<i64> = archive.rows.iter().map(|r| r.valid_time_utc).collect();
+    check_hours(path, "issue_time_utc", &issue, &archive.lines)?;
+    check_hours(path, "valid_time_utc", &valid, &archive.lines)?;
+    let mut order: Vec<usize> = (0..issue.len()).collect();
+    order.sort_unstable_by_key(|&i| (issue[i], valid[i], i));
+    for pair in order.windows(2) {
+        let (a, b) = (pair[0], pair[1]);
+        if (issue[a], valid[a]) == (issue[b], valid[b]) {
             return Err(SamplesError::BadRow {
                 path: path.to_path_buf(),
-                line: i + 2,
-                reason,
+                line: archive.lines[b],
+                reason: format!(
+                    "repeats the forecast issued {} for {} (also on line {})",
+                    format_utc(issue[a]),
+                    format_utc(valid[a]),
+                    archive.lines[a]
+                ),
             });
         }
     }
-    Ok(())
+    Ok(order)
+}
+
+/// For every (decision hour t, valid hour v) of the grid, the archive row of
+/// the latest issue ≤ t among the rows valid at v: a backward as-of join on
+/// issue time by valid time. `order` sorts the archive by (issue, valid), so
+/// each valid hour's rows are in issue order, and the grid is in t order.
+fn latest_issue_rows(
+    path: &Path,
+    archive: &[ArchiveRow],
+    order: &[usize],
+    grid_t: Vec<i64>,
+    grid_v: Vec<i64>,
+) -> Result<Vec<Option<usize>>, SamplesError> {
+    let polars_err = |source| SamplesError::Polars {
+        path: path.to_path_buf(),
+        source,
+    };
+    let n = grid_t.len();
+    let grid = DataFrame::new(
+        n,
+        vec![Column::new("t".into(), grid_t), Column::new("v".into(), grid_v)],
+    )
+    .map_err(polars_err)?;
+    let right = DataFrame::new(
+        order.len(),
+        vec![
+            Column::new(
+                "issue".into(),
+                order.iter().map(|&i| archive[i].issue_time_utc).collect::<Vec<i64>>(),
+            ),
+            Column::new(
+                "valid".into(),
+                order.iter().map(|&i| archive[i].valid_time_utc).collect::<Vec<i64>>(),
+            ),
+            Column::new("row".into(), order.iter().map(|&i| i as i64).collect::<Vec<i64>>()),
+        ],
+    )
+    .map_err(polars_err)?;
+    let joined = grid
+        .join_asof_by(
+            &right,
+            "t",
+            "issue",
+            ["v"],
+            ["valid"],
+            AsofStrategy::Backward,
+            None,
+            true,
+            false,
+        )
+        .map_err(polars_err)?;
+    let rows: Vec<Option<usize>> = joined
+        .column("row")
+        .map_err(polars_err)?
+        .i64()
+        .map_err(polars_err)?
+        .iter()
+        .map(|r| r.map(|r| r as usize))
+        .collect();
+    if rows.len() != n {
+        return Err(polars_err(PolarsError::ComputeError(
+            format!("gave {} rows for {n} (decision hour, lead) pairs", rows.len()).into(),
+        )));
+    }
+    Ok(rows)
 }
 
 /// Build the error samples of `season` from an observation file and a
@@ -276,116 +356,21 @@ pub fn error_samples_at(
         });
     }
 
-    let (obs, _) = read_columns(
-        observations,
-        "obs_",
-        &[
-            ("time_utc", Kind::Time),
-            ("temp_c", Kind::Number),
-            ("ghi_w_m2", Kind::Number),
-        ],
-        &[],
-    )?;
-    check_hours(
-        observations,
-        "time_utc",
-        &i64_values(&obs, "obs_time_utc", observations)?,
-        true,
-    )?;
-
-    let (fc, fc_columns) = read_columns(
-        forecasts,
-        "fc_",
-        &[
-            ("issue_time_utc", Kind::Time),
-            ("valid_time_utc", Kind::Time),
-            ("temp_c", Kind::Number),
-            ("cloud_okta", Kind::Number),
-        ],
-        &[("ghi_w_m2", Kind::Number)],
-    )?;
-    let has_ghi = fc_columns.contains(&"ghi_w_m2");
-    check_forecast_keys(forecasts, &fc)?;
+    // On the hour and strictly increasing: the reader refuses anything else.
+    let obs: Vec<ObservationRow> = read_observations_csv(observations)?;
+    let archive = read_archive(forecasts)?;
+    let order = sorted_forecast_keys(forecasts, &archive)?;
 
     let n = decision_hours.len() * horizon;
-    let mut t_ms = Vec::with_capacity(n);
-    let mut lead = Vec::with_capacity(n);
-    let mut v_ms = Vec::with_capacity(n);
+    let mut grid_t = Vec::with_capacity(n);
+    let mut grid_v = Vec::with_capacity(n);
     for &t in &decision_hours {
         for k in 0..horizon {
-            t_ms.push(t * MS_PER_S);
-            lead.push(k as i64);
-            v_ms.push((t + k as i64 * HOUR_S) * MS_PER_S);
+            grid_t.push(t);
+            grid_v.push(t + k as i64 * HOUR_S);
         }
     }
-    let polars_err = |source| SamplesError::Polars {
-        path: forecasts.to_path_buf(),
-        source,
-    };
-    let grid = DataFrame::new(
-        n,
-        vec![
-            Column::new("t_ms".into(), t_ms),
-            Column::new("lead".into(), lead),
-            Column::new("v_ms".into(), v_ms),
-        ],
-    )
-    .map_err(polars_err)?;
-    let archive = fc.lazy().with_column(col("fc_issue_time_utc").alias("issue_ms")).sort(
-        ["fc_issue_time_utc", "fc_valid_time_utc"],
-        SortMultipleOptions::default(),
-    );
-    let asof = JoinType::AsOf(Box::new(AsOfOptions {
-        strategy: AsofStrategy::Backward,
-        left_by: Some(vec!["v_ms".into()]),
-        right_by: Some(vec!["fc_valid_time_utc".into()]),
-        allow_eq: true,
-        check_sortedness: false,
-        ..Default::default()
-    }));
-    let joined = grid
-        .lazy()
-        .join_builder()
-        .with(archive)
-        .left_on([col("t_ms")])
-        .right_on([col("fc_issue_time_utc")])
-        .how(asof)
-        .finish()
-        .join(
-            obs.lazy(),
-            [col("v_ms")],
-            [col("obs_time_utc")],
-            JoinArgs::new(JoinType::Left),
-        )
-        .sort(["t_ms", "lead"], SortMultipleOptions::default())
-        .collect()
-        .map_err(polars_err)?;
-
-    let t_ms = i64_values(&joined, "t_ms", forecasts)?;
-    let v_ms = i64_values(&joined, "v_ms", forecasts)?;
-    let issue_ms: Vec<Option<i64>> = joined
-        .column("issue_ms")
-        .map_err(polars_err)?
-        .i64()
-        .map_err(polars_err)?
-        .iter()
-        .collect();
-    let fc_temp = f64_values(&joined, "fc_temp_c", forecasts)?;
-    let fc_cloud = f64_values(&joined, "fc_cloud_okta", forecasts)?;
-    let fc_ghi = if has_ghi {
-        Some(f64_values(&joined, "fc_ghi_w_m2", forecasts)?)
-    } else {
-        None
-    };
-    let obs_temp = f64_values(&joined, "obs_temp_c", forecasts)?;
-    let obs_ghi = f64_values(&joined, "obs_ghi_w_m2", forecasts)?;
-    if joined.height() != n {
-        return Err(SamplesError::BadRow {
-            path: observations.to_path_buf(),
-            line: 1,
-            reason: format!("joining gave {} rows, expected {n} (duplicate times?)", joined.height()),
-        });
-    }
+    let matched = latest_issue_rows(forecasts, &archive.rows, &order, grid_t, grid_v)?;
 
     let mut out = ErrorSamples {
         horizon,
@@ -403,27 +388,23 @@ pub fn error_samples_at(
         let mut f_sol = Vec::with_capacity(horizon);
         let mut issues = Vec::with_capacity(horizon);
         for k in 0..horizon {
-            let r = d * horizon + k;
-            debug_assert_eq!(t_ms[r], t * MS_PER_S);
-            let v = v_ms[r] / MS_PER_S;
-            let (Some(issue), Some(ft), Some(ot), Some(og)) = (issue_ms[r], fc_temp[r], obs_temp[r], obs_ghi[r]) else {
+            let v = t + k as i64 * HOUR_S;
+            let Some(row) = matched[d * horizon + k] else {
                 continue 'hours;
             };
-            let fs = match &fc_ghi {
-                Some(g) => match g[r] {
-                    Some(x) => x,
-                    None => continue 'hours,
-                },
-                None => match fc_cloud[r] {
-                    Some(c) => ghi_from_cloud_w_m2(v, c, latitude_deg, longitude_deg),
-                    None => continue 'hours,
-                },
+            let Ok(o) = obs.binary_search_by_key(&v, |o| o.time_utc) else {
+                continue 'hours;
             };
-            w_amb.push(ot - ft);
-            w_sol.push(og - fs);
-            f_amb.push(ft);
+            let (f, o) = (&archive.rows[row], &obs[o]);
+            let fs = match f.ghi_w_m2 {
+                Some(g) if archive.has_ghi => g,
+                _ => ghi_from_cloud_w_m2(v, f.cloud_okta, latitude_deg, longitude_deg),
+            };
+            w_amb.push(o.temp_c - f.temp_c);
+            w_sol.push(o.ghi_w_m2 - fs);
+            f_amb.push(f.temp_c);
             f_sol.push(fs);
-            issues.push(issue / MS_PER_S);
+            issues.push(f.issue_time_utc);
         }
         out.decision_hours_utc.push(t);
         out.ambient.push(w_amb);
@@ -433,46 +414,6 @@ pub fn error_samples_at(
         out.issue_times_utc.push(issues);
     }
     Ok(out)
-}
-
-/// Refuse forecast rows off the hour, valid before issue, or repeating an
-/// (issue, valid) pair (the as-of join would pick one of them arbitrarily).
-fn check_forecast_keys(path: &Path, fc: &DataFrame) -> Result<(), SamplesError> {
-    let issue = i64_values(fc, "fc_issue_time_utc", path)?;
-    let valid = i64_values(fc, "fc_valid_time_utc", path)?;
-    check_hours(path, "issue_time_utc", &issue, false)?;
-    check_hours(path, "valid_time_utc", &valid, false)?;
-    let mut keys: Vec<(i64, i64, usize)> = Vec::with_capacity(issue.len());
-    for (i, (&a, &b)) in issue.iter().zip(&valid).enumerate() {
-        if b < a {
-            return Err(SamplesError::BadRow {
-                path: path.to_path_buf(),
-                line: i + 2,
-                reason: format!(
-                    "valid_time_utc {} is before issue_time_utc {}",
-                    format_utc(b / MS_PER_S),
-                    format_utc(a / MS_PER_S)
-                ),
-            });
-        }
-        keys.push((a, b, i));
-    }
-    keys.sort_unstable();
-    for pair in keys.windows(2) {
-        if (pair[0].0, pair[0].1) == (pair[1].0, pair[1].1) {
-            return Err(SamplesError::BadRow {
-                path: path.to_path_buf(),
-                line: pair[1].2.max(pair[0].2) + 2,
-                reason: format!(
-                    "repeats the forecast issued {} for {} (also on line {})",
-                    format_utc(pair[0].0 / MS_PER_S),
-                    format_utc(pair[0].1 / MS_PER_S),
-                    pair[1].2.min(pair[0].2) + 2
-                ),
-            });
-        }
-    }
-    Ok(())
 }
 
 /// Per-lead bias (mean of forecast − true, i.e. −mean w) and RMSE (of w).
@@ -646,6 +587,63 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("fc4.csv: line 3: repeats"), "{e}");
+        let before_issue = write(
+            dir.path(),
+            "fc5.csv",
+            "issue_time_utc,valid_time_utc,temp_c,cloud_okta\n2017-01-01T01:00:00Z,2017-01-01T00:00:00Z,1,0\n",
+        );
+        let e = error_samples_at(&obs, &before_issue, LAT, LON, &season, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("fc5.csv: line 2: column `valid_time_utc`: is before"), "{e}");
+        // A `ghi_w_m2` column is the forecast solar: a hole in it is refused.
+        let ghi_hole = write(
+            dir.path(),
+            "fc6.csv",
+            "issue_time_utc,valid_time_utc,temp_c,cloud_okta,ghi_w_m2\n2017-01-01T00:00:00Z,2017-01-01T00:00:00Z,1,0,5\n\
+             2017-01-01T00:00:00Z,2017-01-01T01:00:00Z,1,0,\n",
+        );
+        let e = error_samples_at(&obs, &ghi_hole, LAT, LON, &season, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("fc6.csv: line 3: column `ghi_w_m2`: \"\" is not a finite number"),
+            "{e}"
+        );
+        // Lines are the file's, blank lines counted.
+        let off_hour = write(
+            dir.path(),
+            "fc7.csv",
+            "issue_time_utc,valid_time_utc,temp_c,cloud_okta\n2017-01-01T00:00:00Z,2017-01-01T00:00:00Z,1,0\n\n\
+             2017-01-01T00:00:00Z,2017-01-01T01:30:00Z,1,0\n",
+        );
+        let e = error_samples_at(&obs, &off_hour, LAT, LON, &season, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("fc7.csv: line 4: valid_time_utc 2017-01-01T01:30:00Z is not on the hour"),
+            "{e}"
+        );
+        // The observation file is read by its own reader.
+        let mut text = obs_text(&[0.0, 1.0]);
+        text.push_str("2017-01-01T02:30:00Z,2,0,0,0,0,0,cloud\n");
+        let obs_off_hour = write(dir.path(), "obs2.csv", &text);
+        let e = error_samples_at(&obs_off_hour, &duplicate, LAT, LON, &season, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("obs2.csv: line 4: column `time_utc`: not on the hour"),
+            "{e}"
+        );
+        let obs_header = write(
+            dir.path(),
+            "obs3.csv",
+            "time_utc,temp_c,ghi_w_m2\n2017-01-01T00:00:00Z,1,0\n",
+        );
+        assert!(matches!(
+            error_samples_at(&obs_header, &duplicate, LAT, LON, &season, 1),
+            Err(SamplesError::Observations(ObservationsError::Header { .. }))
+        ));
         assert!(matches!(
             error_samples_at(&obs, &duplicate, LAT, LON, &season, 0),
             Err(SamplesError::ZeroHorizon(0))
