@@ -121,6 +121,7 @@ fn artifact() -> Artifact {
             settings: Vec::new(),
         },
         post_processing: None,
+        model_residual: None,
     }
 }
 

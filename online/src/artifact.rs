@@ -12,7 +12,7 @@ use crate::mos::PostProcessing;
 use crate::schedule::Schedule;
 
 /// Version of the artifact layout; bump on any change of the types below.
-pub const FORMAT_VERSION: u32 = 5;
+pub const FORMAT_VERSION: u32 = 6;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Artifact {
@@ -37,6 +37,43 @@ pub struct Artifact {
     /// on (`None`: the sets are on the provider's own errors), applied by
     /// the controller before each step (ARCHITECTURE §3.5).
     pub post_processing: Option<PostProcessing>,
+    /// The calibrated bound on the model's own error, learned from a
+    /// greenhouse log (`None`: the plan trusts the model, ARCHITECTURE §4.8);
+    /// the robust modes raise their floors by it.
+    pub model_residual: Option<ModelResidual>,
+}
+
+/// How far below the model's prediction the greenhouse's air can be at each
+/// lead, calibrated on a log's residuals (ARCHITECTURE §4.8).
+///
+/// The residual of lead k at decision hour t is r_k(t) = y_{t+k} − ŷ_{t+k|t}:
+/// the measured air against the model's prediction from the controller's own
+/// state estimate, with the logged heating and the measured weather. The
+/// score of hour t is s(t) = max_k −r_k(t) / σ_k; θ is the
+/// `order_statistic_k`-th smallest of the calibration scores, so that with
+/// probability at least 1 − β over the calibration draw a new hour's score is
+/// at most θ with probability at least 1 − ε (the sets' rule, ARCHITECTURE §4.2).
+/// The floor of lead k is raised by δ_k = max(0, θ σ_k).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelResidual {
+    /// δ_k [K], k = 1..H: what each lead's floor is raised by.
+    pub floor_raise_k: Vec<f64>,
+    /// σ_k [K], k = 1..H: RMS of the shaping hours' residuals.
+    pub scale_k: Vec<f64>,
+    pub theta: f64,
+    pub epsilon: f64,
+    pub beta: f64,
+    /// Decision hours whose residuals gave σ.
+    pub n_shape: usize,
+    /// Scores of the calibration hours, ascending.
+    pub calibration_scores: Vec<f64>,
+    pub order_statistic_k: usize,
+    pub calib_hours_utc: Vec<i64>,
+    /// Residual hours start here: the held-out part of the identification
+    /// that fitted the spec on this log (`None`: the whole log).
+    pub out_of_sample_from_utc: Option<i64>,
+    /// The log the residuals came from.
+    pub log: InputFile,
 }
 
 /// Where the greenhouse is: the controller needs it to turn forecast cloud

@@ -166,6 +166,7 @@ fn artifact(seed: u64, h: usize, n_sv: usize) -> Artifact {
             settings: Vec::new(),
         },
         post_processing: None,
+        model_residual: None,
     }
 }
 

@@ -194,7 +194,7 @@ pub fn clopper_pearson(inside: usize, n: usize, confidence: f64) -> (f64, f64) {
     (low, high)
 }
 
-fn coverage(flags: &[bool]) -> Coverage {
+pub(crate) fn coverage(flags: &[bool]) -> Coverage {
     let n = flags.len();
     let inside = flags.iter().filter(|&&b| b).count();
     let (ci_low, ci_high) = if n == 0 {
@@ -214,7 +214,7 @@ fn coverage(flags: &[bool]) -> Coverage {
 
 /// The data contradict "P{w ∈ D} ≥ 1 − ε" when even the upper end of the
 /// coverage interval lies below 1 − ε.
-fn coverage_check(what: &str, c: &Coverage, epsilon: f64) -> Check {
+pub(crate) fn coverage_check(what: &str, c: &Coverage, epsilon: f64) -> Check {
     let target = 1.0 - epsilon;
     let contradicted = c.samples > 0 && c.ci_high < target;
     check(
@@ -236,7 +236,7 @@ fn coverage_check(what: &str, c: &Coverage, epsilon: f64) -> Check {
     )
 }
 
-fn check(name: &str, ok: bool, detail: String) -> Check {
+pub(crate) fn check(name: &str, ok: bool, detail: String) -> Check {
     Check {
         name: name.to_string(),
         ok,
@@ -521,6 +521,7 @@ pub fn audit(
             ),
         ));
     }
+    checks.extend(crate::residual::audit_checks(artifact));
     let passed = checks
         .iter()
         .chain(&ambient.checks)

@@ -561,6 +561,7 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         rmpc_sigma,
         estimator,
         post_processing: inputs.post_processing.as_ref().map(|p| p.model.clone()),
+        model_residual: None,
         provenance: Provenance {
             tool: "ddrmpc-train fit".into(),
             tool_version: env!("CARGO_PKG_VERSION").into(),

@@ -20,6 +20,7 @@ pub mod nightly;
 pub mod observations;
 pub mod plantlog;
 pub mod rc;
+pub mod residual;
 pub mod samples;
 pub mod simulate;
 pub mod site;

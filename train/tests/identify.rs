@@ -273,3 +273,161 @@ fn commands_log_identify_then_model_and_fit_read_the_identified_spec() {
     let e = refused(train_bin().args(["model", "--spec", unknown.to_str().unwrap()]));
     assert!(e.contains("analyst"), "{e}");
 }
+
+/// `fit --model-log` on a 70-day log of the sky plant (9 January – 19 March
+/// 2016, identified on its first 14 days): the artifact carries the bound of
+/// the identified model's residual on the held-out hours, the bound holds
+/// on them at about 1 − ε, and the robust plan that keeps it heats the plant
+/// at least as much and falls below the floor no more than the same plan
+/// without it.
+#[test]
+fn the_log_residual_bounds_the_model_error_and_the_robust_plan_keeps_it() {
+    use ddrmpc_train::identify::log::read_log;
+    use ddrmpc_train::residual::{coverage, out_of_sample_start, residual_hours, ResidualOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    ok(train_bin()
+        .args(["log", "--plant", "sky", "--site", "data/sites/chicago-ohare.toml"])
+        .args([
+            "--start",
+            "2016-01-09",
+            "--days",
+            "70",
+            "--seed",
+            "3",
+            "-o",
+            &p("log.csv"),
+        ]));
+    ok(train_bin().args([
+        "identify",
+        "--log",
+        &p("log.csv"),
+        "--holdout-fraction",
+        "0.8",
+        "-o",
+        &p("id.toml"),
+    ]));
+    let fit = |extra: &[&str], out: &str| {
+        ok(train_bin()
+            .args([
+                "fit",
+                "--site",
+                "data/sites/chicago-ohare.toml",
+                "--spec",
+                &p("id.toml"),
+            ])
+            .args([
+                "--forecaster",
+                "baseline",
+                "--max-train",
+                "200",
+                "--work",
+                &p("work"),
+                "-o",
+                &p(out),
+            ])
+            .args(extra))
+    };
+    fit(&[], "plain.ddrmpc");
+    let summary = fit(&["--model-log", &p("log.csv")], "res.ddrmpc");
+    assert!(summary.contains("model residual: θ = "), "{summary}");
+    let plain = ddrmpc_online::encoding::load(Path::new(&p("plain.ddrmpc"))).unwrap();
+    let res = ddrmpc_online::encoding::load(Path::new(&p("res.ddrmpc"))).unwrap();
+    assert!(plain.model_residual.is_none());
+    assert_eq!(plain.sets, res.sets, "the bound leaves the sets alone");
+    let m = res.model_residual.as_ref().unwrap();
+    let bytes = std::fs::read(p("log.csv")).unwrap();
+    assert_eq!(
+        m.log.sha256,
+        ddrmpc_online::encoding::hex(&ddrmpc_online::encoding::sha256(&bytes))
+    );
+    // One calibration hour every 25 h of the 56 held-out days.
+    assert!(
+        (50..=54).contains(&m.calibration_scores.len()),
+        "{}",
+        m.calibration_scores.len()
+    );
+    // The sky plant loses heat on clear nights that the model does not know:
+    // the air falls below the prediction, at every lead.
+    assert!(m.floor_raise_k.iter().all(|&d| d > 0.05), "{:?}", m.floor_raise_k);
+    // Only held-out hours: the first calibration hour is after the identification's split.
+    let spec = GreenhouseSpec::load(Path::new(&p("id.toml"))).unwrap();
+    let from = out_of_sample_start(&m.log.sha256, spec.identification.as_ref()).unwrap();
+    assert!(m.calib_hours_utc.iter().all(|&t| t >= from));
+    // By hand on every held-out hour (calibration hours included): coverage about 1 − ε.
+    let log = read_log(Path::new(&p("log.csv"))).unwrap();
+    let hours = residual_hours(&res, &log, from, &ResidualOptions::default());
+    let cov = coverage(m, &hours);
+    assert!(cov > 0.88, "coverage {cov} on {} hours", hours.len());
+
+    let inspect = ok(train_bin().args(["inspect", &p("res.ddrmpc")]));
+    assert!(
+        inspect.contains("model error") && inspect.contains("δ_k [K]"),
+        "{inspect}"
+    );
+    let (res_path, work) = (p("res.ddrmpc"), p("work"));
+    let audit_args = [
+        "audit",
+        &res_path,
+        "--site",
+        "data/sites/chicago-ohare.toml",
+        "--work",
+        &work,
+    ];
+    // The set checks of this small fit are not the point here; the bound's are.
+    let audit_text = || {
+        let out = train_bin().args(audit_args).output().unwrap();
+        format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    };
+    let audit = audit_text();
+    for line in [
+        "[ok  ] the model-residual log is the one recorded",
+        "[ok  ] the model-residual bound recomputes from the log",
+        "[ok  ] coverage of the model-residual bound",
+    ] {
+        assert!(audit.contains(line), "{line} not in\n{audit}");
+    }
+
+    // Ten January days on the sky plant, the controllers seeing the air only.
+    let sim = |artifact: &str, out: &str| -> serde_json::Value {
+        ok(train_bin()
+            .args([
+                "simulate",
+                "--site",
+                "data/sites/chicago-ohare.toml",
+                "--artifact",
+                &p(artifact),
+            ])
+            .args(["--spec", &p("id.toml"), "--work", &p("work"), "--plant-design", "sky"])
+            .args(["--strategies", "RBC,DDRMPC_lcs", "--hours", "240", "--out", &p(out)]));
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join(out).join("summary.json")).unwrap()).unwrap()
+    };
+    let a = sim("plain.ddrmpc", "sim-plain");
+    let b = sim("res.ddrmpc", "sim-res");
+    let get = |s: &serde_json::Value, name: &str, field: &str| s["strategies"][name][field].as_f64().unwrap();
+    // RBC does not read the artifact's sets or bound: the same run.
+    assert_eq!(get(&a, "RBC", "energy_mwh"), get(&b, "RBC", "energy_mwh"));
+    let (ea, eb) = (get(&a, "DDRMPC_lcs", "energy_mwh"), get(&b, "DDRMPC_lcs", "energy_mwh"));
+    let (va, vb) = (
+        get(&a, "DDRMPC_lcs", "violation_kh"),
+        get(&b, "DDRMPC_lcs", "violation_kh"),
+    );
+    assert!(eb > ea, "energy with the bound {eb} MWh, without {ea}");
+    assert!(vb <= va, "violation with the bound {vb} K·h, without {va}");
+
+    // A log changed after the fit fails the audit, naming the check.
+    let mut text = std::fs::read_to_string(p("log.csv")).unwrap();
+    let last = text.lines().last().unwrap().to_string();
+    text.push_str(&last);
+    text.push('\n');
+    std::fs::write(p("log.csv"), text).unwrap();
+    let all = audit_text();
+    assert!(
+        all.contains("[FAIL] the model-residual log is the one recorded"),
+        "{all}"
+    );
+}

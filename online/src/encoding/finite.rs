@@ -70,6 +70,14 @@ pub(super) fn check_finite(a: &Artifact) -> Result<(), ArtifactError> {
             walk.scalar(&field, v);
         }
     }
+    if let Some(r) = &a.model_residual {
+        walk.vector("model_residual.floor_raise_k", &r.floor_raise_k);
+        walk.vector("model_residual.scale_k", &r.scale_k);
+        walk.scalar("model_residual.theta", r.theta);
+        walk.scalar("model_residual.epsilon", r.epsilon);
+        walk.scalar("model_residual.beta", r.beta);
+        walk.vector("model_residual.calibration_scores", &r.calibration_scores);
+    }
     walk.0
 }
 

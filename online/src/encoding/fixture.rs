@@ -115,6 +115,33 @@ pub fn example_artifact(horizon: usize) -> Artifact {
             settings: vec![("nu".into(), "0.05".into()), ("max_train".into(), n_train.to_string())],
         },
         post_processing: Some(example_post_processing(horizon)),
+        model_residual: None,
+    }
+}
+
+/// A model-residual bound of the shape `ddrmpc-train fit --model-log`
+/// writes (numbers made up, not fitted): δ_k grows with the lead.
+pub fn example_model_residual(horizon: usize) -> crate::artifact::ModelResidual {
+    let scale_k: Vec<f64> = (1..=horizon).map(|k| 0.1 + 0.05 * k as f64).collect();
+    let calibration_scores: Vec<f64> = (0..45).map(|i| -0.5 + 0.06 * i as f64).collect();
+    let order_statistic_k = 44;
+    let theta = calibration_scores[order_statistic_k - 1];
+    crate::artifact::ModelResidual {
+        floor_raise_k: scale_k.iter().map(|s| (theta * s).max(0.0)).collect(),
+        scale_k,
+        theta,
+        epsilon: 0.05,
+        beta: 0.10,
+        n_shape: 500,
+        calibration_scores,
+        order_statistic_k,
+        calib_hours_utc: (0..45).map(|i| 1_514_764_800 + i * 86_400).collect(),
+        out_of_sample_from_utc: Some(1_514_764_800),
+        log: InputFile {
+            path: "none (synthetic example)".into(),
+            sha256: hex(&sha256(b"")),
+            bytes: 0,
+        },
     }
 }
 

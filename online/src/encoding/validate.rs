@@ -132,6 +132,62 @@ pub fn validate(a: &Artifact) -> Result<(), ArtifactError> {
         pp.check(h)
             .map_err(|(field, why)| ArtifactError::Inconsistent(format!("{field}: {why}")))?;
     }
+    if let Some(r) = &a.model_residual {
+        check_residual(r, h)?;
+    }
+    Ok(())
+}
+
+fn check_residual(r: &crate::artifact::ModelResidual, h: usize) -> Result<(), ArtifactError> {
+    let bad = |msg: String| Err(ArtifactError::Inconsistent(format!("model_residual.{msg}")));
+    for (field, v) in [("floor_raise_k", &r.floor_raise_k), ("scale_k", &r.scale_k)] {
+        if v.len() != h {
+            return bad(format!("{field} has {} entries, expected the horizon {h}", v.len()));
+        }
+    }
+    if let Some(k) = r.floor_raise_k.iter().position(|&d| d < 0.0) {
+        return bad(format!("floor_raise_k[{k}] is negative"));
+    }
+    if let Some(k) = r.scale_k.iter().position(|&s| s <= 0.0) {
+        return bad(format!("scale_k[{k}] is not positive"));
+    }
+    if !(r.epsilon > 0.0 && r.epsilon < 1.0 && r.beta > 0.0 && r.beta < 1.0) {
+        return bad(format!(
+            "epsilon = {}, beta = {}: both must be in (0, 1)",
+            r.epsilon, r.beta
+        ));
+    }
+    let n = r.calibration_scores.len();
+    if r.calib_hours_utc.len() != n {
+        return bad(format!(
+            "calib_hours_utc has {} entries, calibration_scores {n}",
+            r.calib_hours_utc.len()
+        ));
+    }
+    if r.order_statistic_k == 0 || r.order_statistic_k > n {
+        return bad(format!(
+            "order_statistic_k = {} is outside [1, {n}]",
+            r.order_statistic_k
+        ));
+    }
+    if let Some(from) = r.out_of_sample_from_utc {
+        if let Some(t) = r.calib_hours_utc.iter().find(|&&t| t < from) {
+            return bad(format!(
+                "calib_hours_utc has {t}, before out_of_sample_from_utc = {from}"
+            ));
+        }
+    }
+    if r.calibration_scores.windows(2).any(|w| w[0] > w[1]) {
+        return bad("calibration_scores are not ascending".into());
+    }
+    if r.theta != r.calibration_scores[r.order_statistic_k - 1] {
+        return bad(format!(
+            "theta = {} is not calibration_scores[{}] = {}",
+            r.theta,
+            r.order_statistic_k - 1,
+            r.calibration_scores[r.order_statistic_k - 1]
+        ));
+    }
     Ok(())
 }
 

@@ -38,6 +38,9 @@ pub(super) struct Answer<'a> {
     pub(super) state_c: Option<&'a [f64]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub(super) floors_c: Option<&'a [f64]>,
+    /// The model residual's δ_k the plan added to `floors_c`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) floor_raise_k: Option<&'a [f64]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub(super) forecast_ghi_w_m2: Option<&'a [f64]>,
 }

@@ -37,7 +37,8 @@
 //! plus with `--explain` `"policy": {"h": [H] W, "M": H × 2H}`
 //! (`M[j][2i]` W per K of ambient error at lead i, `M[j][2i+1]` W per W/m²
 //! of solar error) and the `state_c`, `floors_c` and `forecast_ghi_w_m2` the
-//! step used. A request that cannot be served gets
+//! step used (and `floor_raise_k`, the model-residual δ_k the plan added to
+//! `floors_c`, when the artifact has one and the mode is robust). A request that cannot be served gets
 //! `{"id"?, "error": "…", "artifact": {…}}` naming the field; the server
 //! keeps going.
 //!

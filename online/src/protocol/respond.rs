@@ -80,11 +80,11 @@ impl Server {
         };
         let out = self.step(req.mode, &input)?;
         let key = ModeKey::of(req.mode);
-        let regime = self
-            .controllers
-            .iter()
-            .find(|(k, _)| *k == key)
-            .and_then(|(_, c)| c.last_regime());
+        let controller = self.controllers.iter().find(|(k, _)| *k == key).map(|(_, c)| c);
+        let regime = controller.and_then(|c| c.last_regime());
+        let floor_raise_k: Option<Vec<f64>> = controller
+            .map(|c| c.floor_raise_k().to_vec())
+            .filter(|r| explain_raise(self.options.explain, r));
         let mut v = [0.0; 3];
         v[V_SOLAR] = req.forecast_solar_w_m2[0];
         v[V_AMBIENT] = req.forecast_ambient_c[0];
@@ -116,6 +116,7 @@ impl Server {
             }),
             state_c: explain.then_some(&x0_c[..]),
             floors_c: explain.then_some(&floors_c[..]),
+            floor_raise_k: floor_raise_k.as_deref(),
             forecast_ghi_w_m2: explain.then_some(&req.forecast_solar_w_m2[..]),
         };
         Ok(serde_json::to_string(&answer).expect("a response of numbers and strings serialises"))
@@ -129,4 +130,9 @@ impl Server {
         })
         .expect("an error answer serialises")
     }
+}
+
+/// `--explain` shows the model-residual floor raise when the controller has one.
+fn explain_raise(explain: bool, raise_k: &[f64]) -> bool {
+    explain && !raise_k.is_empty()
 }

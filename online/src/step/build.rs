@@ -83,6 +83,11 @@ impl Controller {
             worst_case_report: options.worst_case_report,
             free_air_c: vec![0.0; h],
             solar_w_m2: vec![0.0; h],
+            floor_raise_k: match (&artifact.model_residual, mode) {
+                (Some(r), m) if m != Mode::Cempc => r.floor_raise_k.clone(),
+                _ => Vec::new(),
+            },
+            floors_c: Vec::with_capacity(h),
             report: WorstCaseReport {
                 air_min_c: vec![0.0; h],
                 u_min_w: vec![0.0; h],

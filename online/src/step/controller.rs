@@ -32,6 +32,10 @@ pub struct Controller {
     pub(super) free_air_c: Vec<f64>,
     /// The hour's solar forecast, clipped at 0.
     pub(super) solar_w_m2: Vec<f64>,
+    /// δ_k of the artifact's model residual (robust modes; empty: none).
+    pub(super) floor_raise_k: Vec<f64>,
+    /// The hour's floors the plan must keep: the request's, raised by δ_k.
+    pub(super) floors_c: Vec<f64>,
     pub(super) report: WorstCaseReport,
 }
 
@@ -90,12 +94,24 @@ impl Controller {
         Ok(())
     }
 
+    /// δ_k by which this controller raises the floor of lead k (the
+    /// artifact's model residual, robust modes only; empty: none).
+    pub fn floor_raise_k(&self) -> &[f64] {
+        &self.floor_raise_k
+    }
+
     /// The hour's nominal data: the solar forecast into `solar_w_m2`
-    /// (irradiance is never negative; a negative forecast is read as 0), and
-    /// the air without heating for w = 0 into `free_air_c`.
+    /// (irradiance is never negative; a negative forecast is read as 0),
+    /// the air without heating for w = 0 into `free_air_c`, and the floors
+    /// raised by the model residual into `floors_c`.
     pub(super) fn nominal(&mut self, input: &StepInput) {
         for (o, &v) in self.solar_w_m2.iter_mut().zip(input.forecast_solar_w_m2) {
             *o = v.max(0.0);
+        }
+        self.floors_c.clear();
+        self.floors_c.extend_from_slice(input.floors_c);
+        for (f, d) in self.floors_c.iter_mut().zip(&self.floor_raise_k) {
+            *f += d;
         }
         self.horizon.free_air(
             input.x0_c,

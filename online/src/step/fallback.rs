@@ -20,13 +20,13 @@ impl Controller {
         }
         self.nominal(input);
         let air = input.x0_c.get(AIR).copied().unwrap_or(f64::NAN);
-        let floor = input.floors_c.first().copied().unwrap_or(f64::NAN);
+        let floor = self.floors_c.first().copied().unwrap_or(f64::NAN);
         if air.is_nan() || floor.is_nan() || air < floor + FALLBACK_MARGIN_K {
             return (Policy::constant(self.u_max_w, h), 0);
         }
         let mut iterations = 0;
         if let Some(cempc) = self.cempc.as_mut() {
-            let res = cempc.solve(&self.free_air_c, input.floors_c, &self.solar_w_m2);
+            let res = cempc.solve(&self.free_air_c, &self.floors_c, &self.solar_w_m2);
             iterations = res.iterations;
             if res.ok {
                 return (Policy::open_loop(cempc.h_w(h)), iterations);

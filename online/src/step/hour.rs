@@ -37,7 +37,7 @@ impl Controller {
             self.main.set_solar_scale(&self.scale.s[h..]);
             self.worst.set_solar_gain(&cs.normaliser);
         }
-        let res = self.main.solve(&self.free_air_c, input.floors_c, &self.solar_w_m2);
+        let res = self.main.solve(&self.free_air_c, &self.floors_c, &self.solar_w_m2);
         let (policy, status, iterations, max_slack_k, objective) = if res.ok {
             let (policy, slack) = self.main.policy(h, &self.scale);
             let status = if slack <= SLACK_TOL_K {

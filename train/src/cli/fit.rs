@@ -12,16 +12,18 @@ use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
 
 use crate::calibrate::{self, CalibrationDesign};
 use crate::cli::data::prepare_site;
-use ddrmpc_online::artifact::Artifact;
+use ddrmpc_online::artifact::{Artifact, ModelResidual};
 
 use crate::cli::data::Forecaster;
 use crate::fit::{fit, FitInputs, FitOptions, PostProcessed, SetSummary};
 use crate::history::{parse_window, rolling_site, spans_text, HistoryRule};
+use crate::identify::log::read_log;
 use crate::mos::{
     prepare_post_processing, write_post_processed_archive, MosOptions, PostProcessedSite, POST_PROCESSED_FILE,
 };
+use crate::residual::{fit_model_residual, ResidualOptions};
 use crate::site::Site;
-use crate::spec::default_spec_path;
+use crate::spec::{default_spec_path, GreenhouseSpec};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Calibration {
@@ -101,9 +103,45 @@ pub struct Args {
     /// Rolling fit: length of each earlier year's window, centred on the same date.
     #[arg(long, default_value = "60d", requires = "until")]
     pub prior_window: String,
+    /// A greenhouse log (`identify`'s format): bound the model's own error
+    /// by its residuals, calibrated like the sets, and make the robust modes
+    /// keep it (ARCHITECTURE §4.8). With a spec identified on this log, only
+    /// its held-out hours are used.
+    #[arg(long)]
+    pub model_log: Option<PathBuf>,
     /// Artifact to write.
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
+}
+
+/// The model residual of `artifact` on the log at `path` (the spec's
+/// identification decides which hours are out of sample), and its summary line.
+fn model_residual(
+    artifact: &Artifact,
+    path: &Path,
+    spec: &Path,
+    options: &FitOptions,
+) -> anyhow::Result<(ModelResidual, String)> {
+    let log = read_log(path)?;
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let spec = GreenhouseSpec::load(spec)?;
+    let opts = ResidualOptions {
+        epsilon: options.epsilon,
+        beta: options.beta,
+        seed: options.seed,
+        ..ResidualOptions::default()
+    };
+    let r = fit_model_residual(artifact, &log, &bytes, spec.identification.as_ref(), &opts)?;
+    let raise: Vec<String> = r.floor_raise_k.iter().map(|d| format!("{d:.3}")).collect();
+    let line = format!(
+        "model residual: θ = {:.4} (k* = {} of {}; σ from {} hours), floor raise δ_k = [{}] K",
+        r.theta,
+        r.order_statistic_k,
+        r.calibration_scores.len(),
+        r.n_shape,
+        raise.join(", ")
+    );
+    Ok((r, line))
 }
 
 /// A rolling fit's time and history rule, from the arguments.
@@ -344,6 +382,13 @@ pub fn fit_to_file(args: &Args) -> anyhow::Result<FitDone> {
         ),
         None => format!("fitting site {}", args.site.display()),
     })?;
+    let mut fitted = fitted;
+    let mut residual_line = None;
+    if let Some(path) = &args.model_log {
+        let (residual, line) = model_residual(&fitted.artifact, path, &inputs.spec, &options)?;
+        fitted.artifact.model_residual = Some(residual);
+        residual_line = Some(line);
+    }
     validate(&fitted.artifact).context("the fitted artifact does not validate")?;
     let bytes = encode(&fitted.artifact);
     write_atomic(&args.output, &bytes).with_context(|| format!("writing {}", args.output.display()))?;
@@ -357,6 +402,10 @@ pub fn fit_to_file(args: &Args) -> anyhow::Result<FitDone> {
             Ok(s) => summary.push_str(&summary_line(s)),
             Err(why) => summary.push_str(&format!("solar regime {}: pooled clear-sky set ({why})", g.name())),
         }
+        summary.push('\n');
+    }
+    if let Some(line) = residual_line {
+        summary.push_str(&line);
         summary.push('\n');
     }
     Ok(FitDone {

@@ -96,6 +96,9 @@ pub fn to_json(a: &Artifact, file: &FileInfo) -> Value {
     if let Some(pp) = &a.post_processing {
         v["post_processing"]["held_out_hours_utc"] = iso_hours(&pp.held_out_hours_utc);
     }
+    if let Some(r) = &a.model_residual {
+        v["model_residual"]["calib_hours_utc"] = iso_hours(&r.calib_hours_utc);
+    }
     v["file"] = json!({ "path": file.path, "bytes": file.bytes, "sha256": file.sha256 });
     v
 }
@@ -252,6 +255,34 @@ pub fn to_text(a: &Artifact, file: &FileInfo) -> String {
             for (k, v) in &pp.provenance {
                 let _ = writeln!(w, "  {k} = {v}");
             }
+        }
+    }
+    let _ = writeln!(w);
+    match &a.model_residual {
+        None => {
+            let _ = writeln!(
+                w,
+                "model error  not bounded: the plan trusts the model (no --model-log)"
+            );
+        }
+        Some(r) => {
+            let _ = writeln!(
+                w,
+                "model error  the robust modes raise lead k's floor by δ_k; log {} ({} bytes, SHA-256 {})",
+                r.log.path, r.log.bytes, r.log.sha256
+            );
+            let _ = writeln!(
+                w,
+                "  score max_k −r_k/σ_k ≤ θ = {} with probability ≥ {} at confidence {} ({}-th of {} calibration hours; σ from {} hours)",
+                g(r.theta),
+                g(1.0 - r.epsilon),
+                g(1.0 - r.beta),
+                r.order_statistic_k,
+                r.calibration_scores.len(),
+                r.n_shape
+            );
+            vector(w, "σ_k [K]", &r.scale_k);
+            vector(w, "δ_k [K]", &r.floor_raise_k);
         }
     }
     let p = &a.provenance;

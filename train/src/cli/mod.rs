@@ -141,4 +141,13 @@ mod tests {
         let e = anyhow::Error::new(io()).context("reading a.toml");
         assert_eq!(error_report(&e), "reading a.toml: gone");
     }
+
+    /// clap's own consistency checks over every subcommand (unique ids and
+    /// groups, valid defaults); they otherwise run only when a subcommand is
+    /// first parsed, i.e. in front of a user.
+    #[test]
+    fn every_subcommand_is_a_valid_clap_command() {
+        use clap::CommandFactory;
+        Cli::command().debug_assert();
+    }
 }

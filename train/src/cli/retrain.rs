@@ -32,6 +32,7 @@ use crate::observations::write_file_atomic;
 use crate::site::Season;
 
 #[derive(Debug, clap::Args)]
+#[group(id = "RetrainArgs")]
 pub struct Args {
     /// The fit's options; `-o` is the deployed artifact and `--until` is required.
     #[command(flatten)]

@@ -234,6 +234,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ventilation: !args.no_ventilation,
         physical_bounds: !args.no_physical_bounds,
         plant_nodes_per_layer: args.plant_nodes_per_layer,
+        plant_design: None,
+        observe_air_only: false,
         spec_path: spec.clone(),
         threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),
     };

@@ -14,13 +14,14 @@ use ddrmpc_online::time::{format_utc, HOUR_S};
 
 use crate::cli::fit::{artifact_forecasts, site_inputs, work_dir};
 use crate::observations::read_observations_csv;
+use crate::plantlog::{design, PlantDesign, DESIGNS};
 use crate::simulate::data::{eval_weather, read_forecast_archive, Location};
 use crate::simulate::progress::Progress;
 use crate::simulate::report::{write_reports, ReportContext, Written};
 use crate::simulate::strategies::{all_names, default_names};
 use crate::simulate::{simulate, SimulateConfig, Simulation};
 use crate::site::{Season, Site};
-use crate::spec::default_spec_path;
+use crate::spec::{default_spec_path, GreenhouseSpec};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum SeasonArg {
@@ -66,8 +67,20 @@ pub struct Args {
     #[arg(long)]
     pub no_physical_bounds: bool,
     /// Plant with n nodes per layer (the controllers keep the 4-node model).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "plant_design")]
     pub plant_nodes_per_layer: Option<NonZeroUsize>,
+    /// A greenhouse that is not the controllers' model, built on
+    /// `--plant-spec` (`spec`, `params`, `finer`, `sky`, `crop`, `mixed`, as
+    /// for `log --plant`); the controllers then see its air temperature only.
+    #[arg(long)]
+    pub plant_design: Option<String>,
+    /// The spec the `--plant-design` plant is built on [default: data/greenhouse.toml].
+    #[arg(long, requires = "plant_design")]
+    pub plant_spec: Option<PathBuf>,
+    /// The controllers see the air temperature only and estimate the other
+    /// nodes with the artifact's Kalman predictor (always with --plant-design).
+    #[arg(long)]
+    pub observe_air_only: bool,
     /// Greenhouse spec the artifact was fitted with [default: data/greenhouse.toml].
     #[arg(long)]
     pub spec: Option<PathBuf>,
@@ -187,6 +200,14 @@ pub fn evaluate(
     Ok((sim, written))
 }
 
+/// The named plant design on `spec` (default: data/greenhouse.toml).
+pub fn plant_design(name: &str, spec: Option<&Path>) -> anyhow::Result<PlantDesign> {
+    let path = spec.map_or_else(default_spec_path, Path::to_path_buf);
+    let base = GreenhouseSpec::load(&path)?;
+    design(name, &base)
+        .ok_or_else(|| anyhow::anyhow!("--plant-design {name:?}: unknown (known: {})", DESIGNS.join(", ")))
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let site = Site::load(&args.site)?;
     let artifact = Arc::new(load(&args.artifact)?);
@@ -219,6 +240,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ventilation: !args.no_ventilation,
         physical_bounds: !args.no_physical_bounds,
         plant_nodes_per_layer: args.plant_nodes_per_layer,
+        observe_air_only: args.observe_air_only || args.plant_design.is_some(),
+        plant_design: match &args.plant_design {
+            None => None,
+            Some(name) => Some(plant_design(name, args.plant_spec.as_deref())?),
+        },
         spec_path: args.spec.clone().unwrap_or_else(default_spec_path),
         threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),
     };

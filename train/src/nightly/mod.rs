@@ -428,6 +428,7 @@ pub fn spliced_weather(nights: &[Night]) -> EvalWeather {
         hours_utc: Vec::new(),
         ambient_c: Vec::new(),
         ghi_w_m2: Vec::new(),
+        cloud_okta: Vec::new(),
         forecast_ambient_c: Vec::new(),
         forecast_solar_w_m2: Vec::new(),
         true_ambient_c: Vec::new(),
@@ -439,6 +440,7 @@ pub fn spliced_weather(nights: &[Night]) -> EvalWeather {
         w.hours_utc.extend(&d.hours_utc);
         w.ambient_c.extend(&d.ambient_c);
         w.ghi_w_m2.extend(&d.ghi_w_m2);
+        w.cloud_okta.extend(&d.cloud_okta);
         w.forecast_ambient_c.extend(&d.forecast_ambient_c);
         w.forecast_solar_w_m2.extend(&d.forecast_solar_w_m2);
         w.true_ambient_c.extend(&d.true_ambient_c);

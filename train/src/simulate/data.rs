@@ -140,6 +140,8 @@ pub struct EvalWeather {
     pub ambient_c: Vec<f64>,
     /// Observed GHI of each decision hour [W/m²].
     pub ghi_w_m2: Vec<f64>,
+    /// Observed cloud cover of each decision hour [okta] (a plant's sky term).
+    pub cloud_okta: Vec<f64>,
     pub forecast_ambient_c: Vec<f64>,
     pub forecast_solar_w_m2: Vec<f64>,
     /// Observed weather of hours t..t+H−1 (PB's forecast).
@@ -211,6 +213,7 @@ pub fn eval_weather(
         hours_utc: Vec::with_capacity(hours),
         ambient_c: Vec::with_capacity(hours),
         ghi_w_m2: Vec::with_capacity(hours),
+        cloud_okta: Vec::with_capacity(hours),
         forecast_ambient_c: Vec::with_capacity(hours * horizon),
         forecast_solar_w_m2: Vec::with_capacity(hours * horizon),
         true_ambient_c: Vec::with_capacity(hours * horizon),
@@ -225,6 +228,7 @@ pub fn eval_weather(
         w.hours_utc.push(t);
         w.ambient_c.push(now.temp_c);
         w.ghi_w_m2.push(now.ghi_w_m2);
+        w.cloud_okta.push(now.cloud_okta);
         let (&issue, rows) = issues
             .range(..=t)
             .next_back()

@@ -25,6 +25,7 @@ pub mod report;
 pub mod strategies;
 
 use crate::discretize::{greenhouse_model, ModelError};
+use crate::plantlog::{LinearPlant, PlantDesign};
 use crate::rc::NodeResolution;
 use data::EvalWeather;
 use metrics::StrategyMetrics;
@@ -69,6 +70,12 @@ pub struct SimulateConfig {
     pub physical_bounds: bool,
     /// `Some(n)`: the plant has n nodes per layer, the controllers keep the 4-node model.
     pub plant_nodes_per_layer: Option<NonZeroUsize>,
+    /// A greenhouse that is not the controllers' model (`plantlog`); the
+    /// controllers then see its air temperature only.
+    pub plant_design: Option<PlantDesign>,
+    /// The controllers see the air temperature only (their Kalman predictor
+    /// estimates the rest), as on `air_c` requests.
+    pub observe_air_only: bool,
     /// Greenhouse spec the artifact was fitted with.
     pub spec_path: PathBuf,
     /// Worker threads (strategies run in parallel).
@@ -123,31 +130,41 @@ pub fn build_plant(artifact: &Artifact, config: &SimulateConfig) -> Result<Plant
         }
     }
     let ground_c = artifact.site.ground_c;
-    match config.plant_nodes_per_layer {
+    if let Some(design) = &config.plant_design {
+        let mut plant = Plant::from_design(&LinearPlant::build(design), &m.states, m.dt_s)?;
+        if !config.ventilation {
+            plant.ventilation = None;
+        }
+        plant.observe_air_only = true;
+        return Ok(plant);
+    }
+    let mut plant = match config.plant_nodes_per_layer {
         None => {
             let vent = config.ventilation.then(|| Ventilation::for_model(&coarse));
-            Ok(Plant::new(
+            Plant::new(
                 m.clone(),
                 &coarse.continuous.capacities_j_per_k,
                 &m.states,
                 m.dt_s,
                 vent,
                 ground_c,
-            )?)
+            )?
         }
         Some(n) => {
             let fine = greenhouse_model(path, NodeResolution::PerLayer(n)).map_err(model_err)?;
             let vent = config.ventilation.then(|| Ventilation::for_model(&fine));
-            Ok(Plant::new(
+            Plant::new(
                 fine.discrete.clone(),
                 &fine.continuous.capacities_j_per_k,
                 &m.states,
                 m.dt_s,
                 vent,
                 ground_c,
-            )?)
+            )?
         }
-    }
+    };
+    plant.observe_air_only = config.observe_air_only;
+    Ok(plant)
 }
 
 /// Run the configured strategies over `weather`. `on_tick(done_steps,

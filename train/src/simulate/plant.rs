@@ -36,7 +36,9 @@
 
 use ddrmpc_online::model::{DiscreteModel, AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 
-use crate::discretize::GreenhouseModel;
+use crate::discretize::{GreenhouseModel, DT_S};
+use crate::plantlog::{sky_temp_c, LinearPlant, IN_SKY};
+use crate::rc::{IN_AMBIENT, IN_GROUND, IN_HEATING, IN_SOLAR};
 
 /// Air temperature the vents hold [°C] (ARCHITECTURE §8).
 pub const DEFAULT_MAX_AIR_C: f64 = 35.0;
@@ -204,6 +206,14 @@ pub struct Plant {
     pub ventilation: Option<Ventilation>,
     pub ground_c: f64,
     pub map: StateMap,
+    /// A plant with a radiative sky term (`plantlog::SkyTerm`): the column
+    /// of B for the sky temperature, which follows the observed ambient and
+    /// cloud cover.
+    pub sky_b: Option<Vec<f64>>,
+    /// The controllers see the air temperature only and estimate the other
+    /// nodes with their artifact's Kalman predictor, as the deployed
+    /// controller does on `air_c` requests (false: the full state, mapped).
+    pub observe_air_only: bool,
 }
 
 impl Plant {
@@ -232,7 +242,57 @@ impl Plant {
             ventilation,
             ground_c,
             map,
+            sky_b: None,
+            observe_air_only: false,
         })
+    }
+
+    /// A greenhouse that is not the controllers' model (`plantlog`): its own
+    /// states (nodes the controllers' model lacks, such as the crop, belong
+    /// to no controller state and are left out of the state map), vents and
+    /// ground, and the sky term when it has one.
+    pub fn from_design(
+        linear: &LinearPlant,
+        controller_states: &[String],
+        controller_dt_s: f64,
+    ) -> Result<Plant, PlantError> {
+        let col = |j: usize| -> Vec<f64> { linear.b.iter().map(|r| r[j]).collect() };
+        let mut b_v = vec![vec![0.0; 3]; linear.n_states()];
+        for (i, row) in b_v.iter_mut().enumerate() {
+            row[V_SOLAR] = linear.b[i][IN_SOLAR];
+            row[V_AMBIENT] = linear.b[i][IN_AMBIENT];
+            row[V_GROUND] = linear.b[i][IN_GROUND];
+        }
+        let model = DiscreteModel {
+            states: linear.states.clone(),
+            disturbances: vec!["solar".into(), "ambient".into(), "ground".into()],
+            dt_s: DT_S,
+            a: linear.a.clone(),
+            b_u: col(IN_HEATING),
+            b_w: b_v.iter().map(|r| vec![r[V_AMBIENT], r[V_SOLAR]]).collect(),
+            b_v,
+        };
+        let modelled: Vec<usize> = (0..linear.n_states()).filter(|&i| linear.states[i] != "crop").collect();
+        let states: Vec<String> = modelled.iter().map(|&i| linear.states[i].clone()).collect();
+        let caps: Vec<f64> = modelled.iter().map(|&i| linear.capacities_j_per_k[i]).collect();
+        let mut map = StateMap::new(&states, &caps, controller_states)?;
+        for g in map.groups.iter_mut() {
+            for (i, _) in g.iter_mut() {
+                *i = modelled[*i];
+            }
+        }
+        map.n_plant = linear.n_states();
+        let mut plant = Plant::new(
+            model,
+            &linear.capacities_j_per_k,
+            &linear.states,
+            controller_dt_s,
+            Some(linear.ventilation),
+            linear.ground_c,
+        )?;
+        plant.map = map;
+        plant.sky_b = linear.b.iter().any(|r| r[IN_SKY] != 0.0).then(|| col(IN_SKY));
+        Ok(plant)
     }
 
     pub fn n_states(&self) -> usize {
@@ -248,6 +308,7 @@ impl Plant {
         heating_w: f64,
         ghi_w_m2: f64,
         ambient_c: f64,
+        cloud_okta: f64,
     ) -> PlantStep {
         let n = self.n_states();
         let mut v = [0.0; 3];
@@ -260,6 +321,12 @@ impl Plant {
             let ax: f64 = a_row.iter().zip(x_c.iter()).map(|(a, x)| a * x).sum();
             let bv: f64 = bv_row.iter().zip(&v).map(|(b, v)| b * v).sum();
             scratch.push(ax + bu * heating_w + bv);
+        }
+        if let Some(sky) = &self.sky_b {
+            let t_sky = sky_temp_c(ambient_c, cloud_okta);
+            for (x, b) in scratch.iter_mut().zip(sky) {
+                *x += b * t_sky;
+            }
         }
         x_c.copy_from_slice(scratch);
         let unvented_air_c = x_c[AIR];
@@ -323,7 +390,7 @@ mod tests {
         let plant = Plant::new(m.clone(), &[1.0, 1.0], &m.states, 3600.0, None, 18.0).unwrap();
         let mut x = vec![20.0, 16.0];
         let mut scratch = Vec::new();
-        let s = plant.step(&mut x, &mut scratch, 100_000.0, 300.0, -5.0);
+        let s = plant.step(&mut x, &mut scratch, 100_000.0, 300.0, -5.0, 4.0);
         // air:   0.5·20 + 0.2·16 + 1e-5·1e5 + 1e-3·300 + 0.25·(−5) + 0.05·18
         //      = 10 + 3.2 + 1 + 0.3 − 1.25 + 0.9 = 14.15
         // floor: 0.1·20 + 0.8·16 + 2e-6·1e5 + 4e-3·300 + 0.02·(−5) + 0.08·18

@@ -16,7 +16,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use ddrmpc_online::artifact::{Artifact, SvcSet};
-use ddrmpc_online::model::AIR;
+use ddrmpc_online::estimator::StateEstimator;
+use ddrmpc_online::model::{AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::step::{Controller, ControllerOptions, Mode, StepError, StepInput};
 use ddrmpc_online::time::HOUR_S;
@@ -271,6 +272,8 @@ pub fn run_strategy(
         })
     };
     let mut controller = build(artifact)?;
+    let mut estimator = StateEstimator::new(artifact);
+    let mut estimator_artifact = strategy.artifact.clone();
     let mut next_switch = 0;
     if let Some(c) = &controller {
         if c.horizon() != h {
@@ -310,8 +313,17 @@ pub fn run_strategy(
         }
         if let Some(a) = switched {
             controller = build(a)?;
+            estimator = StateEstimator::new(a);
+            estimator_artifact = a.clone();
         }
-        plant.controller_state(&x, &mut xc);
+        let prior_c = if plant.observe_air_only {
+            let e = estimator.estimate(t, x[AIR]);
+            xc.copy_from_slice(&e.state_c);
+            Some(e.prior_c)
+        } else {
+            plant.controller_state(&x, &mut xc);
+            None
+        };
         for (k, f) in floors.iter_mut().enumerate() {
             *f = schedule.floor_c(t + (k as i64 + 1) * HOUR_S);
         }
@@ -343,12 +355,27 @@ pub fn run_strategy(
             (_, None) => unreachable!("every non-rule strategy has a controller"),
         };
         let step_ms = start.elapsed().as_secs_f64() * 1e3;
+        if let Some(prior_c) = &prior_c {
+            // What the deployed controller records: the lead-0 weather it planned with.
+            let lead0 = weather.lead_range(i).start;
+            let (amb, sol) = if matches!(strategy.kind, Kind::PerfectForecast) {
+                (weather.true_ambient_c[lead0], weather.true_solar_w_m2[lead0])
+            } else {
+                (weather.forecast_ambient_c[lead0], weather.forecast_solar_w_m2[lead0])
+            };
+            let mut v = [0.0; 3];
+            v[V_SOLAR] = sol;
+            v[V_AMBIENT] = amb;
+            v[V_GROUND] = estimator_artifact.site.ground_c;
+            estimator.record(t, prior_c, xc[AIR], heating_w, v);
+        }
         let s = plant.step(
             &mut x,
             &mut scratch,
             heating_w,
             weather.ghi_w_m2[i],
             weather.ambient_c[i],
+            weather.cloud_okta[i],
         );
         traj.heating_w.push(heating_w);
         traj.air_c.push(x[AIR]);
