@@ -1335,8 +1335,14 @@ fn killed_retrain_leaves_the_previous_artifact_loadable() {
     // observations it was fitted on.
     let work = dir.path().join("work");
     let status = fit("8", &work, &reference).status().unwrap();
-    let full = started.elapsed();
+    let first = started.elapsed();
     assert!(status.success());
+    // The kill points are fractions of a full run: take the faster of two
+    // runs, so that one run slowed by a busy machine does not push them past
+    // the end of the later ones.
+    let started = std::time::Instant::now();
+    assert!(fit("8", &work, &reference).status().unwrap().success());
+    let full = first.min(started.elapsed());
     let new = std::fs::read(&reference).unwrap();
     assert_ne!(old, new, "seed 8 must give another artifact than seed 7");
 
