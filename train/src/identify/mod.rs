@@ -47,10 +47,15 @@ use crate::kalman::{steady_state_predictor, KalmanError, NoiseAssumptions};
 use crate::rc::NodeResolution;
 use crate::spec::GreenhouseSpec;
 
+mod covariance;
 pub mod log;
 pub mod params;
 pub mod predict;
+mod problem;
 pub mod record;
+
+use covariance::{covariances, gram, psd_inverse};
+use problem::{half_sum_sq, FitProblem};
 
 use log::GreenhouseLog;
 use params::{coordinates, spec_at, Param};
@@ -256,201 +261,6 @@ pub fn part_rmse(windows: &[&Window], log: &GreenhouseLog, horizon: usize) -> Pa
         one_step: lead_rmse(windows, log, 1),
         h_step: lead_rmse(windows, log, horizon),
     }
-}
-
-/// The last Jacobian: (z, residuals, J rows).
-type JacobianAt = (Vec<f64>, Vec<f64>, Vec<Vec<f64>>);
-
-struct FitProblem<'a> {
-    base: &'a GreenhouseSpec,
-    params: &'a [Param],
-    log: &'a GreenhouseLog,
-    rules: WindowRules,
-    plan: &'a WindowPlan,
-    noise: NoiseAssumptions,
-    cache: Mutex<Option<JacobianAt>>,
-}
-
-impl FitProblem<'_> {
-    /// Residuals, window by window, H per window (0 where a lead has no target).
-    fn residuals(&self, z: &[f64]) -> Result<Vec<f64>, IdentifyError> {
-        let spec = spec_at(self.base, self.params, z);
-        let windows = spec_windows(&spec, self.log, &self.rules, self.plan, &self.noise)?;
-        debug_assert_eq!(windows.len(), self.plan.windows.len());
-        Ok(windows
-            .iter()
-            .flat_map(|w| w.errors.iter().map(|e| e.unwrap_or(0.0)))
-            .collect())
-    }
-
-    /// Residuals and Jacobian rows (one per residual) at `z`.
-    fn jacobian(&self, z: &[f64]) -> Result<(Vec<f64>, Vec<Vec<f64>>), IdentifyError> {
-        if let Some((cz, r, j)) = &*self.cache.lock().expect("cache lock") {
-            if cz.as_slice() == z {
-                return Ok((r.clone(), j.clone()));
-            }
-        }
-        let r = self.residuals(z)?;
-        let p = z.len();
-        let mut j = vec![vec![0.0; p]; r.len()];
-        for c in 0..p {
-            let mut zp = z.to_vec();
-            let mut zm = z.to_vec();
-            zp[c] += FD_STEP;
-            zm[c] -= FD_STEP;
-            let rp = self.residuals(&zp)?;
-            let rm = self.residuals(&zm)?;
-            for (row, (a, b)) in j.iter_mut().zip(rp.iter().zip(&rm)) {
-                row[c] = (a - b) / (2.0 * FD_STEP);
-            }
-        }
-        *self.cache.lock().expect("cache lock") = Some((z.to_vec(), r.clone(), j.clone()));
-        Ok((r, j))
-    }
-}
-
-fn half_sum_sq(r: &[f64]) -> f64 {
-    0.5 * r.iter().map(|v| v * v).sum::<f64>()
-}
-
-impl CostFunction for FitProblem<'_> {
-    type Param = Vec<f64>;
-    type Output = f64;
-
-    fn cost(&self, z: &Self::Param) -> Result<f64, argmin::core::Error> {
-        // A step into parameters that give no model is a step the trust region rejects.
-        Ok(self.residuals(z).map_or(f64::INFINITY, |r| half_sum_sq(&r)))
-    }
-}
-
-impl Gradient for FitProblem<'_> {
-    type Param = Vec<f64>;
-    type Gradient = Vec<f64>;
-
-    fn gradient(&self, z: &Self::Param) -> Result<Vec<f64>, argmin::core::Error> {
-        let (r, j) = self.jacobian(z)?;
-        let mut g = vec![0.0; z.len()];
-        for (ri, row) in r.iter().zip(&j) {
-            for (gc, jc) in g.iter_mut().zip(row) {
-                *gc += jc * ri;
-            }
-        }
-        Ok(g)
-    }
-}
-
-impl Hessian for FitProblem<'_> {
-    type Param = Vec<f64>;
-    type Hessian = Vec<Vec<f64>>;
-
-    fn hessian(&self, z: &Self::Param) -> Result<Vec<Vec<f64>>, argmin::core::Error> {
-        let (_, j) = self.jacobian(z)?;
-        Ok(gram(&j))
-    }
-}
-
-/// JᵀJ of Jacobian rows.
-fn gram(rows: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let p = rows.first().map_or(0, Vec::len);
-    let mut h = vec![vec![0.0; p]; p];
-    for row in rows {
-        for a in 0..p {
-            for b in 0..p {
-                h[a][b] += row[a] * row[b];
-            }
-        }
-    }
-    h
-}
-
-/// Inverse of a symmetric positive semi-definite matrix through its
-/// eigendecomposition; eigenvalues below 1e-12 × the largest are treated as
-/// infinite variance (the returned entries along them are infinite).
-fn psd_inverse(m: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let p = m.len();
-    let a = Mat::from_fn(p, p, |i, j| 0.5 * (m[i][j] + m[j][i]));
-    let Ok(eig) = a.self_adjoint_eigen(faer::Side::Lower) else {
-        return vec![vec![f64::INFINITY; p]; p];
-    };
-    let s = eig.S();
-    let u = eig.U();
-    let top = (0..p).map(|i| s[i]).fold(0.0f64, f64::max);
-    let mut out = vec![vec![0.0; p]; p];
-    for k in 0..p {
-        let inv = if s[k] > 1e-12 * top { 1.0 / s[k] } else { f64::INFINITY };
-        for i in 0..p {
-            for j in 0..p {
-                let v = u[(i, k)] * u[(j, k)];
-                if v != 0.0 {
-                    out[i][j] += v * inv;
-                }
-            }
-        }
-    }
-    out
-}
-
-fn mat_mul(a: &[Vec<f64>], b: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let (n, k, m) = (a.len(), b.len(), b.first().map_or(0, Vec::len));
-    (0..n)
-        .map(|i| (0..m).map(|j| (0..k).map(|l| a[i][l] * b[l][j]).sum()).collect())
-        .collect()
-}
-
-/// The sandwich covariance of the coordinates: (JᵀJ)⁻¹ S (JᵀJ)⁻¹ with S the
-/// Newey–West sum of the windows' score products up to `lag` hours apart.
-/// Also returns the naive σ̂²(JᵀJ)⁻¹.
-fn covariances(
-    plan: &WindowPlan,
-    r: &[f64],
-    j: &[Vec<f64>],
-    horizon: usize,
-    lag: usize,
-) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
-    let p = j.first().map_or(0, Vec::len);
-    let bread = psd_inverse(&gram(j));
-    let scores: Vec<Vec<f64>> = (0..plan.windows.len())
-        .map(|w| {
-            let mut s = vec![0.0; p];
-            for k in 0..horizon {
-                let i = w * horizon + k;
-                for (sc, jc) in s.iter_mut().zip(&j[i]) {
-                    *sc += jc * r[i];
-                }
-            }
-            s
-        })
-        .collect();
-    let mut meat = vec![vec![0.0; p]; p];
-    for (a, sa) in scores.iter().enumerate() {
-        let ta = plan.windows[a].0;
-        for (b, sb) in scores.iter().enumerate().skip(a) {
-            let gap = plan.windows[b].0 - ta;
-            if gap > lag {
-                break;
-            }
-            let w = 1.0 - gap as f64 / (lag + 1) as f64;
-            for x in 0..p {
-                for y in 0..p {
-                    let v = sa[x] * sb[y];
-                    if a == b {
-                        meat[x][y] += v;
-                    } else {
-                        meat[x][y] += w * (v + sb[x] * sa[y]);
-                    }
-                }
-            }
-        }
-    }
-    let sandwich = mat_mul(&mat_mul(&bread, &meat), &bread);
-    let n_res = r.iter().filter(|v| **v != 0.0).count();
-    let dof = n_res.saturating_sub(p).max(1) as f64;
-    let sigma2 = 2.0 * half_sum_sq(r) / dof;
-    let naive = bread
-        .iter()
-        .map(|row| row.iter().map(|v| v * sigma2).collect())
-        .collect();
-    (sandwich, naive)
 }
 
 /// argmin's trust region with a stopping rule on the Gauss–Newton model.
