@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod harness;
 pub mod soak;
 
 /// The workspace root (the parent of this package's directory).
