@@ -9,6 +9,7 @@ pub mod audit;
 pub mod calibrate;
 pub mod cli;
 pub mod discretize;
+pub mod errors;
 pub mod fit;
 pub mod forecast;
 pub mod history;

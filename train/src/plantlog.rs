@@ -38,7 +38,7 @@
 
 use std::num::NonZeroUsize;
 
-use ddrmpc_online::model::AIR;
+use ddrmpc_online::model::{DiscreteModel, AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 use ddrmpc_online::time::{format_utc, HOUR_S};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -47,8 +47,11 @@ use crate::discretize::{to_mat, to_rows, zoh, DT_S};
 use crate::identify::log::LogRow;
 use crate::identify::params::Param;
 use crate::observations::ObservationRow;
-use crate::rc::{NodeResolution, RcNetwork, IN_SOLAR};
-use crate::simulate::plant::{Ventilation, DEFAULT_MAX_AIR_C, DEFAULT_VENT_AIR_CHANGES_PER_H};
+use crate::rc::{NodeResolution, RcNetwork, IN_AMBIENT, IN_GROUND, IN_HEATING, IN_SOLAR};
+pub use crate::simulate::plant::sky_temp_c;
+use crate::simulate::plant::{
+    Plant, PlantError, StateMap, Ventilation, DEFAULT_MAX_AIR_C, DEFAULT_VENT_AIR_CHANGES_PER_H,
+};
 use crate::spec::GreenhouseSpec;
 
 /// Stefan–Boltzmann constant [W/m²K⁴].
@@ -57,7 +60,6 @@ pub const STEFAN_BOLTZMANN: f64 = 5.670_374_419e-8;
 pub const SKY_LINEARISATION_K: f64 = 263.15;
 /// Column of the sky temperature in the plant's input matrix.
 pub const IN_SKY: usize = 4;
-const KELVIN: f64 = 273.15;
 
 /// Long-wave exchange of the cover with the sky.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,14 +75,6 @@ impl SkyTerm {
     pub fn coefficient_w_per_m2k(&self) -> f64 {
         4.0 * self.emissivity * STEFAN_BOLTZMANN * SKY_LINEARISATION_K.powi(3)
     }
-}
-
-/// Sky temperature [°C] for air `ambient_c` and cloud cover `cloud_okta`.
-pub fn sky_temp_c(ambient_c: f64, cloud_okta: f64) -> f64 {
-    let ta = ambient_c + KELVIN;
-    let clear = 0.0552 * ta.powf(1.5);
-    let c = (cloud_okta / 8.0).clamp(0.0, 1.0);
-    ((1.0 - c) * clear.powi(4) + c * ta.powi(4)).powf(0.25) - KELVIN
 }
 
 /// The crop and internal mass as a node of their own.
@@ -295,6 +289,41 @@ impl LinearPlant {
 
     pub fn n_states(&self) -> usize {
         self.states.len()
+    }
+
+    /// The closed-loop plant of this greenhouse for controllers with
+    /// `controller_states` (`simulate --plant-design`): its own states (the
+    /// crop node, which the controllers' model lacks, belongs to no
+    /// controller state), vents and ground, and the sky term when it has one.
+    pub fn closed_loop_plant(&self, controller_states: &[String], controller_dt_s: f64) -> Result<Plant, PlantError> {
+        let col = |j: usize| -> Vec<f64> { self.b.iter().map(|r| r[j]).collect() };
+        let mut b_v = vec![vec![0.0; 3]; self.n_states()];
+        for (i, row) in b_v.iter_mut().enumerate() {
+            row[V_SOLAR] = self.b[i][IN_SOLAR];
+            row[V_AMBIENT] = self.b[i][IN_AMBIENT];
+            row[V_GROUND] = self.b[i][IN_GROUND];
+        }
+        let model = DiscreteModel {
+            states: self.states.clone(),
+            disturbances: vec!["solar".into(), "ambient".into(), "ground".into()],
+            dt_s: DT_S,
+            a: self.a.clone(),
+            b_u: col(IN_HEATING),
+            b_w: b_v.iter().map(|r| vec![r[V_AMBIENT], r[V_SOLAR]]).collect(),
+            b_v,
+        };
+        let mut plant = Plant::new(
+            model,
+            &self.capacities_j_per_k,
+            &self.states,
+            controller_dt_s,
+            Some(self.ventilation),
+            self.ground_c,
+        )?;
+        plant.map = StateMap::ignoring(&self.states, &self.capacities_j_per_k, controller_states, &["crop"])?;
+        plant.sky_b = self.b.iter().any(|r| r[IN_SKY] != 0.0).then(|| col(IN_SKY));
+        plant.observe_air_only = true;
+        Ok(plant)
     }
 
     /// One hour: the linear update, then the vents. Returns the heat vented [J].

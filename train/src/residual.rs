@@ -46,7 +46,6 @@ use ddrmpc_online::estimator::{EstimateKind, StateEstimator};
 use ddrmpc_online::model::{AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 use ddrmpc_online::time::format_utc;
 
-use crate::audit::{self, check, coverage_check, Check};
 use crate::calibrate::{order_statistic_k, split, CalibrationDesign, CalibrationError};
 use crate::identify::log::GreenhouseLog;
 use crate::identify::record::IdentificationRecord;
@@ -188,8 +187,9 @@ pub fn fit_model_residual(
     recompute(artifact, log, log_bytes, from, options)
 }
 
-/// The bound from the residual hours at or after `from` (all when `None`).
-fn recompute(
+/// The bound from the residual hours at or after `from` (all when `None`):
+/// what [`fit_model_residual`] computes, and what the audit recomputes.
+pub fn recompute(
     artifact: &Artifact,
     log: &GreenhouseLog,
     log_bytes: &[u8],
@@ -272,83 +272,6 @@ fn recompute(
             bytes: log_bytes.len() as u64,
         },
     })
-}
-
-/// The audit's checks of an artifact's bound: the log is the recorded one,
-/// the bound recomputes exactly from it, and its coverage on every residual
-/// hour of the log does not contradict 1 − ε.
-pub fn audit_checks(artifact: &Artifact) -> Vec<Check> {
-    let Some(m) = &artifact.model_residual else {
-        return Vec::new();
-    };
-    let path = std::path::Path::new(&m.log.path);
-    let bytes = match std::fs::read(path) {
-        Ok(b) => b,
-        Err(e) => {
-            return vec![check(
-                "the model-residual log is readable",
-                false,
-                format!("{}: {e}", m.log.path),
-            )]
-        }
-    };
-    let digest = hex(&sha256(&bytes));
-    let mut checks = vec![check(
-        "the model-residual log is the one recorded",
-        digest == m.log.sha256,
-        format!("{}: SHA-256 {digest}, recorded {}", m.log.path, m.log.sha256),
-    )];
-    let log = match crate::identify::log::parse_log(path, &String::from_utf8_lossy(&bytes)) {
-        Ok(l) => l,
-        Err(e) => {
-            checks.push(check("the model-residual log parses", false, e.to_string()));
-            return checks;
-        }
-    };
-    let options = ResidualOptions {
-        epsilon: m.epsilon,
-        beta: m.beta,
-        seed: artifact.provenance.seed,
-        ..ResidualOptions::default()
-    };
-    let from = m.out_of_sample_from_utc.unwrap_or(i64::MIN);
-    let hours = residual_hours(artifact, &log, from, &options);
-    match recompute(artifact, &log, &bytes, m.out_of_sample_from_utc, &options) {
-        Ok(again) => {
-            let same = again == *m;
-            checks.push(check(
-                "the model-residual bound recomputes from the log",
-                same,
-                if same {
-                    format!(
-                        "θ = {} from {} calibration hours, δ_k identical",
-                        m.theta,
-                        m.calibration_scores.len()
-                    )
-                } else {
-                    format!(
-                        "recomputed θ = {}, δ_k = {:?}; recorded θ = {}, δ_k = {:?}",
-                        again.theta, again.floor_raise_k, m.theta, m.floor_raise_k
-                    )
-                },
-            ));
-        }
-        Err(e) => checks.push(check(
-            "the model-residual bound recomputes from the log",
-            false,
-            e.to_string(),
-        )),
-    }
-    let flags: Vec<bool> = hours
-        .iter()
-        .map(|r| r.r_k.iter().zip(&m.floor_raise_k).all(|(r, d)| -r <= *d))
-        .collect();
-    checks.push(coverage_check(
-        "the model-residual bound on the log's residual hours",
-        &audit::coverage(&flags),
-        m.epsilon,
-    ));
-    checks
 }
 
 /// Share of `hours` whose air stayed at or above ŷ − δ at every lead (the

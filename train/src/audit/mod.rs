@@ -31,6 +31,7 @@ use crate::samples::{error_samples, ErrorSamples, SamplesError};
 use crate::site::{Season, Site};
 
 mod coverage;
+mod model_residual;
 mod regimes;
 mod report;
 mod sets;
@@ -263,7 +264,7 @@ pub fn audit(
             ),
         ));
     }
-    checks.extend(crate::residual::audit_checks(artifact));
+    checks.extend(model_residual::model_residual_checks(artifact));
     let passed = checks
         .iter()
         .chain(&ambient.checks)

@@ -11,7 +11,8 @@ use anyhow::Context;
 use ddrmpc_online::encoding::load;
 
 use crate::audit::{audit, AuditSeason};
-use crate::cli::fit::{artifact_forecasts, site_inputs, work_dir};
+use crate::cli::data::work_dir;
+use crate::cli::fit::{artifact_forecasts, site_inputs};
 use crate::site::Site;
 
 /// Exit code of an audit whose recomputation or rule check failed: not 1

@@ -13,10 +13,10 @@ use ddrmpc_online::mos::{clear_sky_of_hour, PostProcessing};
 use ddrmpc_online::time::{format_utc, HOUR_S};
 use serde::Serialize;
 
-use crate::cli::fit::{post_process, work_dir};
 use crate::fit::FitOptions;
 use crate::forecast::{forecast_observations, write_forecast_csv, DEFAULT_HORIZON};
 use crate::import::{import_site, FilledHours, ImportOptions, ImportReport};
+use crate::mos::post_process;
 use crate::mos::write_post_processed_archive;
 use crate::observations::{write_observations_csv, ObservationRow};
 use crate::samples::{error_samples, lead_skill, ErrorSamples, LeadSkill};
@@ -253,6 +253,17 @@ fn render(d: &DataSummary) -> String {
     }
     s.push_str("\nbias = mean(forecast − observed); RMSE of observed − forecast\n");
     s
+}
+
+/// The given work directory, or <system temp dir>/ddrmpc-train-data/<site file stem>.
+pub fn work_dir(site: &Site, work: Option<&Path>) -> PathBuf {
+    work.map(Path::to_path_buf).unwrap_or_else(|| {
+        let stem = site
+            .path
+            .file_stem()
+            .map_or_else(|| "site".to_string(), |s| s.to_string_lossy().into_owned());
+        std::env::temp_dir().join("ddrmpc-train-data").join(stem)
+    })
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {

@@ -11,16 +11,14 @@ use ddrmpc_online::encoding::{encode, validate, write_atomic};
 use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
 
 use crate::calibrate::{self, CalibrationDesign};
-use crate::cli::data::prepare_site;
+use crate::cli::data::{prepare_site, work_dir};
 use ddrmpc_online::artifact::{Artifact, ModelResidual};
 
 use crate::cli::data::Forecaster;
 use crate::fit::{fit, FitInputs, FitOptions, PostProcessed, SetSummary};
 use crate::history::{parse_window, rolling_site, spans_text, HistoryRule};
 use crate::identify::log::read_log;
-use crate::mos::{
-    prepare_post_processing, write_post_processed_archive, MosOptions, PostProcessedSite, POST_PROCESSED_FILE,
-};
+use crate::mos::{post_process, write_post_processed_archive, POST_PROCESSED_FILE};
 use crate::residual::{fit_model_residual, ResidualOptions};
 use crate::site::Site;
 use crate::spec::{default_spec_path, GreenhouseSpec};
@@ -194,17 +192,6 @@ pub fn site_inputs(
     Ok((prepared.observations_path, prepared.forecasts_path))
 }
 
-/// The given work directory, or <system temp dir>/ddrmpc-train-data/<site file stem>.
-pub fn work_dir(site: &Site, work: Option<&Path>) -> PathBuf {
-    work.map(Path::to_path_buf).unwrap_or_else(|| {
-        let stem = site
-            .path
-            .file_stem()
-            .map_or_else(|| "site".to_string(), |s| s.to_string_lossy().into_owned());
-        std::env::temp_dir().join("ddrmpc-train-data").join(stem)
-    })
-}
-
 /// The archive an artifact's sets are about: the provider's archive, or, for
 /// an artifact with a post-processing, that post-processing applied to it
 /// (written to `work/forecasts-mos.csv`).
@@ -229,21 +216,6 @@ pub fn artifact_forecasts(
     )
     .context("applying the artifact's post-processing to the provider's forecasts")?;
     Ok(out)
-}
-
-/// Fit the post-processing on the site's training season (holding out the
-/// calibration hours `options` will draw) and write the post-processed archive into `work`.
-pub fn post_process(
-    site: &Site,
-    observations: &Path,
-    provider: &Path,
-    work: &Path,
-    options: &FitOptions,
-) -> anyhow::Result<PostProcessedSite> {
-    std::fs::create_dir_all(work).with_context(|| format!("creating work directory {}", work.display()))?;
-    let mos = MosOptions::for_fit(options);
-    prepare_post_processing(site, observations, provider, work, &mos)
-        .with_context(|| format!("fitting the post-processing of {}", provider.display()))
 }
 
 fn summary_line(s: &SetSummary) -> String {

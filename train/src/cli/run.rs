@@ -18,10 +18,10 @@ use ddrmpc_online::encoding::{encode, validate, write_atomic};
 use crate::audit::{audit, AuditSeason};
 use crate::calibrate::CalibrationDesign;
 use crate::cli::data::{prepare_site, Forecaster};
-use crate::cli::fit::post_process;
 use crate::cli::simulate::{default_threads, evaluate, strategy_names, EvalRequest};
 use crate::fit::{fit, FitInputs, FitOptions, PostProcessed};
 use crate::history::{parse_window, spans_text, HistoryRule};
+use crate::mos::post_process;
 use crate::nightly::{
     aci_scales, history_import, midnights, nightly_strategies, report_markdown, retrain_nightly, scaled,
     season_coverage, spliced_weather, Aci, NightlyInputs, NightlyOptions,
@@ -234,7 +234,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ventilation: !args.no_ventilation,
         physical_bounds: !args.no_physical_bounds,
         plant_nodes_per_layer: args.plant_nodes_per_layer,
-        plant_design: None,
+        custom_plant: None,
         observe_air_only: false,
         spec_path: spec.clone(),
         threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),

@@ -12,9 +12,10 @@ use ddrmpc_online::artifact::Artifact;
 use ddrmpc_online::encoding::load;
 use ddrmpc_online::time::{format_utc, HOUR_S};
 
-use crate::cli::fit::{artifact_forecasts, site_inputs, work_dir};
+use crate::cli::data::work_dir;
+use crate::cli::fit::{artifact_forecasts, site_inputs};
 use crate::observations::read_observations_csv;
-use crate::plantlog::{design, PlantDesign, DESIGNS};
+use crate::plantlog::{design, LinearPlant, PlantDesign, DESIGNS};
 use crate::simulate::data::{eval_weather, read_forecast_archive, Location};
 use crate::simulate::progress::Progress;
 use crate::simulate::report::{write_reports, ReportContext, Written};
@@ -241,9 +242,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         physical_bounds: !args.no_physical_bounds,
         plant_nodes_per_layer: args.plant_nodes_per_layer,
         observe_air_only: args.observe_air_only || args.plant_design.is_some(),
-        plant_design: match &args.plant_design {
+        custom_plant: match &args.plant_design {
             None => None,
-            Some(name) => Some(plant_design(name, args.plant_spec.as_deref())?),
+            Some(name) => Some(
+                LinearPlant::build(&plant_design(name, args.plant_spec.as_deref())?)
+                    .closed_loop_plant(&artifact.model.states, artifact.model.dt_s)
+                    .with_context(|| format!("--plant-design {name}"))?,
+            ),
         },
         spec_path: args.spec.clone().unwrap_or_else(default_spec_path),
         threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),

@@ -120,6 +120,8 @@ pub enum MosError {
     },
     #[error("cannot write {path}: {source}")]
     Write { path: PathBuf, source: std::io::Error },
+    #[error("fitting the post-processing of {provider}: {source}")]
+    Fit { provider: PathBuf, source: Box<MosError> },
 }
 
 /// How the post-processing is fitted.
@@ -343,6 +345,29 @@ pub fn prepare_post_processing(
         model,
         report,
         forecasts_path,
+    })
+}
+
+/// Fit the post-processing on the site's training season, holding out the
+/// calibration hours a fit with `options` will draw, and write the
+/// post-processed archive into `work` (created if missing).
+pub fn post_process(
+    site: &Site,
+    observations: &Path,
+    provider: &Path,
+    work: &Path,
+    options: &FitOptions,
+) -> Result<PostProcessedSite, MosError> {
+    let run = || {
+        std::fs::create_dir_all(work).map_err(|source| MosError::Write {
+            path: work.to_path_buf(),
+            source,
+        })?;
+        prepare_post_processing(site, observations, provider, work, &MosOptions::for_fit(options))
+    };
+    run().map_err(|e| MosError::Fit {
+        provider: provider.to_path_buf(),
+        source: Box::new(e),
     })
 }
 

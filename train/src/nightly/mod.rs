@@ -36,10 +36,10 @@ use ddrmpc_online::time::{format_utc, HOUR_S};
 use serde::Serialize;
 
 use crate::calibrate::CalibrationDesign;
-use crate::cli::fit::post_process;
 use crate::fit::{clear_sky_units, fit, FitInputs, FitOptions, PostProcessed};
 use crate::history::{rolling_site, HistoryRule};
 use crate::import::LongGap;
+use crate::mos::post_process;
 use crate::observations::ObservationRow;
 use crate::samples::error_samples;
 use crate::simulate::data::{eval_weather, read_forecast_archive, ArchiveRow, EvalWeather, Location};
@@ -395,7 +395,7 @@ fn one_night(
     };
     let (fitted, why) = match fitted {
         Ok(f) => (Some(f), None),
-        Err(e) => (None, Some(crate::cli::error_report(&e))),
+        Err(e) => (None, Some(crate::errors::error_report(&e))),
     };
     // The day's weather and error scores with this night's forecast
     // (a refused night: the frozen artifact's, replaced below by the previous night's).

@@ -25,7 +25,6 @@ pub mod report;
 pub mod strategies;
 
 use crate::discretize::{greenhouse_model, ModelError};
-use crate::plantlog::{LinearPlant, PlantDesign};
 use crate::rc::NodeResolution;
 use data::EvalWeather;
 use metrics::StrategyMetrics;
@@ -70,9 +69,9 @@ pub struct SimulateConfig {
     pub physical_bounds: bool,
     /// `Some(n)`: the plant has n nodes per layer, the controllers keep the 4-node model.
     pub plant_nodes_per_layer: Option<NonZeroUsize>,
-    /// A greenhouse that is not the controllers' model (`plantlog`); the
-    /// controllers then see its air temperature only.
-    pub plant_design: Option<PlantDesign>,
+    /// A plant built by the caller (`plantlog`'s greenhouses that are not
+    /// the controllers' model), run as it is instead of the artifact's.
+    pub custom_plant: Option<Plant>,
     /// The controllers see the air temperature only (their Kalman predictor
     /// estimates the rest), as on `air_c` requests.
     pub observe_air_only: bool,
@@ -130,12 +129,11 @@ pub fn build_plant(artifact: &Artifact, config: &SimulateConfig) -> Result<Plant
         }
     }
     let ground_c = artifact.site.ground_c;
-    if let Some(design) = &config.plant_design {
-        let mut plant = Plant::from_design(&LinearPlant::build(design), &m.states, m.dt_s)?;
+    if let Some(plant) = &config.custom_plant {
+        let mut plant = plant.clone();
         if !config.ventilation {
             plant.ventilation = None;
         }
-        plant.observe_air_only = true;
         return Ok(plant);
     }
     let mut plant = match config.plant_nodes_per_layer {

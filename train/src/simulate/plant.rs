@@ -36,9 +36,9 @@
 
 use ddrmpc_online::model::{DiscreteModel, AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 
-use crate::discretize::{GreenhouseModel, DT_S};
-use crate::plantlog::{sky_temp_c, LinearPlant, IN_SKY};
-use crate::rc::{IN_AMBIENT, IN_GROUND, IN_HEATING, IN_SOLAR};
+use crate::discretize::GreenhouseModel;
+
+const KELVIN: f64 = 273.15;
 
 /// Air temperature the vents hold [°C] (ARCHITECTURE §8).
 pub const DEFAULT_MAX_AIR_C: f64 = 35.0;
@@ -109,6 +109,14 @@ impl Ventilation {
     }
 }
 
+/// Sky temperature [°C] for air `ambient_c` and cloud cover `cloud_okta`.
+pub fn sky_temp_c(ambient_c: f64, cloud_okta: f64) -> f64 {
+    let ta = ambient_c + KELVIN;
+    let clear = 0.0552 * ta.powf(1.5);
+    let c = (cloud_okta / 8.0).clamp(0.0, 1.0);
+    ((1.0 - c) * clear.powi(4) + c * ta.powi(4)).powf(0.25) - KELVIN
+}
+
 /// Averages plant nodes into the controller's states.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StateMap {
@@ -171,6 +179,29 @@ impl StateMap {
         })
     }
 
+    /// Like [`StateMap::new`] for a plant with nodes the controller's model
+    /// lacks (`ignored`, e.g. a crop node): they belong to no controller state.
+    pub fn ignoring(
+        plant_states: &[String],
+        capacities_j_per_k: &[f64],
+        controller_states: &[String],
+        ignored: &[&str],
+    ) -> Result<Self, PlantError> {
+        let kept: Vec<usize> = (0..plant_states.len())
+            .filter(|&i| !ignored.contains(&plant_states[i].as_str()))
+            .collect();
+        let states: Vec<String> = kept.iter().map(|&i| plant_states[i].clone()).collect();
+        let caps: Vec<f64> = kept.iter().map(|&i| capacities_j_per_k[i]).collect();
+        let mut map = StateMap::new(&states, &caps, controller_states)?;
+        for g in map.groups.iter_mut() {
+            for (i, _) in g.iter_mut() {
+                *i = kept[*i];
+            }
+        }
+        map.n_plant = plant_states.len();
+        Ok(map)
+    }
+
     /// The identity map of an n-state model.
     pub fn identity(n: usize) -> StateMap {
         StateMap {
@@ -200,7 +231,7 @@ pub struct PlantStep {
 }
 
 /// The simulated greenhouse.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Plant {
     pub model: DiscreteModel,
     pub ventilation: Option<Ventilation>,
@@ -245,54 +276,6 @@ impl Plant {
             sky_b: None,
             observe_air_only: false,
         })
-    }
-
-    /// A greenhouse that is not the controllers' model (`plantlog`): its own
-    /// states (nodes the controllers' model lacks, such as the crop, belong
-    /// to no controller state and are left out of the state map), vents and
-    /// ground, and the sky term when it has one.
-    pub fn from_design(
-        linear: &LinearPlant,
-        controller_states: &[String],
-        controller_dt_s: f64,
-    ) -> Result<Plant, PlantError> {
-        let col = |j: usize| -> Vec<f64> { linear.b.iter().map(|r| r[j]).collect() };
-        let mut b_v = vec![vec![0.0; 3]; linear.n_states()];
-        for (i, row) in b_v.iter_mut().enumerate() {
-            row[V_SOLAR] = linear.b[i][IN_SOLAR];
-            row[V_AMBIENT] = linear.b[i][IN_AMBIENT];
-            row[V_GROUND] = linear.b[i][IN_GROUND];
-        }
-        let model = DiscreteModel {
-            states: linear.states.clone(),
-            disturbances: vec!["solar".into(), "ambient".into(), "ground".into()],
-            dt_s: DT_S,
-            a: linear.a.clone(),
-            b_u: col(IN_HEATING),
-            b_w: b_v.iter().map(|r| vec![r[V_AMBIENT], r[V_SOLAR]]).collect(),
-            b_v,
-        };
-        let modelled: Vec<usize> = (0..linear.n_states()).filter(|&i| linear.states[i] != "crop").collect();
-        let states: Vec<String> = modelled.iter().map(|&i| linear.states[i].clone()).collect();
-        let caps: Vec<f64> = modelled.iter().map(|&i| linear.capacities_j_per_k[i]).collect();
-        let mut map = StateMap::new(&states, &caps, controller_states)?;
-        for g in map.groups.iter_mut() {
-            for (i, _) in g.iter_mut() {
-                *i = modelled[*i];
-            }
-        }
-        map.n_plant = linear.n_states();
-        let mut plant = Plant::new(
-            model,
-            &linear.capacities_j_per_k,
-            &linear.states,
-            controller_dt_s,
-            Some(linear.ventilation),
-            linear.ground_c,
-        )?;
-        plant.map = map;
-        plant.sky_b = linear.b.iter().any(|r| r[IN_SKY] != 0.0).then(|| col(IN_SKY));
-        Ok(plant)
     }
 
     pub fn n_states(&self) -> usize {
