@@ -10,8 +10,8 @@
 //!
 //! Text uses the embedded DejaVu Sans (`train/assets/fonts`, Bitstream Vera
 //! licence) through [`super::typeset`], so the PNGs do not depend on the
-//! machine's fonts. The PNG is rendered into a memory buffer and encoded by
-//! [`super::png`], which keeps the bytes a function of the input alone.
+//! machine's fonts. The PNG is rendered into a memory buffer and encoded with
+//! the png crate ([`super::png`]), which keeps the bytes a function of the input alone.
 
 use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::time::{civil_from_days, days_from_civil, unix_from_civil, HOUR_S};
