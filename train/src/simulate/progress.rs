@@ -1,103 +1,46 @@
-//! The closed loop's progress line on stderr: strategy-hours done out of
-//! strategies × hours, elapsed time and a linear ETA. Drawn only when stderr
-//! is a terminal, and redrawn at most every [`MIN_REDRAW`], so a log or a
-//! pipe gets nothing and a terminal is not flooded.
+//! The closed loop's progress bar on stderr, drawn by `indicatif`:
+//! strategy-hours done out of strategies × hours, the rate, the elapsed time
+//! and the ETA. indicatif's stderr target draws only when stderr is a
+//! terminal and redraws at most 20 times a second, so a log or a pipe (CI)
+//! gets nothing and a terminal is not flooded.
 
-use std::io::{IsTerminal, Write as _};
-use std::time::{Duration, Instant};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-/// Shortest interval between two redraws.
-pub const MIN_REDRAW: Duration = Duration::from_millis(250);
+/// `simulate [####------------]  25 % 12684/50736 (14 × 3624) 634/s 00:00:20 ETA 1m`
+/// (`{per_sec:0}`: the rate with 0 decimals).
+const TEMPLATE: &str = "simulate [{bar:16}] {percent:>3} % {pos}/{len} ({msg}) {per_sec:0} {elapsed_precise} ETA {eta}";
 
-// Keeps a full season's line (5-digit counts) under 80 columns.
-const BAR_CELLS: usize = 16;
-
-/// `m:ss`, or `h:mm:ss` from an hour on (whole seconds, rounded down).
-pub fn format_duration(d: Duration) -> String {
-    let s = d.as_secs();
-    if s >= 3600 {
-        format!("{}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60)
-    } else {
-        format!("{}:{:02}", s / 60, s % 60)
-    }
-}
-
-/// Time left if the remaining steps go at the average pace so far; `None` before the first step.
-pub fn eta(done: usize, total: usize, elapsed: Duration) -> Option<Duration> {
-    if done == 0 {
-        return None;
-    }
-    let left = total.saturating_sub(done) as f64;
-    Some(Duration::from_secs_f64(elapsed.as_secs_f64() * left / done as f64))
-}
-
-/// The progress line for `done` of `strategies × hours` strategy-hours after `elapsed`:
-/// `simulate [####------------]  25 % 12684/50736 (14 × 3624) elapsed 0:20 ETA 1:00`.
-pub fn format_progress(done: usize, strategies: usize, hours: usize, elapsed: Duration) -> String {
-    let total = strategies * hours;
-    let done = done.min(total);
-    let frac = if total == 0 { 1.0 } else { done as f64 / total as f64 };
-    let full = ((frac * BAR_CELLS as f64).floor() as usize).min(BAR_CELLS);
-    let bar = "#".repeat(full) + &"-".repeat(BAR_CELLS - full);
-    let eta = eta(done, total, elapsed).map_or_else(|| "--:--".to_string(), format_duration);
-    format!(
-        "simulate [{bar}] {:3} % {done}/{total} ({strategies} × {hours}) elapsed {} ETA {eta}",
-        (100.0 * frac).floor() as usize,
-        format_duration(elapsed),
-    )
-}
-
-/// A progress line on stderr, silent when stderr is not a terminal.
+/// A progress bar on stderr, silent when stderr is not a terminal.
 #[derive(Debug)]
 pub struct Progress {
-    enabled: bool,
-    strategies: usize,
-    hours: usize,
-    started: Instant,
-    last_draw: Option<Instant>,
+    bar: ProgressBar,
 }
 
 impl Progress {
     /// Starts the clock; draws only if stderr is a terminal.
     pub fn stderr(strategies: usize, hours: usize) -> Progress {
-        Progress {
-            enabled: std::io::stderr().is_terminal(),
-            strategies,
-            hours,
-            started: Instant::now(),
-            last_draw: None,
-        }
+        Progress::with_target(strategies, hours, ProgressDrawTarget::stderr())
     }
 
-    /// Redraw with `done` strategy-hours finished, unless the last redraw was under [`MIN_REDRAW`] ago.
+    fn with_target(strategies: usize, hours: usize, target: ProgressDrawTarget) -> Progress {
+        let style = ProgressStyle::with_template(TEMPLATE)
+            .expect("the progress template is valid")
+            .progress_chars("##-");
+        let bar = ProgressBar::with_draw_target(Some((strategies * hours) as u64), target)
+            .with_style(style)
+            .with_message(format!("{strategies} × {hours}"));
+        Progress { bar }
+    }
+
+    /// `done` strategy-hours finished (clamped to the total).
     pub fn tick(&mut self, done: usize) {
-        if !self.enabled {
-            return;
-        }
-        let now = Instant::now();
-        if self.last_draw.is_some_and(|t| now.duration_since(t) < MIN_REDRAW) {
-            return;
-        }
-        self.last_draw = Some(now);
-        self.draw(done);
+        let total = self.bar.length().unwrap_or(0);
+        self.bar.set_position((done as u64).min(total));
     }
 
-    /// Draw the completed line and end it.
+    /// Draw the completed bar and leave it on its line.
     pub fn finish(&mut self) {
-        if !self.enabled {
-            return;
-        }
-        self.draw(self.strategies * self.hours);
-        eprintln!();
-        self.enabled = false;
-    }
-
-    fn draw(&self, done: usize) {
-        let line = format_progress(done, self.strategies, self.hours, self.started.elapsed());
-        let mut e = std::io::stderr().lock();
-        // \x1b[K clears what a longer previous line left behind.
-        let _ = write!(e, "\r{line}\x1b[K");
-        let _ = e.flush();
+        self.bar.finish();
     }
 }
 
@@ -106,31 +49,26 @@ mod tests {
     use super::*;
 
     #[test]
-    fn durations_and_eta() {
-        assert_eq!(format_duration(Duration::from_millis(59_999)), "0:59");
-        assert_eq!(format_duration(Duration::from_secs(61)), "1:01");
-        assert_eq!(format_duration(Duration::from_secs(3 * 3600 + 5 * 60 + 7)), "3:05:07");
-        assert_eq!(eta(0, 10, Duration::from_secs(5)), None);
-        // 1/4 done in 10 s → 30 s left.
-        assert_eq!(eta(25, 100, Duration::from_secs(10)), Some(Duration::from_secs(30)));
-        assert_eq!(eta(100, 100, Duration::from_secs(10)), Some(Duration::ZERO));
+    fn counts_strategy_hours_and_finishes_at_the_total() {
+        let mut p = Progress::with_target(14, 3624, ProgressDrawTarget::hidden());
+        assert_eq!(p.bar.length(), Some(50_736));
+        assert_eq!(p.bar.message(), "14 × 3624");
+        p.tick(12_684);
+        assert_eq!(p.bar.position(), 12_684);
+        // More done than planned is clamped to the total.
+        p.tick(60_000);
+        assert_eq!(p.bar.position(), 50_736);
+        p.tick(3);
+        p.finish();
+        assert!(p.bar.is_finished());
+        assert_eq!(p.bar.position(), 50_736);
     }
 
     #[test]
-    fn progress_line_counts_strategy_hours() {
-        // 14 strategies × 3624 h = 50736; a quarter done (12684) after 20 s → ETA 60 s.
-        let line = format_progress(12_684, 14, 3624, Duration::from_secs(20));
-        assert_eq!(
-            line,
-            "simulate [####------------]  25 % 12684/50736 (14 × 3624) elapsed 0:20 ETA 1:00"
-        );
-        assert!(line.chars().count() < 80);
-        let start = format_progress(0, 2, 10, Duration::ZERO);
-        assert!(start.contains("[----------------]   0 % 0/20 (2 × 10)"), "{start}");
-        assert!(start.ends_with("elapsed 0:00 ETA --:--"), "{start}");
-        // More done than planned (a final tick) is clamped to the total.
-        let end = format_progress(25, 2, 10, Duration::from_secs(75));
-        assert!(end.contains("[################] 100 % 20/20"), "{end}");
-        assert!(end.ends_with("elapsed 1:15 ETA 0:00"), "{end}");
+    fn a_pipe_gets_nothing() {
+        // The test harness captures stderr (not a terminal): the bar is hidden.
+        if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+            assert!(Progress::stderr(2, 10).bar.is_hidden());
+        }
     }
 }
