@@ -125,56 +125,131 @@ impl StateEstimator {
     }
 }
 
-/// Steady-state predictor gain L = A P Cᵀ (C P Cᵀ + r)⁻¹ for C = e_airᵀ,
-/// P the fixed point of the Riccati recursion
-/// P⁺ = A P Aᵀ + Q − A P Cᵀ (C P Cᵀ + r)⁻¹ C P Aᵀ with Q = diag(`process_noise_k2`).
-/// Computed by iterating the recursion from P = Q; the offline fit computes
-/// the artifact's gain, this is the reference for checks and examples.
-pub fn steady_state_gain(model: &DiscreteModel, process_noise_k2: &[f64], measurement_noise_k2: f64) -> Vec<f64> {
-    riccati(model, process_noise_k2, measurement_noise_k2).0
+/// The Riccati iteration stops when max |P_{k+1} − P_k| ≤ this × max(1, max |P_k|) [K²].
+pub const RICCATI_REL_TOL: f64 = 1e-12;
+/// Riccati iterations before giving up.
+pub const RICCATI_MAX_ITER: usize = 100_000;
+
+/// The stabilising solution of the predictor Riccati equation and the gain it gives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RiccatiSolution {
+    /// Steady-state one-step prediction error covariance P [K²], n × n.
+    pub p_k2: Vec<Vec<f64>>,
+    /// L, n.
+    pub gain: Vec<f64>,
+    /// Riccati iterations until the stopping rule held.
+    pub iterations: usize,
 }
 
-/// One step of the Riccati recursion: (L, P⁺) from P.
-fn riccati_step(a: &[Vec<f64>], p: &[Vec<f64>], q: &[f64], r: f64) -> (Vec<f64>, Vec<Vec<f64>>) {
+/// The Riccati iteration did not meet [`RICCATI_REL_TOL`] in [`RICCATI_MAX_ITER`] steps.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("the Riccati iteration did not converge in {iterations} iterations (last change {change_k2:e} K²)")]
+pub struct RiccatiNoConvergence {
+    pub iterations: usize,
+    /// The last max |P_{k+1} − P_k| [K²].
+    pub change_k2: f64,
+}
+
+fn mat_mul(a: &[Vec<f64>], b: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let (n, m, k) = (a.len(), b[0].len(), b.len());
+    (0..n)
+        .map(|i| (0..m).map(|j| (0..k).map(|l| a[i][l] * b[l][j]).sum()).collect())
+        .collect()
+}
+
+fn transpose(a: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    (0..a[0].len()).map(|j| a.iter().map(|row| row[j]).collect()).collect()
+}
+
+/// A P c with c = e_air: A times column AIR of P.
+fn a_p_c(a: &[Vec<f64>], p: &[Vec<f64>]) -> Vec<f64> {
     let n = a.len();
-    let ap: Vec<Vec<f64>> = (0..n)
-        .map(|i| (0..n).map(|j| (0..n).map(|k| a[i][k] * p[k][j]).sum()).collect())
-        .collect();
-    let apc: Vec<f64> = (0..n).map(|i| ap[i][AIR]).collect();
-    let s = p[AIR][AIR] + r;
-    let gain: Vec<f64> = apc.iter().map(|v| v / s).collect();
-    let next = (0..n)
-        .map(|i| {
-            (0..n)
-                .map(|j| {
-                    let apat: f64 = (0..n).map(|k| ap[i][k] * a[j][k]).sum();
-                    let qij = if i == j { q[i] } else { 0.0 };
-                    apat + qij - apc[i] * apc[j] / s
-                })
-                .collect()
-        })
-        .collect();
-    (gain, next)
+    (0..n).map(|i| (0..n).map(|j| a[i][j] * p[j][AIR]).sum()).collect()
 }
 
-/// The converged (L, P).
-fn riccati(model: &DiscreteModel, process_noise_k2: &[f64], measurement_noise_k2: f64) -> (Vec<f64>, Vec<Vec<f64>>) {
+/// Solve the predictor Riccati equation for `model` measured at the air node,
+///
+///   P = A P Aᵀ + Q − A P c cᵀ P Aᵀ / (cᵀ P c + r),  L = A P c / (cᵀ P c + r),
+///
+/// with c = e_air, Q = diag(`process_noise_k2`) and r = `measurement_noise_k2`:
+/// the recursion iterated from P = Q, symmetrised against rounding drift each
+/// step, until the largest entry change is at most [`RICCATI_REL_TOL`] ×
+/// max(1 K², max |P|). The offline fit computes the artifact's gain with it
+/// (B. D. O. Anderson and J. B. Moore, *Optimal Filtering*, 1979, ch. 3–4).
+#[allow(clippy::needless_range_loop)] // index loops mirror the Riccati formula
+pub fn solve_predictor_riccati(
+    model: &DiscreteModel,
+    process_noise_k2: &[f64],
+    measurement_noise_k2: f64,
+) -> Result<RiccatiSolution, RiccatiNoConvergence> {
     let n = model.n_states();
     let a = &model.a;
+    let a_t = transpose(a);
+    let q = process_noise_k2;
+    let r = measurement_noise_k2;
     let mut p: Vec<Vec<f64>> = (0..n)
-        .map(|i| (0..n).map(|j| if i == j { process_noise_k2[i] } else { 0.0 }).collect())
+        .map(|i| (0..n).map(|j| if i == j { q[i] } else { 0.0 }).collect())
         .collect();
-    let mut gain = vec![0.0; n];
-    for _ in 0..100_000 {
-        let (next_gain, next) = riccati_step(a, &p, process_noise_k2, measurement_noise_k2);
-        let change: f64 = (0..n).map(|i| (next_gain[i] - gain[i]).abs()).fold(0.0, f64::max);
+    let mut change = f64::INFINITY;
+    for iteration in 1..=RICCATI_MAX_ITER {
+        let apa = mat_mul(&mat_mul(a, &p), &a_t);
+        let apc = a_p_c(a, &p);
+        let s = p[AIR][AIR] + r;
+        let mut next = apa;
+        for i in 0..n {
+            for j in 0..n {
+                next[i][j] -= apc[i] * apc[j] / s;
+            }
+            next[i][i] += q[i];
+        }
+        // Symmetrise against rounding drift.
+        for i in 0..n {
+            for j in 0..i {
+                let m = 0.5 * (next[i][j] + next[j][i]);
+                next[i][j] = m;
+                next[j][i] = m;
+            }
+        }
+        change = (0..n)
+            .flat_map(|i| (0..n).map(move |j| (i, j)))
+            .map(|(i, j)| (next[i][j] - p[i][j]).abs())
+            .fold(0.0, f64::max);
+        let scale = p.iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
+        if next.iter().flatten().any(|v| !v.is_finite()) {
+            // P overflowed (an unstable mode the air does not see): no solution.
+            return Err(RiccatiNoConvergence {
+                iterations: iteration,
+                change_k2: f64::INFINITY,
+            });
+        }
         p = next;
-        gain = next_gain;
-        if change < 1e-15 {
-            break;
+        if change <= RICCATI_REL_TOL * scale {
+            let apc = a_p_c(a, &p);
+            let s = p[AIR][AIR] + r;
+            return Ok(RiccatiSolution {
+                gain: apc.iter().map(|v| v / s).collect(),
+                p_k2: p,
+                iterations: iteration,
+            });
         }
     }
-    (gain, p)
+    Err(RiccatiNoConvergence {
+        iterations: RICCATI_MAX_ITER,
+        change_k2: change,
+    })
+}
+
+/// The steady-state predictor gain L of [`solve_predictor_riccati`], for
+/// checks and examples (the fixture's artifact).
+///
+/// # Panics
+/// If the Riccati iteration does not converge (no stabilising solution, e.g.
+/// an unstable mode the air measurement does not see).
+pub fn steady_state_gain(model: &DiscreteModel, process_noise_k2: &[f64], measurement_noise_k2: f64) -> Vec<f64> {
+    match solve_predictor_riccati(model, process_noise_k2, measurement_noise_k2) {
+        Ok(solution) => solution.gain,
+        Err(e) => panic!("{e}"),
+    }
 }
 
 #[cfg(test)]
@@ -251,26 +326,47 @@ mod tests {
         assert_eq!(gap.prior_c, vec![13.0; 4]);
     }
 
-    /// The gain comes from a fixed point of the Riccati recursion (one more
-    /// step leaves P unchanged) and A − L C is stable (spectral radius by
-    /// power iteration).
+    /// n × n product, written out independently of the solver's helpers.
+    fn product(a: &[Vec<f64>], b: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        let n = a.len();
+        let mut out = vec![vec![0.0; b[0].len()]; n];
+        for (i, row) in out.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                for k in 0..b.len() {
+                    *v += a[i][k] * b[k][j];
+                }
+            }
+        }
+        out
+    }
+
+    fn transposed(a: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        (0..a[0].len()).map(|j| a.iter().map(|row| row[j]).collect()).collect()
+    }
+
+    /// The solution satisfies the algebraic Riccati equation in its
+    /// closed-loop (Joseph) form P = (A − L cᵀ) P (A − L cᵀ)ᵀ + Q + r L Lᵀ,
+    /// a different arrangement than the recursion the solver iterates, with
+    /// L = A P c / (cᵀ P c + r); P is symmetric positive definite and A − L cᵀ
+    /// is stable (spectral radius by power iteration).
     #[test]
-    fn steady_state_gain_is_a_fixed_point_and_stabilises() {
+    fn steady_state_gain_satisfies_the_riccati_equation_and_stabilises() {
         let model = crate::encoding::fixture::greenhouse_model();
         let q = [0.05, 0.01, 0.2, 0.2];
-        let (gain, p) = riccati(&model, &q, 0.01);
-        assert_eq!(gain, steady_state_gain(&model, &q, 0.01));
+        let r = 0.01;
+        let sol = solve_predictor_riccati(&model, &q, r).unwrap();
+        assert!(sol.iterations > 1 && sol.iterations < RICCATI_MAX_ITER);
+        let (gain, p) = (&sol.gain, &sol.p_k2);
+        assert_eq!(*gain, steady_state_gain(&model, &q, r));
         let n = model.n_states();
-        let (_, p_next) = riccati_step(&model.a, &p, &q, 0.01);
-        let residual = (0..n)
-            .flat_map(|i| (0..n).map(move |j| (i, j)))
-            .map(|(i, j)| (p_next[i][j] - p[i][j]).abs());
         let scale = p.iter().flatten().fold(0.0_f64, |m, v| m.max(v.abs()));
-        assert!(
-            residual.fold(0.0, f64::max) <= 1e-9 * scale,
-            "Riccati residual too large"
-        );
-        assert!((0..n).all(|i| p[i][i] > 0.0), "P must be positive definite");
+        // L from P.
+        let pc: Vec<f64> = (0..n).map(|i| p[i][AIR]).collect();
+        for (row, l) in model.a.iter().zip(gain) {
+            let apc: f64 = row.iter().zip(&pc).map(|(a, p)| a * p).sum();
+            assert!((l - apc / (p[AIR][AIR] + r)).abs() <= 1e-12 * l.abs().max(1.0));
+        }
+        // P from L.
         let closed: Vec<Vec<f64>> = (0..n)
             .map(|i| {
                 (0..n)
@@ -278,6 +374,20 @@ mod tests {
                     .collect()
             })
             .collect();
+        let fpf = product(&product(&closed, p), &transposed(&closed));
+        let mut residual = 0.0_f64;
+        for i in 0..n {
+            for j in 0..n {
+                let rhs = fpf[i][j] + if i == j { q[i] } else { 0.0 } + r * gain[i] * gain[j];
+                residual = residual.max((rhs - p[i][j]).abs());
+                assert_eq!(p[i][j], p[j][i], "P must be symmetric");
+            }
+        }
+        assert!(
+            residual <= 1e-9 * scale,
+            "Riccati residual {residual:e} (scale {scale})"
+        );
+        assert!((0..n).all(|i| p[i][i] > 0.0), "P must be positive definite");
         let mut v = vec![1.0; n];
         let mut norm = 0.0;
         for _ in 0..500 {
@@ -291,5 +401,33 @@ mod tests {
         // Larger measurement noise means trusting the measurement less.
         let noisy = steady_state_gain(&model, &q, 10.0);
         assert!(noisy[AIR] < gain[AIR]);
+    }
+
+    /// A mode the air measurement cannot see and that does not decay has no
+    /// stabilising solution: the iteration reports it instead of returning a gain.
+    #[test]
+    fn undetectable_modes_that_do_not_decay_have_no_solution() {
+        for (pole, iterations) in [(1.0, Some(RICCATI_MAX_ITER)), (1.1, None)] {
+            let mut model = crate::encoding::fixture::greenhouse_model();
+            let n = model.n_states();
+            // The last node decoupled from the others: P grows by q (pole 1) or overflows (pole 1.1).
+            for i in 0..n {
+                model.a[i][n - 1] = 0.0;
+                model.a[n - 1][i] = 0.0;
+            }
+            model.a[n - 1][n - 1] = pole;
+            let err = solve_predictor_riccati(&model, &[0.05, 0.01, 0.2, 0.2], 0.01).unwrap_err();
+            match iterations {
+                Some(it) => {
+                    assert_eq!(err.iterations, it);
+                    assert!((err.change_k2 - 0.2).abs() < 1e-9, "{err}");
+                }
+                None => assert!(
+                    err.iterations < RICCATI_MAX_ITER && err.change_k2.is_infinite(),
+                    "{err}"
+                ),
+            }
+            assert!(err.to_string().contains("did not converge"), "{err}");
+        }
     }
 }

@@ -12,7 +12,10 @@
 //!   P = A P Aᵀ + Q − A P c cᵀ P Aᵀ / (cᵀ P c + r),
 //!
 //! found by iterating it from P = Q until the largest entry change is below
-//! [`RICCATI_REL_TOL`] × max(1 K², max |P|).
+//! [`RICCATI_REL_TOL`] × max(1 K², max |P|). The solver is the controller
+//! crate's ([`ddrmpc_online::estimator::solve_predictor_riccati`]), so the
+//! offline fit and the online checks share one implementation; this module
+//! adds the noise assumptions and the model check.
 //!
 //! Noise assumptions ([`NoiseAssumptions::default`]): independent per-hour
 //! process noise of std 0.3 K on the air node (unmodelled ventilation, plant
@@ -24,12 +27,9 @@
 //! 1979, ch. 3–4 (the one-step predictor and its Riccati equation).
 
 use ddrmpc_online::artifact::Estimator;
+use ddrmpc_online::estimator::{solve_predictor_riccati, RiccatiNoConvergence};
+pub use ddrmpc_online::estimator::{RICCATI_MAX_ITER, RICCATI_REL_TOL};
 use ddrmpc_online::model::{DiscreteModel, AIR};
-
-/// Riccati iteration stops when max |P_{k+1} − P_k| ≤ this × max(1, max |P_k|) [K²].
-pub const RICCATI_REL_TOL: f64 = 1e-12;
-/// Riccati iterations before giving up.
-pub const RICCATI_MAX_ITER: usize = 100_000;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NoiseAssumptions {
@@ -99,73 +99,28 @@ impl NoiseAssumptions {
     }
 }
 
-fn mat_mul(a: &[Vec<f64>], b: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let (n, m, k) = (a.len(), b[0].len(), b.len());
-    (0..n)
-        .map(|i| (0..m).map(|j| (0..k).map(|l| a[i][l] * b[l][j]).sum()).collect())
-        .collect()
-}
-
-fn transpose(a: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    (0..a[0].len()).map(|j| a.iter().map(|row| row[j]).collect()).collect()
+impl From<RiccatiNoConvergence> for KalmanError {
+    fn from(e: RiccatiNoConvergence) -> Self {
+        KalmanError::NoConvergence {
+            iterations: e.iterations,
+            change_k2: e.change_k2,
+        }
+    }
 }
 
 /// Solve the predictor Riccati equation for `model` measured at the air node.
-#[allow(clippy::needless_range_loop)] // index loops mirror the Riccati formula
 pub fn steady_state_predictor(
     model: &DiscreteModel,
     noise: &NoiseAssumptions,
 ) -> Result<SteadyStatePredictor, KalmanError> {
     noise.check()?;
     model.check().map_err(KalmanError::Model)?;
-    let n = model.n_states();
-    let a = &model.a;
-    let a_t = transpose(a);
-    let q = noise.process_noise_k2(n);
-    let r = noise.measurement_std_k.powi(2);
-    let mut p: Vec<Vec<f64>> = (0..n)
-        .map(|i| (0..n).map(|j| if i == j { q[i] } else { 0.0 }).collect())
-        .collect();
-    let mut change = f64::INFINITY;
-    for iteration in 1..=RICCATI_MAX_ITER {
-        let apa = mat_mul(&mat_mul(a, &p), &a_t);
-        // A P c with c = e_air is A times column AIR of P.
-        let apc: Vec<f64> = (0..n).map(|i| (0..n).map(|j| a[i][j] * p[j][AIR]).sum()).collect();
-        let s = p[AIR][AIR] + r;
-        let mut next = apa;
-        for i in 0..n {
-            for j in 0..n {
-                next[i][j] -= apc[i] * apc[j] / s;
-            }
-            next[i][i] += q[i];
-        }
-        // Symmetrize against rounding drift.
-        for i in 0..n {
-            for j in 0..i {
-                let m = 0.5 * (next[i][j] + next[j][i]);
-                next[i][j] = m;
-                next[j][i] = m;
-            }
-        }
-        change = (0..n)
-            .flat_map(|i| (0..n).map(move |j| (i, j)))
-            .map(|(i, j)| (next[i][j] - p[i][j]).abs())
-            .fold(0.0, f64::max);
-        let scale = p.iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
-        p = next;
-        if change <= RICCATI_REL_TOL * scale {
-            let apc: Vec<f64> = (0..n).map(|i| (0..n).map(|j| a[i][j] * p[j][AIR]).sum()).collect();
-            let s = p[AIR][AIR] + r;
-            return Ok(SteadyStatePredictor {
-                gain: apc.iter().map(|v| v / s).collect(),
-                p_k2: p,
-                iterations: iteration,
-            });
-        }
-    }
-    Err(KalmanError::NoConvergence {
-        iterations: RICCATI_MAX_ITER,
-        change_k2: change,
+    let q = noise.process_noise_k2(model.n_states());
+    let solution = solve_predictor_riccati(model, &q, noise.measurement_std_k.powi(2))?;
+    Ok(SteadyStatePredictor {
+        p_k2: solution.p_k2,
+        gain: solution.gain,
+        iterations: solution.iterations,
     })
 }
 
@@ -202,6 +157,17 @@ mod tests {
         greenhouse_model(&default_spec_path(), NodeResolution::PerElement)
             .unwrap()
             .discrete
+    }
+
+    fn mat_mul(a: &[Vec<f64>], b: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        let (n, m, k) = (a.len(), b[0].len(), b.len());
+        (0..n)
+            .map(|i| (0..m).map(|j| (0..k).map(|l| a[i][l] * b[l][j]).sum()).collect())
+            .collect()
+    }
+
+    fn transpose(a: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        (0..a[0].len()).map(|j| a.iter().map(|row| row[j]).collect()).collect()
     }
 
     fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
