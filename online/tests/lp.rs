@@ -13,23 +13,22 @@ use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::sets::{BudgetSet, SvcPolytope, WScale};
 use ddrmpc_online::step::{oracle_set, Controller, ControllerOptions, Mode, Policy, Status, StepInput};
 use ddrmpc_online::worst_case::{budget_support, svc_support, WorstCase, WorstCaseReport};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
-/// SplitMix64: a seeded generator for test data.
-struct Rng(u64);
+/// Seeded test data: ChaCha8 with a fixed seed per test.
+struct Rng(ChaCha8Rng);
 
 impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+    fn new(seed: u64) -> Rng {
+        Rng(ChaCha8Rng::seed_from_u64(seed))
     }
     fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        self.0.random::<f64>()
     }
     fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform().max(1e-300), self.uniform());
+        // Box–Muller; 1 − U keeps the log argument in (0, 1].
+        let (u1, u2) = (1.0 - self.uniform(), self.uniform());
         (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
     }
 }
@@ -118,7 +117,7 @@ fn samples(rng: &mut Rng, n: usize, h: usize, std0: f64, growth: f64, night: &[b
 }
 
 fn artifact(seed: u64, h: usize, n_sv: usize) -> Artifact {
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let amb = samples(&mut rng, n_sv, h, 1.2, 0.3, &[]);
     let amb_cal = samples(&mut rng, 45, h, 1.2, 0.3, &[]);
     let sol = samples(&mut rng, n_sv, h, 60.0, 0.2, &[]);
@@ -288,7 +287,7 @@ fn brute_support_2d(
 
 #[test]
 fn support_function_matches_brute_force_on_tiny_sets() {
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     for trial in 0..6 {
         let svs: Vec<Vec<f64>> = (0..4).map(|_| vec![rng.normal(), 2.0 * rng.normal()]).collect();
         let q = vec![vec![1.0, 0.3 * rng.normal()], vec![0.2 * rng.normal(), 0.5]];
@@ -341,7 +340,7 @@ fn support_function_matches_brute_force_on_tiny_sets() {
 
 #[test]
 fn budget_support_matches_brute_force_and_dual() {
-    let mut rng = Rng(11);
+    let mut rng = Rng::new(11);
     // H = 1: w = (ambient, solar), both components of the budget set.
     for trial in 0..6 {
         let sigma = [0.5 + rng.uniform(), 20.0 + 50.0 * rng.uniform()];
@@ -377,7 +376,7 @@ fn budget_support_matches_brute_force_and_dual() {
 fn predicted_air_matches_model_simulation() {
     let art = artifact(1, 5, 20);
     let mut ctl = Controller::new(&art, Mode::Cempc, ControllerOptions::default()).expect("controller");
-    let mut rng = Rng(2);
+    let mut rng = Rng::new(2);
     for _ in 0..5 {
         let c = case(&mut rng, 5);
         let out = ctl.step(&c.input());
@@ -405,7 +404,7 @@ fn check_robust(art: &Artifact, mode: Mode, physical_bounds: bool, seed: u64) {
     let set = oracle_set(art, mode);
     let mut oracle =
         WorstCase::new(&art.model, h, art.site.ground_c, art.u_max_w, set, physical_bounds).expect("oracle");
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let mut report = WorstCaseReport {
         air_min_c: vec![],
         u_min_w: vec![],
@@ -497,7 +496,7 @@ fn lead_aware_first_hour_worst_case_is_the_one_lead_interval() {
     let (s_lo, s_hi) = interval(&art.sets.solar);
     let b = &art.model.b_w[0];
     let mut ctl = Controller::new(&art, Mode::DdrmpcLead, ControllerOptions::default()).expect("controller");
-    let mut rng = Rng(25);
+    let mut rng = Rng::new(25);
     for _ in 0..4 {
         let c = case(&mut rng, 5);
         let out = ctl.step(&c.input());
@@ -517,7 +516,7 @@ fn lead_aware_first_hour_worst_case_is_the_one_lead_interval() {
 #[test]
 fn lead_aware_formulations_have_the_plain_optimum() {
     let art = artifact(26, 5, 25);
-    let mut rng = Rng(27);
+    let mut rng = Rng::new(27);
     let opts = ControllerOptions::default();
     let build = |f| Controller::with_formulation(&art, Mode::DdrmpcLead, opts, f).expect("controller");
     let mut plain = build(Formulation::Plain);
@@ -551,7 +550,7 @@ fn rmpc_policies_are_robust_over_the_budget_set() {
 #[test]
 fn every_formulation_has_the_plain_optimum() {
     let art = artifact(9, 5, 25);
-    let mut rng = Rng(10);
+    let mut rng = Rng::new(10);
     for pb in [true, false] {
         let opts = ControllerOptions {
             physical_bounds: pb,
@@ -613,7 +612,7 @@ fn cempc_equals_ddrmpc_with_the_set_shrunk_to_zero_and_rmpc_with_zero_budget() {
     let mut cempc = Controller::new(&art, Mode::Cempc, opts).expect("cempc");
     let mut ddr = Controller::new(&art, Mode::Ddrmpc, opts).expect("ddrmpc");
     let mut rmpc0 = Controller::new(&art, Mode::Rmpc { omega: 0.0 }, opts).expect("rmpc");
-    let mut rng = Rng(13);
+    let mut rng = Rng::new(13);
     for _ in 0..4 {
         let c = case(&mut rng, 5);
         let a = cempc.step(&c.input());
@@ -635,7 +634,7 @@ fn cempc_equals_ddrmpc_with_the_set_shrunk_to_zero_and_rmpc_with_zero_budget() {
 #[test]
 fn data_update_path_equals_a_fresh_build() {
     let art = artifact(14, 5, 20);
-    let mut rng = Rng(15);
+    let mut rng = Rng::new(15);
     for mode in [Mode::Ddrmpc, Mode::Rmpc { omega: 2.0 }, Mode::Cempc] {
         let mut warm = Controller::new(&art, mode, ControllerOptions::default()).expect("controller");
         for _ in 0..3 {
@@ -659,7 +658,7 @@ fn data_update_path_equals_a_fresh_build() {
 fn robust_modes_cost_more_and_infeasible_floors_go_soft() {
     let art = artifact(16, 5, 20);
     let opts = ControllerOptions::default();
-    let mut rng = Rng(17);
+    let mut rng = Rng::new(17);
     let c = case(&mut rng, 5);
     let e: Vec<f64> = [Mode::Cempc, Mode::Rmpc { omega: 1.0 }, Mode::Rmpc { omega: 4.0 }]
         .iter()
@@ -693,7 +692,7 @@ fn robust_modes_cost_more_and_infeasible_floors_go_soft() {
 fn invalid_input_and_fallback_rule() {
     let art = artifact(18, 5, 10);
     let mut ctl = Controller::new(&art, Mode::Ddrmpc, ControllerOptions::default()).expect("controller");
-    let mut rng = Rng(19);
+    let mut rng = Rng::new(19);
     let mut c = case(&mut rng, 5);
     c.amb[2] = f64::NAN;
     let out = ctl.step(&c.input());
@@ -716,7 +715,7 @@ fn invalid_input_and_fallback_rule() {
 #[test]
 fn switching_the_worst_case_report_off_changes_nothing_else() {
     let art = artifact(31, 5, 40);
-    let mut rng = Rng(32);
+    let mut rng = Rng::new(32);
     let off = ControllerOptions {
         worst_case_report: false,
         ..ControllerOptions::default()
@@ -750,7 +749,7 @@ fn switching_the_worst_case_report_off_changes_nothing_else() {
 #[test]
 fn greedy_budget_support_matches_the_budget_lp() {
     use ddrmpc_online::worst_case::budget_support_greedy;
-    let mut rng = Rng(41);
+    let mut rng = Rng::new(41);
     let mut buf = Vec::new();
     for case in 0..200 {
         let h = 1 + case % 6;
@@ -825,7 +824,7 @@ fn evaluate_all(oracles: &mut [WorstCase], c: &Case, policy: &Policy) -> Vec<Wor
 #[test]
 fn rmpc_report_by_greedy_equals_the_primal_oracle() {
     let art = artifact(43, 5, 30);
-    let mut rng = Rng(44);
+    let mut rng = Rng::new(44);
     for omega in [0.0, 1.5, 6.0] {
         let mode = Mode::Rmpc { omega };
         let mut ctl = Controller::new(&art, mode, ControllerOptions::default()).unwrap();
@@ -866,7 +865,7 @@ fn svc_report_in_closed_form_equals_the_primal_oracle() {
     // (`Method::Knapsack`); with it the ambient block does and the solar
     // block keeps the knapsack LP. Both against the primal lifted LPs.
     let art = artifact(45, 5, 30);
-    let mut rng = Rng(46);
+    let mut rng = Rng::new(46);
     for bound in [false, true] {
         let opts = ControllerOptions {
             physical_bounds: bound,

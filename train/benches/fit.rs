@@ -22,6 +22,8 @@ use ddrmpc_train::samples::error_samples;
 use ddrmpc_train::site::Site;
 use ddrmpc_train::spec::default_spec_path;
 use ddrmpc_train::svc::{smo, wgik, SmoSettings};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 const RUNS_SMO_1000: usize = 31;
 const RUNS_SMO_4000: usize = 11;
@@ -54,19 +56,12 @@ fn time_ms<T>(runs: usize, mut f: impl FnMut() -> T) -> Vec<f64> {
         .collect()
 }
 
-/// Seeded subsample without replacement (splitmix64 + Fisher–Yates).
+/// Seeded subsample without replacement (ChaCha8 + Fisher–Yates).
 fn subsample(w: &[Vec<f64>], n: usize, seed: u64) -> Vec<Vec<f64>> {
-    let mut state = seed;
-    let mut next = move || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut idx: Vec<usize> = (0..w.len()).collect();
     for i in (1..idx.len()).rev() {
-        idx.swap(i, (next() % (i as u64 + 1)) as usize);
+        idx.swap(i, rng.random_range(0..=i));
     }
     idx.truncate(n);
     idx.sort_unstable();
