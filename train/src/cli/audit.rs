@@ -11,7 +11,7 @@ use anyhow::Context;
 use ddrmpc_online::encoding::load;
 
 use crate::audit::{audit, AuditSeason};
-use crate::cli::data::work_dir;
+use crate::cli::data::{work_dir, SiteData};
 use crate::cli::fit::{artifact_forecasts, site_inputs};
 use crate::site::Site;
 
@@ -30,29 +30,20 @@ pub enum Season {
 pub struct Args {
     /// Artifact (`*.ddrmpc`).
     pub artifact: PathBuf,
-    /// Site file the artifact was fitted on.
-    #[arg(long)]
-    pub site: PathBuf,
+    /// The site and where its data come from.
+    #[command(flatten)]
+    pub data: SiteData,
     /// Season on which to measure coverage.
     #[arg(long, value_enum, default_value_t = Season::Eval)]
     pub season: Season,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
-    /// Observation CSV (skips the import; needs --forecasts too).
-    #[arg(long, requires = "forecasts")]
-    pub observations: Option<PathBuf>,
-    /// Forecast archive CSV (needs --observations too).
-    #[arg(long, requires = "observations")]
-    pub forecasts: Option<PathBuf>,
-    /// Directory for the imported observations and forecasts.
-    #[arg(long)]
-    pub work: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let artifact = load(&args.artifact)?;
-    let site = Site::load(&args.site)?;
+    let site = Site::load(&args.data.site)?;
     // A rolling artifact is audited on the spans it learned from.
     let site = match crate::history::recorded_spans(&artifact) {
         Some(spans) if !spans.is_empty() => site.with_train_spans(spans),
@@ -60,14 +51,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let (observations, forecasts) = site_inputs(
         &site,
-        args.observations.as_deref(),
-        args.forecasts.as_deref(),
-        args.work.as_deref(),
+        args.data.observations.as_deref(),
+        args.data.forecasts.as_deref(),
+        args.data.work.as_deref(),
         artifact.horizon,
     )?;
     // The sets of an artifact with a post-processing are about the
     // post-processed forecast: apply it to the provider's archive.
-    let work = work_dir(&site, args.work.as_deref());
+    let work = work_dir(&site, args.data.work.as_deref());
     let forecasts = artifact_forecasts(&artifact, &site, &observations, &forecasts, &work)?;
     let season = match args.season {
         Season::Eval => AuditSeason::Eval,

@@ -255,6 +255,25 @@ fn render(d: &DataSummary) -> String {
     s
 }
 
+/// Where a command's site data come from (`fit`, `simulate`, `audit`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct SiteData {
+    /// Site file (`data/sites/*.toml`).
+    #[arg(long)]
+    pub site: PathBuf,
+    /// Observation CSV (skips the import; needs --forecasts too).
+    #[arg(long, requires = "forecasts")]
+    pub observations: Option<PathBuf>,
+    /// The provider's forecast archive CSV (skips the baseline forecaster;
+    /// needs --observations too); an artifact's post-processing is applied to it.
+    #[arg(long, requires = "observations")]
+    pub forecasts: Option<PathBuf>,
+    /// Directory for the imported observations and forecasts
+    /// [default: <system temp dir>/ddrmpc-train-data/<site file stem>].
+    #[arg(long)]
+    pub work: Option<PathBuf>,
+}
+
 /// The given work directory, or <system temp dir>/ddrmpc-train-data/<site file stem>.
 pub fn work_dir(site: &Site, work: Option<&Path>) -> PathBuf {
     work.map(Path::to_path_buf).unwrap_or_else(|| {

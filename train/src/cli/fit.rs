@@ -11,7 +11,7 @@ use ddrmpc_online::encoding::{encode, validate, write_atomic};
 use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
 
 use crate::calibrate::{self, CalibrationDesign};
-use crate::cli::data::{prepare_site, work_dir};
+use crate::cli::data::{prepare_site, work_dir, SiteData};
 use ddrmpc_online::artifact::{Artifact, ModelResidual};
 
 use crate::cli::data::Forecaster;
@@ -33,9 +33,9 @@ pub enum Calibration {
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Site file (`data/sites/*.toml`).
-    #[arg(long)]
-    pub site: PathBuf,
+    /// The site and where its data come from.
+    #[command(flatten)]
+    pub data: SiteData,
     /// SVC outlier fraction bound ν.
     #[arg(long, default_value_t = 0.05)]
     pub nu: f64,
@@ -61,16 +61,6 @@ pub struct Args {
     /// Creation time to record (`YYYY-MM-DDTHH:MM:SSZ`) [default: the last observation hour].
     #[arg(long)]
     pub created_at: Option<String>,
-    /// Observation CSV (skips the import; needs --forecasts too).
-    #[arg(long, requires = "forecasts")]
-    pub observations: Option<PathBuf>,
-    /// Forecast archive CSV (skips the baseline forecaster; needs --observations too).
-    #[arg(long, requires = "observations")]
-    pub forecasts: Option<PathBuf>,
-    /// Directory for the imported observations and forecasts
-    /// [default: <system temp dir>/ddrmpc-train-data/<site file stem>].
-    #[arg(long)]
-    pub work: Option<PathBuf>,
     /// Greenhouse spec [default: data/greenhouse.toml].
     #[arg(long)]
     pub spec: Option<PathBuf>,
@@ -274,7 +264,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 
 /// Fit as `args` say and write the artifact to `args.output` atomically.
 pub fn fit_to_file(args: &Args) -> anyhow::Result<FitDone> {
-    let site = Site::load(&args.site)?;
+    let site = Site::load(&args.data.site)?;
     let rolling = rolling_args(args)?;
     let created_at_utc = match (&args.created_at, &rolling) {
         (Some(text), _) => Some(parse_utc(text).with_context(|| format!("--created-at {text:?}"))?),
@@ -303,9 +293,9 @@ pub fn fit_to_file(args: &Args) -> anyhow::Result<FitDone> {
         None => {
             let (o, f) = site_inputs(
                 &site,
-                args.observations.as_deref(),
-                args.forecasts.as_deref(),
-                args.work.as_deref(),
+                args.data.observations.as_deref(),
+                args.data.forecasts.as_deref(),
+                args.data.work.as_deref(),
                 args.horizon,
             )?;
             (site, o, f)
@@ -313,10 +303,10 @@ pub fn fit_to_file(args: &Args) -> anyhow::Result<FitDone> {
         Some((until, rule)) => {
             let spans = rule.spans(*until, args.horizon, site.train.start_utc);
             let wide = site.with_train_spans(if spans.is_empty() { vec![site.train] } else { spans });
-            let (o, f, gaps) = match (args.observations.as_deref(), args.forecasts.as_deref()) {
+            let (o, f, gaps) = match (args.data.observations.as_deref(), args.data.forecasts.as_deref()) {
                 (Some(o), Some(f)) => (o.to_path_buf(), f.to_path_buf(), Vec::new()),
                 _ => {
-                    let p = prepare_site(&wide, &work_dir(&site, args.work.as_deref()), args.horizon)?;
+                    let p = prepare_site(&wide, &work_dir(&site, args.data.work.as_deref()), args.horizon)?;
                     (p.observations_path, p.forecasts_path, p.import_report.long_gaps)
                 }
             };
@@ -326,7 +316,7 @@ pub fn fit_to_file(args: &Args) -> anyhow::Result<FitDone> {
     let (forecasts, post_processing) = match args.forecaster {
         Forecaster::Baseline => (forecasts, None),
         Forecaster::Mos => {
-            let work = work_dir(&site, args.work.as_deref());
+            let work = work_dir(&site, args.data.work.as_deref());
             let pp = post_process(&site, &observations, &forecasts, &work, &options)?;
             eprint!("{}", pp.report.render());
             (
@@ -348,11 +338,11 @@ pub fn fit_to_file(args: &Args) -> anyhow::Result<FitDone> {
     let fitted = fit(&site, &inputs, &options).with_context(|| match &rolling {
         Some((until, rule)) => format!(
             "fitting site {} on history {rule} up to {} (spans {})",
-            args.site.display(),
+            args.data.site.display(),
             format_utc(*until),
             spans_text(&site.train_spans)
         ),
-        None => format!("fitting site {}", args.site.display()),
+        None => format!("fitting site {}", args.data.site.display()),
     })?;
     let mut fitted = fitted;
     let mut residual_line = None;

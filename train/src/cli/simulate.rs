@@ -12,7 +12,7 @@ use ddrmpc_online::artifact::Artifact;
 use ddrmpc_online::encoding::load;
 use ddrmpc_online::time::{format_utc, HOUR_S};
 
-use crate::cli::data::work_dir;
+use crate::cli::data::{work_dir, SiteData};
 use crate::cli::fit::{artifact_forecasts, site_inputs};
 use crate::observations::read_observations_csv;
 use crate::plantlog::{design, LinearPlant, PlantDesign, DESIGNS};
@@ -32,25 +32,15 @@ pub enum SeasonArg {
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Site file (`data/sites/*.toml`).
-    #[arg(long)]
-    pub site: PathBuf,
+    /// The site and where its data come from.
+    #[command(flatten)]
+    pub data: SiteData,
     /// Artifact (`*.ddrmpc`) of the paper's setting (ε = 0.05, 45 calibration samples).
     #[arg(long)]
     pub artifact: PathBuf,
     /// Artifact fitted with daily calibration (`fit --calibration daily`), for DDRMPC_wide.
     #[arg(long)]
     pub artifact_wide: Option<PathBuf>,
-    /// Observation CSV (skips the import; needs --forecasts too).
-    #[arg(long, requires = "forecasts")]
-    pub observations: Option<PathBuf>,
-    /// The provider's forecast archive CSV (needs --observations too); an
-    /// artifact's post-processing is applied to it.
-    #[arg(long, requires = "observations")]
-    pub forecasts: Option<PathBuf>,
-    /// Directory for imported observations and forecasts when they are not given.
-    #[arg(long)]
-    pub work: Option<PathBuf>,
     /// Season to run over.
     #[arg(long, value_enum, default_value_t = SeasonArg::Eval)]
     pub season: SeasonArg,
@@ -210,7 +200,7 @@ pub fn plant_design(name: &str, spec: Option<&Path>) -> anyhow::Result<PlantDesi
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let site = Site::load(&args.site)?;
+    let site = Site::load(&args.data.site)?;
     let artifact = Arc::new(load(&args.artifact)?);
     let wide = match &args.artifact_wide {
         Some(p) => Some(Arc::new(load(p)?)),
@@ -218,14 +208,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let (observations, forecasts) = site_inputs(
         &site,
-        args.observations.as_deref(),
-        args.forecasts.as_deref(),
-        args.work.as_deref(),
+        args.data.observations.as_deref(),
+        args.data.forecasts.as_deref(),
+        args.data.work.as_deref(),
         artifact.horizon,
     )?;
     // An artifact with a post-processing plans with the post-processed
     // forecast: apply it to the provider's archive, as the controller does.
-    let work = work_dir(&site, args.work.as_deref());
+    let work = work_dir(&site, args.data.work.as_deref());
     let forecasts = artifact_forecasts(&artifact, &site, &observations, &forecasts, &work)?;
     if let Some(w) = &wide {
         if w.post_processing != artifact.post_processing {
