@@ -1,0 +1,233 @@
+//! The energy–violation trade-off: the RMPC Ω sweep and the DDRMPC
+//! frontiers on a symmetric-log violation axis.
+
+use super::*;
+
+/// Position of violation share `v_pct` on the trade-off axis.
+pub fn symlog_x(v_pct: f64) -> f64 {
+    (1.0 + v_pct.max(0.0) / SYMLOG_KNEE_PCT).log10()
+}
+
+/// The trade-off plot's data; `None` without PB energy (extra energy is undefined).
+pub fn tradeoff_data(site: &str, metrics: &[StrategyMetrics]) -> Option<Tradeoff> {
+    let pb = metrics
+        .iter()
+        .find(|m| m.name == "PB")
+        .map(|m| m.total.energy_mwh)
+        .filter(|e| *e > 0.0)?;
+    let point = |m: &StrategyMetrics, tag: String| TradeoffPoint {
+        tag,
+        violation_pct: m.total.violation_pct(),
+        extra_energy_pct: extra_energy_pct(m.total.energy_mwh, pb),
+    };
+    let rmpc: Vec<TradeoffPoint> = (0..=6)
+        .filter_map(|o| {
+            let m = metrics.iter().find(|m| m.name == format!("RMPC_{o}"))?;
+            Some(point(m, format!("Ω={o}")))
+        })
+        .collect();
+    let frontier = |names: &[(&str, &str)]| -> Vec<TradeoffPoint> {
+        let mut points: Vec<TradeoffPoint> = names
+            .iter()
+            .filter_map(|(name, tag)| {
+                let m = metrics.iter().find(|m| m.name == *name)?;
+                Some(point(m, tag.to_string()))
+            })
+            .collect();
+        // A frontier runs from risky and cheap to safe and dear.
+        points.sort_by(|a, b| {
+            b.violation_pct
+                .total_cmp(&a.violation_pct)
+                .then(a.extra_energy_pct.total_cmp(&b.extra_energy_pct))
+        });
+        points
+    };
+    let ddrmpc = frontier(&[
+        ("DDRMPC_e30", "ε=0.30"),
+        ("DDRMPC_e20", "ε=0.20"),
+        ("DDRMPC_e10", "ε=0.10"),
+        ("DDRMPC", "ε=0.05"),
+        ("DDRMPC_wide", "wide"),
+    ]);
+    let ddrmpc_lead = frontier(&[
+        ("DDRMPC_lead_e30", "ε=0.30"),
+        ("DDRMPC_lead_e20", "ε=0.20"),
+        ("DDRMPC_lead_e10", "ε=0.10"),
+        ("DDRMPC_lead", "ε=0.05"),
+        ("DDRMPC_lead_wide", "wide"),
+    ]);
+    let ddrmpc_lcs = frontier(&[
+        ("DDRMPC_lcs_e30", "ε=0.30"),
+        ("DDRMPC_lcs_e20", "ε=0.20"),
+        ("DDRMPC_lcs_e10", "ε=0.10"),
+        ("DDRMPC_lcs", "ε=0.05"),
+        ("DDRMPC_lcs_wide", "wide"),
+    ]);
+    let ddrmpc_reg = frontier(&[
+        ("DDRMPC_reg_e30", "ε=0.30"),
+        ("DDRMPC_reg_e20", "ε=0.20"),
+        ("DDRMPC_reg_e10", "ε=0.10"),
+        ("DDRMPC_reg", "ε=0.05"),
+        ("DDRMPC_reg_wide", "wide"),
+    ]);
+    let singles = [("RBC", RBC_COLOR), ("CEMPC", CEMPC_COLOR), ("PB", PB_COLOR)]
+        .iter()
+        .filter_map(|(name, color)| {
+            let m = metrics.iter().find(|m| m.name == *name)?;
+            Some((point(m, name.to_string()), *color))
+        })
+        .collect();
+    Some(Tradeoff {
+        title: format!("{site}: extra heating energy against floor violations"),
+        rmpc,
+        ddrmpc,
+        ddrmpc_lead,
+        ddrmpc_lcs,
+        ddrmpc_reg,
+        singles,
+    })
+}
+
+pub(super) fn symlog_ticks(x_max: f64) -> (Vec<(f64, String)>, Vec<f64>) {
+    let mut bold = Vec::new();
+    let mut light = Vec::new();
+    for (v, label) in [
+        (0.0, "0"),
+        (0.01, "0.01"),
+        (0.1, "0.1"),
+        (1.0, "1"),
+        (10.0, "10"),
+        (100.0, "100"),
+    ] {
+        if symlog_x(v) <= x_max {
+            bold.push((symlog_x(v), label.to_string()));
+        }
+        if v > 0.0 {
+            for k in 2..10 {
+                let u = symlog_x(v * k as f64);
+                if u <= x_max && v < 100.0 {
+                    light.push(u);
+                }
+            }
+        }
+    }
+    (bold, light)
+}
+
+pub(super) fn draw_tradeoff<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    t: &Tradeoff,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&WHITE)?;
+    let (w, _) = root.dim_in_pixel();
+    let (plot_area, legend_area) = root.split_horizontally(w - LEGEND_W);
+    let all: Vec<&TradeoffPoint> = t
+        .rmpc
+        .iter()
+        .chain(&t.ddrmpc)
+        .chain(&t.ddrmpc_lead)
+        .chain(&t.ddrmpc_lcs)
+        .chain(&t.ddrmpc_reg)
+        .chain(t.singles.iter().map(|(p, _)| p))
+        .collect();
+    let x_hi = all.iter().map(|p| symlog_x(p.violation_pct)).fold(0.0f64, f64::max);
+    let (y_lo, y_hi) = all.iter().fold((0.0f64, 0.0f64), |(lo, hi), p| {
+        (lo.min(p.extra_energy_pct), hi.max(p.extra_energy_pct))
+    });
+    let (y0, y1) = pad_range(y_lo, y_hi, 0.08, 10.0);
+    let x1 = (x_hi * 1.08).max(symlog_x(1.0));
+    // Room left of 0 % for the RMPC tags, which sit left of their points.
+    let x0 = -0.10 * x1;
+    let (bold, light) = symlog_ticks(x1);
+    let labels = bold.clone();
+    let fmt = move |u: &f64| {
+        labels
+            .iter()
+            .find(|(b, _)| (b - u).abs() < 1e-9)
+            .map_or_else(String::new, |(_, l)| l.clone())
+    };
+    let mut chart = ChartBuilder::on(&plot_area)
+        .caption(&t.title, (FONT_FAMILY, 22))
+        .margin(14)
+        .x_label_area_size(56)
+        .y_label_area_size(64)
+        .build_cartesian_2d(
+            TickedAxis {
+                lo: x0,
+                hi: x1,
+                bold: bold.iter().map(|(u, _)| *u).collect(),
+                light,
+            },
+            y0..y1,
+        )?;
+    chart
+        .configure_mesh()
+        .x_label_formatter(&fmt)
+        .y_label_formatter(&|v| format!("{v:+.0}"))
+        .x_desc("floor violations [% of checked hours] (axis log10(1 + v / 0.01 %))")
+        .y_desc("extra heating energy over PB [%]")
+        .label_style((FONT_FAMILY, 15))
+        .axis_desc_style((FONT_FAMILY, 17))
+        .y_max_light_lines(1)
+        .light_line_style(RGBColor(0xf2, 0xf2, 0xf2))
+        .bold_line_style(RGBColor(0xcc, 0xcc, 0xcc))
+        .draw()?;
+    let tag_font = (FONT_FAMILY, 14).into_font();
+    let mut entries = Vec::new();
+    for (points, color, label, side, dx) in [
+        (&t.rmpc, RMPC_COLOR, "RMPC Ω sweep (Ω = 0 … 6)", HPos::Right, -8),
+        (&t.ddrmpc, DDRMPC_COLOR, "DDRMPC frontier (ε, wide)", HPos::Left, 8),
+        (
+            &t.ddrmpc_lead,
+            DDRMPC_LEAD_COLOR,
+            "DDRMPC_lead frontier (ε, wide)",
+            HPos::Left,
+            8,
+        ),
+        (
+            &t.ddrmpc_lcs,
+            DDRMPC_LCS_COLOR,
+            "DDRMPC_lcs frontier (ε, wide)",
+            HPos::Left,
+            8,
+        ),
+        (
+            &t.ddrmpc_reg,
+            DDRMPC_REG_COLOR,
+            "DDRMPC_reg frontier (ε, wide)",
+            HPos::Left,
+            8,
+        ),
+    ] {
+        if points.is_empty() {
+            continue;
+        }
+        let st = color.stroke_width(2);
+        let xy: Vec<(f64, f64)> = points
+            .iter()
+            .map(|p| (symlog_x(p.violation_pct), p.extra_energy_pct))
+            .collect();
+        chart.draw_series(LineSeries::new(xy.iter().copied(), st))?;
+        chart.draw_series(points.iter().zip(&xy).map(|(p, &c)| {
+            EmptyElement::at(c)
+                + Circle::new((0, 0), 5, color.filled())
+                + Text::new(
+                    p.tag.clone(),
+                    (dx, 0),
+                    tag_font.clone().color(&color).pos(Pos::new(side, VPos::Center)),
+                )
+        }))?;
+        entries.push((label.to_string(), st, false));
+    }
+    for (p, color) in &t.singles {
+        let c = (symlog_x(p.violation_pct), p.extra_energy_pct);
+        chart.draw_series(std::iter::once(
+            EmptyElement::at(c)
+                + Circle::new((0, 0), 7, color.filled())
+                + Text::new(p.tag.clone(), (10, -8), tag_font.clone().color(color)),
+        ))?;
+        entries.push((p.tag.clone(), color.stroke_width(2), true));
+    }
+    draw_legend(&legend_area, &entries)?;
+    root.present()
+}
