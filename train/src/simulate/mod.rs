@@ -23,6 +23,7 @@ pub mod plant;
 pub mod progress;
 pub mod report;
 pub mod strategies;
+pub mod strategy_id;
 
 use crate::discretize::{greenhouse_model, ModelError};
 use crate::rc::NodeResolution;

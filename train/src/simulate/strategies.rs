@@ -32,56 +32,33 @@ pub const RBC_HEATING_W: f64 = 60_000.0;
 pub const RBC_DELTA_K: f64 = 7.0;
 /// Initial temperature of every node on Jan 1 00:00 local [°C] (ARCHITECTURE §8).
 pub const INITIAL_TEMP_C: f64 = 20.0;
-/// The DDRMPC frontier (ARCHITECTURE §8): ε besides the artifact's own.
-pub const FRONTIER_EPSILONS: [(f64, &str); 3] = [(0.10, "DDRMPC_e10"), (0.20, "DDRMPC_e20"), (0.30, "DDRMPC_e30")];
-/// RMPC budgets Ω (ARCHITECTURE §4.3).
-pub const RMPC_OMEGAS: std::ops::RangeInclusive<u32> = 0..=6;
+pub use super::strategy_id::{FrontierPoint, SetFamily, StrategyId, FRONTIER_EPSILONS, RMPC_OMEGAS};
 
 /// Every strategy name, in report order.
 pub fn all_names() -> Vec<String> {
-    let mut v: Vec<String> = vec!["PB".into(), "RBC".into(), "CEMPC".into()];
-    v.extend(RMPC_OMEGAS.map(|o| format!("RMPC_{o}")));
-    v.push("DDRMPC".into());
-    v.extend(FRONTIER_EPSILONS.iter().map(|(_, n)| n.to_string()));
-    v.push("DDRMPC_wide".into());
-    v.push("DDRMPC_lead".into());
-    v.extend(
-        FRONTIER_EPSILONS
-            .iter()
-            .map(|(_, n)| n.replace("DDRMPC", "DDRMPC_lead")),
-    );
-    v.push("DDRMPC_lead_wide".into());
-    v.push("DDRMPC_lcs".into());
-    v.extend(FRONTIER_EPSILONS.iter().map(|(_, n)| n.replace("DDRMPC", "DDRMPC_lcs")));
-    v.push("DDRMPC_lcs_wide".into());
-    v.push("DDRMPC_reg".into());
-    v.extend(FRONTIER_EPSILONS.iter().map(|(_, n)| n.replace("DDRMPC", "DDRMPC_reg")));
-    v.push("DDRMPC_reg_wide".into());
-    v
+    StrategyId::all().iter().map(ToString::to_string).collect()
 }
 
 /// The strategies run when none are named: the bounds and baselines, the
 /// RMPC Ω sweep, the paper's DDRMPC, and the lead-aware clear-sky family
-/// with its frontier (the project's best sets on the training seasons);
-/// `--strategies all` runs [`all_names`].
+/// with its frontier (the project's best sets on the training seasons; the
+/// regime family too with `--regimes`); `--strategies all` runs [`all_names`].
 pub fn default_names() -> Vec<String> {
-    all_names()
+    StrategyId::all()
         .into_iter()
-        .filter(|n| {
-            let family = n.starts_with("DDRMPC_lcs") || n.starts_with("DDRMPC_reg");
-            n == "DDRMPC" || !n.starts_with("DDRMPC") || family
-        })
+        .filter(|s| s.is_default())
+        .map(|s| s.to_string())
         .collect()
 }
 
 /// Strategies that need artifacts fitted with `--regimes`.
 pub fn needs_regimes(name: &str) -> bool {
-    name.starts_with("DDRMPC_reg")
+    StrategyId::parse(name).is_some_and(StrategyId::needs_regimes)
 }
 
 /// Strategies that need the daily-calibration artifact.
 pub fn needs_wide(name: &str) -> bool {
-    name.ends_with("_wide")
+    StrategyId::parse(name).is_some_and(StrategyId::needs_wide)
 }
 
 /// How a strategy decides.
@@ -176,52 +153,30 @@ pub fn strategies(
             artifact: artifact.clone(),
             switches: Vec::new(),
         };
-        let s = match name.as_str() {
-            "PB" => mk(Kind::PerfectForecast, artifact),
-            "RBC" => mk(
+        let id = StrategyId::parse(name).ok_or_else(|| StrategyError::Unknown(name.clone()))?;
+        let wide_artifact = || wide.ok_or(StrategyError::NoWideArtifact);
+        let s = match id {
+            StrategyId::Pb => mk(Kind::PerfectForecast, artifact),
+            StrategyId::Rbc => mk(
                 Kind::RuleBased {
                     heating_w: RBC_HEATING_W,
                     delta_k: RBC_DELTA_K,
                 },
                 artifact,
             ),
-            "CEMPC" => mk(Kind::Mpc(Mode::Cempc), artifact),
-            "DDRMPC" => mk(Kind::Mpc(Mode::Ddrmpc), artifact),
-            "DDRMPC_wide" => mk(Kind::Mpc(Mode::Ddrmpc), wide.ok_or(StrategyError::NoWideArtifact)?),
-            "DDRMPC_lead" => mk(Kind::Mpc(Mode::DdrmpcLead), artifact),
-            "DDRMPC_lead_wide" => mk(Kind::Mpc(Mode::DdrmpcLead), wide.ok_or(StrategyError::NoWideArtifact)?),
-            "DDRMPC_lcs" => mk(Kind::Mpc(Mode::DdrmpcLeadCs), artifact),
-            "DDRMPC_lcs_wide" => mk(
-                Kind::Mpc(Mode::DdrmpcLeadCs),
-                wide.ok_or(StrategyError::NoWideArtifact)?,
+            StrategyId::Cempc => mk(Kind::Mpc(Mode::Cempc), artifact),
+            StrategyId::Rmpc { omega } => mk(
+                Kind::Mpc(Mode::Rmpc {
+                    omega: f64::from(omega),
+                }),
+                artifact,
             ),
-            "DDRMPC_reg" => mk(Kind::Mpc(Mode::DdrmpcRegime), artifact),
-            "DDRMPC_reg_wide" => mk(
-                Kind::Mpc(Mode::DdrmpcRegime),
-                wide.ok_or(StrategyError::NoWideArtifact)?,
-            ),
-            other => {
-                if let Some(omega) = other.strip_prefix("RMPC_").and_then(|o| o.parse::<u32>().ok()) {
-                    mk(Kind::Mpc(Mode::Rmpc { omega: omega as f64 }), artifact)
-                } else if let Some(&(eps, _)) = FRONTIER_EPSILONS.iter().find(|(_, n)| *n == other) {
-                    mk(Kind::Mpc(Mode::Ddrmpc), &Arc::new(with_epsilon(artifact, eps)?))
-                } else if let Some(&(eps, _)) = FRONTIER_EPSILONS
-                    .iter()
-                    .find(|(_, n)| n.replace("DDRMPC", "DDRMPC_lead") == other)
-                {
-                    mk(Kind::Mpc(Mode::DdrmpcLead), &Arc::new(with_epsilon(artifact, eps)?))
-                } else if let Some(&(eps, _)) = FRONTIER_EPSILONS
-                    .iter()
-                    .find(|(_, n)| n.replace("DDRMPC", "DDRMPC_lcs") == other)
-                {
-                    mk(Kind::Mpc(Mode::DdrmpcLeadCs), &Arc::new(with_epsilon(artifact, eps)?))
-                } else if let Some(&(eps, _)) = FRONTIER_EPSILONS
-                    .iter()
-                    .find(|(_, n)| n.replace("DDRMPC", "DDRMPC_reg") == other)
-                {
-                    mk(Kind::Mpc(Mode::DdrmpcRegime), &Arc::new(with_epsilon(artifact, eps)?))
-                } else {
-                    return Err(StrategyError::Unknown(other.to_string()));
+            StrategyId::Ddrmpc { family, point } => {
+                let kind = Kind::Mpc(family.mode());
+                match point {
+                    FrontierPoint::Fitted => mk(kind, artifact),
+                    FrontierPoint::Wide => mk(kind, wide_artifact()?),
+                    FrontierPoint::Epsilon(eps) => mk(kind, &Arc::new(with_epsilon(artifact, eps)?)),
                 }
             }
         };
