@@ -274,16 +274,18 @@ pub fn recompute(
     })
 }
 
+/// Whether the air of `hour` stayed at or above ŷ − δ at every lead.
+pub fn holds(residual: &ModelResidual, hour: &ResidualHour) -> bool {
+    hour.r_k.iter().zip(&residual.floor_raise_k).all(|(r, d)| -r <= *d)
+}
+
 /// Share of `hours` whose air stayed at or above ŷ − δ at every lead (the
 /// bound's coverage on hours it did not calibrate on).
 pub fn coverage(residual: &ModelResidual, hours: &[ResidualHour]) -> f64 {
     if hours.is_empty() {
         return f64::NAN;
     }
-    let held = hours
-        .iter()
-        .filter(|r| r.r_k.iter().zip(&residual.floor_raise_k).all(|(r, d)| -r <= *d))
-        .count();
+    let held = hours.iter().filter(|r| holds(residual, r)).count();
     held as f64 / hours.len() as f64
 }
 

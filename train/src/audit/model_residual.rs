@@ -6,7 +6,7 @@ use ddrmpc_online::artifact::Artifact;
 use ddrmpc_online::encoding::{hex, sha256};
 
 use super::{check, coverage, coverage_check, Check};
-use crate::residual::{recompute, residual_hours, ResidualOptions};
+use crate::residual::{holds, recompute, residual_hours, ResidualOptions};
 
 /// The audit's checks of an artifact's bound: the log is the recorded one,
 /// the bound recomputes exactly from it, and its coverage on every residual
@@ -73,10 +73,7 @@ pub(super) fn model_residual_checks(artifact: &Artifact) -> Vec<Check> {
             e.to_string(),
         )),
     }
-    let flags: Vec<bool> = hours
-        .iter()
-        .map(|r| r.r_k.iter().zip(&m.floor_raise_k).all(|(r, d)| -r <= *d))
-        .collect();
+    let flags: Vec<bool> = hours.iter().map(|r| holds(m, r)).collect();
     checks.push(coverage_check(
         "the model-residual bound on the log's residual hours",
         &coverage(&flags),
