@@ -7,7 +7,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use ddrmpc_train::cli::data::prepare_site;
+use ddrmpc_train::pipeline::prepare_site;
 use ddrmpc_train::samples::error_samples;
 use ddrmpc_train::site::Site;
 

@@ -16,8 +16,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use ddrmpc_online::encoding::encode;
-use ddrmpc_train::cli::data::prepare_site;
 use ddrmpc_train::fit::{fit, training_samples, FitInputs, FitOptions};
+use ddrmpc_train::pipeline::prepare_site;
 use ddrmpc_train::samples::error_samples;
 use ddrmpc_train::site::Site;
 use ddrmpc_train::spec::default_spec_path;

@@ -19,6 +19,7 @@ pub mod kalman;
 pub mod mos;
 pub mod nightly;
 pub mod observations;
+pub mod pipeline;
 pub mod plantlog;
 pub mod rc;
 pub mod residual;

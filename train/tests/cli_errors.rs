@@ -125,6 +125,44 @@ fn exit_codes_usage_input_and_artifact_are_apart_from_a_failed_audit() {
         assert!(r.stderr.starts_with("error: "), "{args:?}: {}", r.stderr);
         assert_ne!(r.code, Some(AUDIT_FAILED_EXIT as i32));
     }
+    // Flags that need another flag clap cannot see (shared argument groups):
+    // also 2, one line naming both, before any work.
+    for (args, needs) in [
+        (
+            &["fit", "--site", site, "-o", "a.ddrmpc", "--window", "30d"][..],
+            "--until",
+        ),
+        (
+            &[
+                "fit",
+                "--site",
+                site,
+                "-o",
+                "a.ddrmpc",
+                "--until",
+                "2017-03-01T00:00:00Z",
+                "--prior-window",
+                "30d",
+            ],
+            "--prior-years",
+        ),
+        (
+            &["run", "--site", site, "--out", "o", "--prior-years", "1"],
+            "--retrain nightly",
+        ),
+        (
+            &["run", "--site", site, "--out", "o", "--aci-gamma", "0.1"],
+            "--retrain nightly",
+        ),
+    ] {
+        let r = train(dir.path(), args);
+        assert_eq!(r.code, Some(2), "{args:?}: {}", r.stderr);
+        once(error_report(&r), needs);
+        assert!(
+            !dir.path().join("a.ddrmpc").exists() && !dir.path().join("o").exists(),
+            "{args:?}"
+        );
+    }
 
     // An artifact that is not there: the loader's code, the file named once.
     let missing = dir.path().join("missing.ddrmpc");

@@ -31,7 +31,8 @@
 //!
 //! One idea a file: `error.rs` (the refusals and their codes), `digest.rs`
 //! (SHA-256 and hex), `finite.rs` (the non-finite check), `validate.rs`
-//! (the semantic checks), `codec.rs` (the byte format), `atomic.rs` (the atomic writer) and `fixture.rs` (an
+//! (the semantic checks), `codec.rs` (the byte format), `atomic.rs` (the atomic writer), `save.rs`
+//! (validate → encode → write, the one way an artifact is written) and `fixture.rs` (an
 //! example artifact for tests).
 
 mod atomic;
@@ -40,6 +41,7 @@ mod digest;
 mod error;
 mod finite;
 pub mod fixture;
+mod save;
 mod validate;
 
 pub use atomic::{write_atomic, write_atomic_with, WriteStage};
@@ -48,4 +50,5 @@ pub use codec::{
 };
 pub use digest::{hex, sha256};
 pub use error::ArtifactError;
+pub use save::{save, SaveError};
 pub use validate::validate;

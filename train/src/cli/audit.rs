@@ -11,8 +11,8 @@ use anyhow::Context;
 use ddrmpc_online::encoding::load;
 
 use crate::audit::{audit, AuditSeason};
-use crate::cli::data::{work_dir, SiteData};
-use crate::cli::fit::{artifact_forecasts, site_inputs};
+use crate::cli::args::SiteData;
+use crate::pipeline::{artifact_forecasts, site_inputs, work_dir};
 use crate::site::Site;
 
 /// Exit code of an audit whose recomputation or rule check failed: not 1

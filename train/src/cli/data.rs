@@ -5,7 +5,7 @@
 //! post-processed forecast (fitted on the training season).
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
@@ -14,24 +14,15 @@ use ddrmpc_online::time::{format_utc, HOUR_S};
 use serde::Serialize;
 
 use crate::fit::FitOptions;
-use crate::forecast::{forecast_observations, write_forecast_csv, DEFAULT_HORIZON};
-use crate::import::{import_site, FilledHours, ImportOptions, ImportReport};
+use crate::forecast::DEFAULT_HORIZON;
+use crate::import::FilledHours;
 use crate::mos::post_process;
 use crate::mos::write_post_processed_archive;
-use crate::observations::{write_observations_csv, ObservationRow};
+use crate::observations::ObservationRow;
+use crate::pipeline::{prepare_site, work_dir};
 use crate::samples::{error_samples, lead_skill, ErrorSamples, LeadSkill};
 use crate::simulate::metrics::percentile;
 use crate::site::{Season, Site};
-
-/// Which forecast the sets are learned on and the controllers plan with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Forecaster {
-    /// The provider's archive as it is (the baseline forecaster, or `--forecasts`).
-    Baseline,
-    /// The provider's archive post-processed per lead with the previous
-    /// hour's measurements (model output statistics, fitted on the training season).
-    Mos,
-}
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -48,34 +39,6 @@ pub struct Args {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
-}
-
-/// A site's observation file and baseline archive, written to a work directory.
-#[derive(Debug, Clone)]
-pub struct PreparedSite {
-    pub observations_path: PathBuf,
-    pub forecasts_path: PathBuf,
-    pub observations: Vec<ObservationRow>,
-    pub import_report: ImportReport,
-}
-
-/// Import `site` into `work/observations.csv` and forecast it into `work/forecasts.csv`.
-pub fn prepare_site(site: &Site, work: &Path, horizon: usize) -> anyhow::Result<PreparedSite> {
-    std::fs::create_dir_all(work).with_context(|| format!("creating work directory {}", work.display()))?;
-    let (observations, import_report) = import_site(site, ImportOptions::default())
-        .with_context(|| format!("importing site {}", site.path.display()))?;
-    let observations_path = work.join("observations.csv");
-    write_observations_csv(&observations_path, &observations)?;
-    let forecasts = forecast_observations(&observations, horizon)
-        .with_context(|| format!("forecasting from {}", observations_path.display()))?;
-    let forecasts_path = work.join("forecasts.csv");
-    write_forecast_csv(&forecasts_path, &forecasts)?;
-    Ok(PreparedSite {
-        observations_path,
-        forecasts_path,
-        observations,
-        import_report,
-    })
 }
 
 fn ser_utc<S: serde::Serializer>(t: &i64, s: S) -> Result<S::Ok, S::Error> {
@@ -253,36 +216,6 @@ fn render(d: &DataSummary) -> String {
     }
     s.push_str("\nbias = mean(forecast − observed); RMSE of observed − forecast\n");
     s
-}
-
-/// Where a command's site data come from (`fit`, `simulate`, `audit`).
-#[derive(Debug, Clone, clap::Args)]
-pub struct SiteData {
-    /// Site file (`data/sites/*.toml`).
-    #[arg(long)]
-    pub site: PathBuf,
-    /// Observation CSV (skips the import; needs --forecasts too).
-    #[arg(long, requires = "forecasts")]
-    pub observations: Option<PathBuf>,
-    /// The provider's forecast archive CSV (skips the baseline forecaster;
-    /// needs --observations too); an artifact's post-processing is applied to it.
-    #[arg(long, requires = "observations")]
-    pub forecasts: Option<PathBuf>,
-    /// Directory for the imported observations and forecasts
-    /// [default: <system temp dir>/ddrmpc-train-data/<site file stem>].
-    #[arg(long)]
-    pub work: Option<PathBuf>,
-}
-
-/// The given work directory, or <system temp dir>/ddrmpc-train-data/<site file stem>.
-pub fn work_dir(site: &Site, work: Option<&Path>) -> PathBuf {
-    work.map(Path::to_path_buf).unwrap_or_else(|| {
-        let stem = site
-            .path
-            .file_stem()
-            .map_or_else(|| "site".to_string(), |s| s.to_string_lossy().into_owned());
-        std::env::temp_dir().join("ddrmpc-train-data").join(stem)
-    })
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {

@@ -2,26 +2,20 @@
 //! observation and forecast files are given), fits and calibrates both
 //! uncertainty sets, and writes the artifact atomically.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context;
-use ddrmpc_online::encoding::{encode, validate, write_atomic};
 use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
 
 use crate::calibrate::{self, CalibrationDesign};
-use crate::cli::data::{prepare_site, work_dir, SiteData};
-use ddrmpc_online::artifact::{Artifact, ModelResidual};
-
-use crate::cli::data::Forecaster;
-use crate::fit::{fit, FitInputs, FitOptions, PostProcessed, SetSummary};
-use crate::history::{parse_window, rolling_site, spans_text, HistoryRule};
-use crate::identify::log::read_log;
-use crate::mos::{post_process, write_post_processed_archive, POST_PROCESSED_FILE};
-use crate::residual::{fit_model_residual, ResidualOptions};
-use crate::site::Site;
-use crate::spec::{default_spec_path, GreenhouseSpec};
+use crate::cli::args::{HistoryArgs, SiteData};
+use crate::cli::UsageError;
+use crate::fit::FitOptions;
+use crate::history::{spans_text, HistoryRule};
+use crate::pipeline::{fit_to_file, FitJob, Forecaster};
+use crate::spec::default_spec_path;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Calibration {
@@ -81,16 +75,9 @@ pub struct Args {
     /// `--window` / `--prior-years`, instead of the site file's training season.
     #[arg(long)]
     pub until: Option<String>,
-    /// Rolling fit: the recent window before `--until` (`60d`), or `all`
-    /// (every hour from the start of the site file's training season).
-    #[arg(long, default_value = "60d", requires = "until")]
-    pub window: String,
-    /// Rolling fit: also the same calendar weeks of this many earlier years.
-    #[arg(long, default_value_t = 0, requires = "until")]
-    pub prior_years: u32,
-    /// Rolling fit: length of each earlier year's window, centred on the same date.
-    #[arg(long, default_value = "60d", requires = "until")]
-    pub prior_window: String,
+    /// Rolling fit: the history before `--until`.
+    #[command(flatten)]
+    pub history: HistoryArgs,
     /// A greenhouse log (`identify`'s format): bound the model's own error
     /// by its residuals, calibrated like the sets, and make the robust modes
     /// keep it (ARCHITECTURE §4.8). With a spec identified on this log, only
@@ -102,132 +89,60 @@ pub struct Args {
     pub output: PathBuf,
 }
 
-/// The model residual of `artifact` on the log at `path` (the spec's
-/// identification decides which hours are out of sample), and its summary line.
-fn model_residual(
-    artifact: &Artifact,
-    path: &Path,
-    spec: &Path,
-    options: &FitOptions,
-) -> anyhow::Result<(ModelResidual, String)> {
-    let log = read_log(path)?;
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let spec = GreenhouseSpec::load(spec)?;
-    let opts = ResidualOptions {
-        epsilon: options.epsilon,
-        beta: options.beta,
-        seed: options.seed,
-        ..ResidualOptions::default()
-    };
-    let r = fit_model_residual(artifact, &log, &bytes, spec.identification.as_ref(), &opts)?;
-    let raise: Vec<String> = r.floor_raise_k.iter().map(|d| format!("{d:.3}")).collect();
-    let line = format!(
-        "model residual: θ = {:.4} (k* = {} of {}; σ from {} hours), floor raise δ_k = [{}] K",
-        r.theta,
-        r.order_statistic_k,
-        r.calibration_scores.len(),
-        r.n_shape,
-        raise.join(", ")
-    );
-    Ok((r, line))
-}
-
 /// A rolling fit's time and history rule, from the arguments.
 pub fn rolling_args(args: &Args) -> anyhow::Result<Option<(i64, HistoryRule)>> {
     let Some(text) = &args.until else {
+        if let Some(flag) = args.history.given() {
+            return Err(UsageError(format!("{flag} is the history of a rolling fit and needs --until")).into());
+        }
         return Ok(None);
     };
     let until = parse_utc(text).with_context(|| format!("--until {text:?}"))?;
     if until % HOUR_S != 0 {
         anyhow::bail!("--until {text:?}: must be on the hour");
     }
-    let recent = parse_window(&args.window)?;
-    let prior = if args.prior_years > 0 {
-        parse_window(&args.prior_window)?.ok_or_else(|| anyhow::anyhow!("--prior-window must be a number of days"))?
-    } else {
-        0
+    Ok(Some((until, args.history.rule()?)))
+}
+
+/// The fit `args` ask for.
+pub fn job(args: &Args) -> anyhow::Result<FitJob> {
+    let created_at_utc = match &args.created_at {
+        Some(text) => Some(parse_utc(text).with_context(|| format!("--created-at {text:?}"))?),
+        None => None,
     };
-    Ok(Some((until, HistoryRule::new(recent, args.prior_years, prior)?)))
-}
-
-/// What a fit wrote and what its sets are about.
-pub struct FitDone {
-    pub artifact: Artifact,
-    pub bytes: usize,
-    /// The site as trained: the rolling spans for a rolling fit.
-    pub site: Site,
-    pub observations: PathBuf,
-    /// The archive the sets are about (post-processed unless `--forecaster baseline`).
-    pub forecasts: PathBuf,
-    pub rolling: Option<(i64, HistoryRule)>,
-    /// Decision hours the sets were learned from (training and calibration).
-    pub samples: usize,
-    /// One line per set (SV counts, θ, k*, SMO).
-    pub summary: String,
-}
-
-/// Observation and forecast files for `site`: the given ones, or imported and
-/// forecast into the work directory.
-pub fn site_inputs(
-    site: &Site,
-    observations: Option<&Path>,
-    forecasts: Option<&Path>,
-    work: Option<&Path>,
-    horizon: usize,
-) -> anyhow::Result<(PathBuf, PathBuf)> {
-    if let (Some(o), Some(f)) = (observations, forecasts) {
-        return Ok((o.to_path_buf(), f.to_path_buf()));
-    }
-    let prepared = prepare_site(site, &work_dir(site, work), horizon)?;
-    Ok((prepared.observations_path, prepared.forecasts_path))
-}
-
-/// The archive an artifact's sets are about: the provider's archive, or, for
-/// an artifact with a post-processing, that post-processing applied to it
-/// (written to `work/forecasts-mos.csv`).
-pub fn artifact_forecasts(
-    artifact: &Artifact,
-    site: &Site,
-    observations: &Path,
-    provider: &Path,
-    work: &Path,
-) -> anyhow::Result<PathBuf> {
-    let Some(pp) = &artifact.post_processing else {
-        return Ok(provider.to_path_buf());
+    let options = FitOptions {
+        nu: args.nu,
+        max_train: args.max_train,
+        calibration: match args.calibration {
+            Calibration::Fixed => CalibrationDesign::Fixed(args.n_calib),
+            Calibration::Daily => CalibrationDesign::Daily,
+        },
+        epsilon: args.epsilon,
+        beta: args.beta,
+        seed: args.seed,
+        horizon: args.horizon,
+        created_at_utc,
+        check_solver: args.check_solver,
+        regimes: args.regimes,
+        ..FitOptions::default()
     };
-    std::fs::create_dir_all(work).with_context(|| format!("creating work directory {}", work.display()))?;
-    let out = work.join(POST_PROCESSED_FILE);
-    write_post_processed_archive(
-        pp,
-        (site.latitude_deg, site.longitude_deg),
-        observations,
-        provider,
-        &out,
-    )
-    .context("applying the artifact's post-processing to the provider's forecasts")?;
-    Ok(out)
-}
-
-fn summary_line(s: &SetSummary) -> String {
-    format!(
-        "{:<8} N_train {:>5}  SV {:>4}  BSV {:>4}  outliers {:>4}  theta {:>12.6}  (k* = {} of {} calibration scores; theta_train {:.6}; SMO {} iterations, KKT gap {:.1e})",
-        s.name,
-        s.n_train,
-        s.n_sv,
-        s.n_bsv,
-        s.n_outliers,
-        s.theta,
-        s.order_statistic_k,
-        s.n_calib,
-        s.theta_train,
-        s.smo_iterations,
-        s.kkt_gap
-    ) + &s.clarabel_rel_diff.map_or(String::new(), |d| format!("; SMO vs clarabel objective rel. diff {d:.1e}"))
+    Ok(FitJob {
+        files: args.data.files(),
+        options,
+        rolling: rolling_args(args)?,
+        forecaster: args.forecaster,
+        spec: args.spec.clone().unwrap_or_else(default_spec_path),
+        model_log: args.model_log.clone(),
+        output: args.output.clone(),
+    })
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
-    let done = fit_to_file(&args)?;
+    let done = fit_to_file(&job(&args)?)?;
+    if let Some(report) = &done.post_processing_report {
+        eprint!("{report}");
+    }
     let a = &done.artifact;
     let site = &done.site;
     println!(
@@ -260,124 +175,4 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     println!("wrote {} ({} bytes)", args.output.display(), done.bytes);
     eprintln!("fit took {:.2} s", started.elapsed().as_secs_f64());
     Ok(ExitCode::SUCCESS)
-}
-
-/// Fit as `args` say and write the artifact to `args.output` atomically.
-pub fn fit_to_file(args: &Args) -> anyhow::Result<FitDone> {
-    let site = Site::load(&args.data.site)?;
-    let rolling = rolling_args(args)?;
-    let created_at_utc = match (&args.created_at, &rolling) {
-        (Some(text), _) => Some(parse_utc(text).with_context(|| format!("--created-at {text:?}"))?),
-        (None, Some((until, _))) => Some(*until),
-        (None, None) => None,
-    };
-    let options = FitOptions {
-        nu: args.nu,
-        max_train: args.max_train,
-        calibration: match args.calibration {
-            Calibration::Fixed => CalibrationDesign::Fixed(args.n_calib),
-            Calibration::Daily => CalibrationDesign::Daily,
-        },
-        epsilon: args.epsilon,
-        beta: args.beta,
-        seed: args.seed,
-        horizon: args.horizon,
-        created_at_utc,
-        check_solver: args.check_solver,
-        regimes: args.regimes,
-        history: rolling.map(|(_, rule)| rule),
-        ..FitOptions::default()
-    };
-    options.check()?;
-    let (site, observations, forecasts) = match &rolling {
-        None => {
-            let (o, f) = site_inputs(
-                &site,
-                args.data.observations.as_deref(),
-                args.data.forecasts.as_deref(),
-                args.data.work.as_deref(),
-                args.horizon,
-            )?;
-            (site, o, f)
-        }
-        Some((until, rule)) => {
-            let spans = rule.spans(*until, args.horizon, site.train.start_utc);
-            let wide = site.with_train_spans(if spans.is_empty() { vec![site.train] } else { spans });
-            let (o, f, gaps) = match (args.data.observations.as_deref(), args.data.forecasts.as_deref()) {
-                (Some(o), Some(f)) => (o.to_path_buf(), f.to_path_buf(), Vec::new()),
-                _ => {
-                    let p = prepare_site(&wide, &work_dir(&site, args.data.work.as_deref()), args.horizon)?;
-                    (p.observations_path, p.forecasts_path, p.import_report.long_gaps)
-                }
-            };
-            (rolling_site(&site, rule, *until, args.horizon, &gaps)?, o, f)
-        }
-    };
-    let (forecasts, post_processing) = match args.forecaster {
-        Forecaster::Baseline => (forecasts, None),
-        Forecaster::Mos => {
-            let work = work_dir(&site, args.data.work.as_deref());
-            let pp = post_process(&site, &observations, &forecasts, &work, &options)?;
-            eprint!("{}", pp.report.render());
-            (
-                pp.forecasts_path,
-                Some(PostProcessed {
-                    model: pp.model,
-                    provider_forecasts: forecasts,
-                }),
-            )
-        }
-    };
-    let inputs = FitInputs {
-        observations,
-        forecasts,
-        spec: args.spec.clone().unwrap_or_else(default_spec_path),
-        post_processing,
-    };
-    let sets_forecasts = inputs.forecasts.clone();
-    let fitted = fit(&site, &inputs, &options).with_context(|| match &rolling {
-        Some((until, rule)) => format!(
-            "fitting site {} on history {rule} up to {} (spans {})",
-            args.data.site.display(),
-            format_utc(*until),
-            spans_text(&site.train_spans)
-        ),
-        None => format!("fitting site {}", args.data.site.display()),
-    })?;
-    let mut fitted = fitted;
-    let mut residual_line = None;
-    if let Some(path) = &args.model_log {
-        let (residual, line) = model_residual(&fitted.artifact, path, &inputs.spec, &options)?;
-        fitted.artifact.model_residual = Some(residual);
-        residual_line = Some(line);
-    }
-    validate(&fitted.artifact).context("the fitted artifact does not validate")?;
-    let bytes = encode(&fitted.artifact);
-    write_atomic(&args.output, &bytes).with_context(|| format!("writing {}", args.output.display()))?;
-    let mut summary = String::new();
-    for s in [&fitted.ambient, &fitted.solar, &fitted.solar_clear_sky] {
-        summary.push_str(&summary_line(s));
-        summary.push('\n');
-    }
-    for (g, s) in &fitted.regimes {
-        match s {
-            Ok(s) => summary.push_str(&summary_line(s)),
-            Err(why) => summary.push_str(&format!("solar regime {}: pooled clear-sky set ({why})", g.name())),
-        }
-        summary.push('\n');
-    }
-    if let Some(line) = residual_line {
-        summary.push_str(&line);
-        summary.push('\n');
-    }
-    Ok(FitDone {
-        samples: fitted.samples,
-        artifact: fitted.artifact,
-        bytes: bytes.len(),
-        site,
-        observations: inputs.observations,
-        forecasts: sets_forecasts,
-        rolling,
-        summary,
-    })
 }

@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 pub use crate::errors::error_report;
 
+pub mod args;
 pub mod audit;
 pub mod data;
 pub mod fit;
@@ -56,6 +57,12 @@ pub enum Command {
     Log(log::Args),
 }
 
+/// A command line that clap's own checks let through but that says nothing
+/// coherent (a flag that needs another one); exits 2, as clap's usage errors.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
 /// Error that carries its own process exit code (e.g. an unusable artifact).
 pub trait ExitCoded {
     fn exit_code(&self) -> u8;
@@ -89,6 +96,9 @@ pub fn main() -> ExitCode {
 /// The exit code of the first error in the chain that declares one, else 1.
 fn exit_code_of(e: &anyhow::Error) -> u8 {
     for cause in e.chain() {
+        if cause.downcast_ref::<UsageError>().is_some() {
+            return 2;
+        }
         if let Some(a) = cause.downcast_ref::<ddrmpc_online::encoding::ArtifactError>() {
             return a.exit_code();
         }

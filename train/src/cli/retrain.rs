@@ -26,9 +26,10 @@ use ddrmpc_online::time::HOUR_S;
 use crate::audit::{audit, AuditSeason};
 use crate::cli::audit::AUDIT_FAILED_EXIT;
 use crate::cli::error_report;
-use crate::cli::fit::{self, fit_to_file};
+use crate::cli::fit;
 use crate::history::spans_text;
 use crate::observations::write_file_atomic;
+use crate::pipeline::fit_to_file;
 use crate::site::Season;
 
 #[derive(Debug, clap::Args)]
@@ -72,10 +73,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let candidate = beside(&output, "candidate");
     let mut fit_args = args.fit;
     fit_args.output = candidate.clone();
-    let done = match fit_to_file(&fit_args) {
+    let done = match fit::job(&fit_args).and_then(|job| Ok(fit_to_file(&job)?)) {
         Ok(d) => d,
         Err(e) => return Ok(refuse(1, &format!("fit failed: {}", error_report(&e)))),
     };
+    if let Some(report) = &done.post_processing_report {
+        eprint!("{report}");
+    }
     let (until, rule) = done.rolling.expect("--until was given");
     let h = done.artifact.horizon as i64;
     let unseen = Season {

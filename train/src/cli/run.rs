@@ -13,20 +13,22 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context;
-use ddrmpc_online::encoding::{encode, validate, write_atomic};
+use ddrmpc_online::encoding::save;
 
 use crate::audit::{audit, AuditSeason};
 use crate::calibrate::CalibrationDesign;
-use crate::cli::data::{prepare_site, Forecaster};
+use crate::cli::args::{HistoryArgs, PlantArgs};
 use crate::cli::simulate::{default_threads, evaluate, strategy_names, EvalRequest};
+use crate::cli::UsageError;
 use crate::fit::{fit, FitInputs, FitOptions, PostProcessed};
-use crate::history::{parse_window, spans_text, HistoryRule};
+use crate::history::spans_text;
 use crate::mos::post_process;
 use crate::nightly::{
     aci_scales, history_import, midnights, nightly_strategies, report_markdown, retrain_nightly, scaled,
     season_coverage, spliced_weather, Aci, NightlyInputs, NightlyOptions,
 };
 use crate::observations::write_file_atomic;
+use crate::pipeline::{prepare_site, Forecaster};
 use crate::simulate::progress::Progress;
 use crate::simulate::report::{write_reports, ReportContext};
 use crate::simulate::simulate_strategies;
@@ -49,15 +51,9 @@ pub struct Args {
     /// Seed of the training–calibration split.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// The paper's plant: no vents.
-    #[arg(long)]
-    pub no_ventilation: bool,
-    /// The paper's literal sets, without w_sol ≥ −v̂_sol.
-    #[arg(long)]
-    pub no_physical_bounds: bool,
-    /// Plant with n nodes per layer (the controllers keep the 4-node model).
-    #[arg(long)]
-    pub plant_nodes_per_layer: Option<NonZeroUsize>,
+    /// The plant: vents, physical bounds, nodes per layer.
+    #[command(flatten)]
+    pub plant: PlantArgs,
     /// Greenhouse spec [default: data/greenhouse.toml].
     #[arg(long)]
     pub spec: Option<PathBuf>,
@@ -82,15 +78,9 @@ pub struct Args {
     /// each night's artifacts decide the next day (ARCHITECTURE §8.3).
     #[arg(long, value_enum, default_value_t = Retrain::Frozen)]
     pub retrain: Retrain,
-    /// Nightly retraining: the recent window (`60d`, or `all` since the training season).
-    #[arg(long, default_value = "60d")]
-    pub window: String,
-    /// Nightly retraining: also the same calendar weeks of this many earlier years.
-    #[arg(long, default_value_t = 0)]
-    pub prior_years: u32,
-    /// Nightly retraining: length of each earlier year's window.
-    #[arg(long, default_value = "60d")]
-    pub prior_window: String,
+    /// Nightly retraining: the history each night learns from.
+    #[command(flatten)]
+    pub history: HistoryArgs,
     /// Nightly retraining: also run DDRMPC, DDRMPC_lead and DDRMPC_lcs (those
     /// given) with each set's θ steered by the realized misses of the days
     /// before, one variant `<name>_aci<γ>` per adaptive step γ (comma-separated).
@@ -124,16 +114,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     options.check()?;
 
     let nightly = match args.retrain {
-        Retrain::Frozen => None,
+        Retrain::Frozen => {
+            if let Some(flag) = args.history.given().or(args.aci_gamma.first().map(|_| "--aci-gamma")) {
+                return Err(UsageError(format!(
+                    "{flag} is about nightly retraining and needs --retrain nightly"
+                ))
+                .into());
+            }
+            None
+        }
         Retrain::Nightly => {
-            let recent = parse_window(&args.window)?;
-            let prior = if args.prior_years > 0 {
-                parse_window(&args.prior_window)?
-                    .ok_or_else(|| anyhow::anyhow!("--prior-window must be a number of days"))?
-            } else {
-                0
-            };
-            let rule = HistoryRule::new(recent, args.prior_years, prior)?;
+            let rule = args.history.rule()?;
             if let Some(g) = args.aci_gamma.iter().find(|g| !(g.is_finite() && **g > 0.0)) {
                 anyhow::bail!("--aci-gamma {g}: must be a positive number");
             }
@@ -191,9 +182,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             ..options.clone()
         };
         let fitted = fit(&site, &inputs, &opts).with_context(|| format!("fitting {file}"))?;
-        validate(&fitted.artifact).with_context(|| format!("the fitted {file} does not validate"))?;
         let path = out.join(file);
-        write_atomic(&path, &encode(&fitted.artifact)).with_context(|| format!("writing {}", path.display()))?;
+        save(&path, &fitted.artifact)?;
         eprintln!(
             "wrote {}: ambient {} SV θ {:.4}, solar {} SV θ {:.4} ({} calibration samples)",
             path.display(),
@@ -231,9 +221,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 
     let config = SimulateConfig {
         strategies: strategy_names(&args.strategies, true, args.regimes),
-        ventilation: !args.no_ventilation,
-        physical_bounds: !args.no_physical_bounds,
-        plant_nodes_per_layer: args.plant_nodes_per_layer,
+        ventilation: !args.plant.no_ventilation,
+        physical_bounds: !args.plant.no_physical_bounds,
+        plant_nodes_per_layer: args.plant.plant_nodes_per_layer,
         custom_plant: None,
         observe_air_only: false,
         spec_path: spec.clone(),

@@ -12,9 +12,9 @@ use ddrmpc_online::artifact::Artifact;
 use ddrmpc_online::encoding::load;
 use ddrmpc_online::time::{format_utc, HOUR_S};
 
-use crate::cli::data::{work_dir, SiteData};
-use crate::cli::fit::{artifact_forecasts, site_inputs};
+use crate::cli::args::{PlantArgs, SiteData};
 use crate::observations::read_observations_csv;
+use crate::pipeline::{artifact_forecasts, site_inputs, work_dir};
 use crate::plantlog::{design, LinearPlant, PlantDesign, DESIGNS};
 use crate::simulate::data::{eval_weather, read_forecast_archive, Location};
 use crate::simulate::progress::Progress;
@@ -51,19 +51,13 @@ pub struct Args {
     /// DDRMPC_lcs family; `all`: every strategy; the `_wide` ones only with --artifact-wide].
     #[arg(long, value_delimiter = ',')]
     pub strategies: Vec<String>,
-    /// The paper's plant: no vents.
-    #[arg(long)]
-    pub no_ventilation: bool,
-    /// The paper's literal sets, without w_sol ≥ −v̂_sol (ARCHITECTURE §4.4).
-    #[arg(long)]
-    pub no_physical_bounds: bool,
-    /// Plant with n nodes per layer (the controllers keep the 4-node model).
-    #[arg(long, conflicts_with = "plant_design")]
-    pub plant_nodes_per_layer: Option<NonZeroUsize>,
+    /// The plant: vents, physical bounds, nodes per layer.
+    #[command(flatten)]
+    pub plant: PlantArgs,
     /// A greenhouse that is not the controllers' model, built on
     /// `--plant-spec` (`spec`, `params`, `finer`, `sky`, `crop`, `mixed`, as
     /// for `log --plant`); the controllers then see its air temperature only.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "plant_nodes_per_layer")]
     pub plant_design: Option<String>,
     /// The spec the `--plant-design` plant is built on [default: data/greenhouse.toml].
     #[arg(long, requires = "plant_design")]
@@ -228,9 +222,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             wide.is_some(),
             artifact.sets.solar_regimes.is_some() && wide.as_ref().is_none_or(|w| w.sets.solar_regimes.is_some()),
         ),
-        ventilation: !args.no_ventilation,
-        physical_bounds: !args.no_physical_bounds,
-        plant_nodes_per_layer: args.plant_nodes_per_layer,
+        ventilation: !args.plant.no_ventilation,
+        physical_bounds: !args.plant.no_physical_bounds,
+        plant_nodes_per_layer: args.plant.plant_nodes_per_layer,
         observe_air_only: args.observe_air_only || args.plant_design.is_some(),
         custom_plant: match &args.plant_design {
             None => None,

@@ -11,7 +11,10 @@
 //! hours for N_calib samples 24 h apart plus at least two training samples,
 //! and N_calib ≥ log β / log(1 − ε).
 
+mod options;
 mod regimes;
+
+pub use options::{FitError, FitInputs, FitOptions, PostProcessed};
 
 use regimes::fit_regimes;
 pub use regimes::{regime_set_name, regimes_of};
@@ -27,191 +30,14 @@ use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::solar::{solar_regime, SolarRegime};
 use ddrmpc_online::time::{civil_from_unix, format_utc};
 
-use crate::calibrate::{self, CalibrationDesign, CalibrationError, Split};
-use crate::discretize::{greenhouse_model, ModelError};
-use crate::kalman::{steady_state_estimator, KalmanError, NoiseAssumptions};
-use crate::observations::{read_observations_csv, ObservationsError};
+use crate::calibrate::{self, CalibrationDesign, Split};
+use crate::discretize::greenhouse_model;
+use crate::kalman::steady_state_estimator;
+use crate::observations::read_observations_csv;
 use crate::rc::NodeResolution;
-use crate::samples::{ErrorSamples, SamplesError};
+use crate::samples::ErrorSamples;
 use crate::site::{Season, Site};
-use crate::svc::{self, fit_svc, SmoSettings, SvcError};
-
-/// Options of a fit, validated by [`FitOptions::check`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct FitOptions {
-    /// SVC outlier fraction bound ν (default 0.05).
-    pub nu: f64,
-    /// Training samples kept after the split (seeded subsample; default 1000).
-    pub max_train: usize,
-    pub calibration: CalibrationDesign,
-    /// 1 − ε is the coverage each set is calibrated for (default 0.05).
-    pub epsilon: f64,
-    /// Confidence 1 − β of the coverage statement (default 0.10).
-    pub beta: f64,
-    pub seed: u64,
-    /// Prediction horizon H [h] (default 5).
-    pub horizon: usize,
-    /// Creation time to record; `None` takes the last observation hour.
-    pub created_at_utc: Option<i64>,
-    pub smo: SmoSettings,
-    pub noise: NoiseAssumptions,
-    /// Smallest normaliser of the clear-sky-unit solar set [W/m²] (default 50:
-    /// above the twilight irradiance measured while the clear-sky model
-    /// still says 0, up to 34 W/m² in the NYC NSRDB file of the 2017 training
-    /// season).
-    pub clear_sky_floor_w_m2: f64,
-    /// Also fit the context-conditioned solar sets (`Sets::solar_regimes`,
-    /// mode `ddrmpc-regime`; default off: on the 2017 training seasons they
-    /// used more energy than the pooled clear-sky sets at equal violations).
-    pub regimes: bool,
-    /// Context-conditioned solar sets: a sunlit
-    /// decision hour is "forecast clear" when the forecast of that hour is at
-    /// least this fraction of its clear-sky irradiance (default 0.9, that is
-    /// at most 4 eighths of cloud in the Kasten–Czeplak forecast; chosen on
-    /// the 2017 training seasons as the widest class that still spans enough
-    /// days: NYC 81, Chicago 96 days with such hours, 45 needed for
-    /// calibration). The sun threshold is `clear_sky_floor_w_m2`.
-    pub regime_clear_index_min: f64,
-    /// A regime gets a set of its own only with at least this many training
-    /// samples left after its calibration windows are removed (default 100);
-    /// else it uses the pooled clear-sky set.
-    pub regime_min_train: usize,
-    /// Also solve each training QP with clarabel and report the objective
-    /// difference (slow for large N: P is dense).
-    pub check_solver: bool,
-    /// The history rule of a rolling fit (recorded in the provenance; the
-    /// spans themselves are the site's `train_spans`).
-    pub history: Option<crate::history::HistoryRule>,
-}
-
-impl Default for FitOptions {
-    fn default() -> Self {
-        FitOptions {
-            nu: 0.05,
-            max_train: 1000,
-            calibration: CalibrationDesign::Fixed(45),
-            epsilon: 0.05,
-            beta: 0.10,
-            seed: 1,
-            horizon: 5,
-            created_at_utc: None,
-            smo: SmoSettings::default(),
-            noise: NoiseAssumptions::default(),
-            clear_sky_floor_w_m2: 50.0,
-            regimes: false,
-            regime_clear_index_min: 0.9,
-            regime_min_train: 100,
-            check_solver: false,
-            history: None,
-        }
-    }
-}
-
-/// The files a fit reads.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FitInputs {
-    pub observations: PathBuf,
-    /// The archive whose errors the sets are fitted on: the provider's, or
-    /// the post-processed one of `post_processing`.
-    pub forecasts: PathBuf,
-    pub spec: PathBuf,
-    /// The post-processing `forecasts` was made with (carried into the
-    /// artifact), and the provider's archive it was applied to.
-    pub post_processing: Option<PostProcessed>,
-}
-
-/// A post-processing and the provider archive it was fitted on and applied to.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PostProcessed {
-    pub model: PostProcessing,
-    pub provider_forecasts: PathBuf,
-}
-
-/// Why a fit failed.
-#[derive(Debug, thiserror::Error)]
-pub enum FitError {
-    #[error("option {name} = {value}: {why}")]
-    BadOption {
-        name: &'static str,
-        value: String,
-        why: &'static str,
-    },
-    #[error("cannot read {path} to record its SHA-256")]
-    Hash {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("error samples of the training season")]
-    Samples(#[from] SamplesError),
-    #[error("reading the observations")]
-    Observations(#[from] ObservationsError),
-    #[error("calibration")]
-    Calibration(#[from] CalibrationError),
-    #[error("fitting the {set} set")]
-    Svc {
-        set: &'static str,
-        #[source]
-        source: SvcError,
-    },
-    #[error("building the greenhouse model")]
-    Model(#[from] ModelError),
-    #[error("computing the Kalman gain")]
-    Kalman(#[from] KalmanError),
-    #[error("{set} set: the clarabel check of the SMO solution failed: {message}")]
-    SolverCheck { set: &'static str, message: String },
-    #[error("the training samples of {what} have zero spread: the RMPC σ would be 0")]
-    ZeroSigma { what: String },
-    #[error("calibration hour {time} was not held out of the post-processing fit (fit it with the same seed, calibration sample count and horizon)")]
-    NotHeldOut { time: String },
-}
-
-impl FitOptions {
-    pub fn check(&self) -> Result<(), FitError> {
-        let bad = |name, value: String, why| Err(FitError::BadOption { name, value, why });
-        if !(self.nu > 0.0 && self.nu <= 1.0) {
-            return bad("nu", self.nu.to_string(), "must lie in (0, 1]");
-        }
-        if self.max_train < 2 {
-            return bad("max_train", self.max_train.to_string(), "must be at least 2");
-        }
-        if !(self.epsilon > 0.0 && self.epsilon < 1.0) {
-            return bad("epsilon", self.epsilon.to_string(), "must lie in (0, 1)");
-        }
-        if !(self.beta > 0.0 && self.beta < 1.0) {
-            return bad("beta", self.beta.to_string(), "must lie in (0, 1)");
-        }
-        if !(self.clear_sky_floor_w_m2.is_finite() && self.clear_sky_floor_w_m2 > 0.0) {
-            return bad(
-                "clear_sky_floor_w_m2",
-                self.clear_sky_floor_w_m2.to_string(),
-                "must be a positive number",
-            );
-        }
-        if !(self.regime_clear_index_min > 0.0 && self.regime_clear_index_min <= 1.0) {
-            return bad(
-                "regime_clear_index_min",
-                self.regime_clear_index_min.to_string(),
-                "must lie in (0, 1]",
-            );
-        }
-        if self.regime_min_train < 2 {
-            return bad(
-                "regime_min_train",
-                self.regime_min_train.to_string(),
-                "must be at least 2",
-            );
-        }
-        if self.horizon == 0 || self.horizon > 24 {
-            return bad("horizon", self.horizon.to_string(), "must lie in [1, 24]");
-        }
-        if let CalibrationDesign::Fixed(n) = self.calibration {
-            // Refuse before any work when the rule cannot hold.
-            calibrate::order_statistic_k(n, self.epsilon, self.beta)?;
-        }
-        Ok(())
-    }
-}
+use crate::svc::{self, fit_svc};
 
 /// A fit's figures for the summary (not part of the artifact).
 #[derive(Debug, Clone, PartialEq)]
