@@ -14,7 +14,7 @@ pub mod lp;
 pub mod mode;
 pub mod model;
 pub mod mos;
-pub mod policy;
+mod policy; // its `Policy` is re-exported by `step`
 pub mod protocol;
 pub mod reload;
 pub mod schedule;

@@ -111,7 +111,7 @@ impl HistoryRule {
                 spans.push(s);
             }
         }
-        merge(spans)
+        Season::merge(spans)
     }
 }
 
@@ -132,19 +132,6 @@ impl fmt::Display for HistoryRule {
         }
         Ok(())
     }
-}
-
-/// Sort and merge overlapping or touching spans.
-pub fn merge(mut spans: Vec<Season>) -> Vec<Season> {
-    spans.sort_by_key(|s| s.start_utc);
-    let mut out: Vec<Season> = Vec::new();
-    for s in spans {
-        match out.last_mut() {
-            Some(last) if s.start_utc <= last.end_utc => last.end_utc = last.end_utc.max(s.end_utc),
-            _ => out.push(s),
-        }
-    }
-    out
 }
 
 /// `spans` without the decision hours whose horizon touches a long gap.
@@ -244,39 +231,7 @@ pub fn training_samples(
     if site.train_spans.len() == 1 && site.train_spans[0] == site.train {
         return Ok(all);
     }
-    Ok(retain(all, |t| site.train_spans.iter().any(|s| s.contains(t))))
-}
-
-/// The samples whose decision hour satisfies `keep`, in order.
-pub fn retain(s: ErrorSamples, keep: impl Fn(i64) -> bool) -> ErrorSamples {
-    let mut out = ErrorSamples {
-        horizon: s.horizon,
-        decision_hours_utc: Vec::new(),
-        ambient: Vec::new(),
-        solar: Vec::new(),
-        forecast_ambient_c: Vec::new(),
-        forecast_solar_w_m2: Vec::new(),
-        issue_times_utc: Vec::new(),
-    };
-    let rows = s
-        .decision_hours_utc
-        .into_iter()
-        .zip(s.ambient)
-        .zip(s.solar)
-        .zip(s.forecast_ambient_c)
-        .zip(s.forecast_solar_w_m2)
-        .zip(s.issue_times_utc);
-    for (((((t, a), so), fa), fs), i) in rows {
-        if keep(t) {
-            out.decision_hours_utc.push(t);
-            out.ambient.push(a);
-            out.solar.push(so);
-            out.forecast_ambient_c.push(fa);
-            out.forecast_solar_w_m2.push(fs);
-            out.issue_times_utc.push(i);
-        }
-    }
-    out
+    Ok(all.retain_hours(|t| site.train_spans.iter().any(|s| s.contains(t))))
 }
 
 #[cfg(test)]

@@ -193,7 +193,7 @@ pub fn audit(
                     season: "recent",
                     source,
                 })?;
-            (range, Some(crate::history::retain(all, |t| !seen.contains(&t))))
+            (range, Some(all.retain_hours(|t| !seen.contains(&t))))
         }
     };
     let measured = measured.as_ref().unwrap_or(&train);

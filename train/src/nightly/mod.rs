@@ -107,7 +107,7 @@ pub fn history_import(site: &Site, rule: &HistoryRule, nights: &[(i64, usize)], 
         .iter()
         .flat_map(|&(m, _)| rule.spans(m, horizon, site.train.start_utc))
         .collect();
-    crate::history::merge(spans)
+    Season::merge(spans)
 }
 
 /// The inputs every night shares.

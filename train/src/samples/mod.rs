@@ -52,6 +52,48 @@ pub struct ErrorSamples {
 }
 
 impl ErrorSamples {
+    /// No decision hours yet, `horizon` leads each.
+    pub fn empty(horizon: usize) -> Self {
+        ErrorSamples {
+            horizon,
+            decision_hours_utc: Vec::new(),
+            ambient: Vec::new(),
+            solar: Vec::new(),
+            forecast_ambient_c: Vec::new(),
+            forecast_solar_w_m2: Vec::new(),
+            issue_times_utc: Vec::new(),
+        }
+    }
+
+    /// Append one decision hour's row (the fields in declaration order).
+    fn push(&mut self, t: i64, ambient: Vec<f64>, solar: Vec<f64>, f_amb: Vec<f64>, f_sol: Vec<f64>, issues: Vec<i64>) {
+        self.decision_hours_utc.push(t);
+        self.ambient.push(ambient);
+        self.solar.push(solar);
+        self.forecast_ambient_c.push(f_amb);
+        self.forecast_solar_w_m2.push(f_sol);
+        self.issue_times_utc.push(issues);
+    }
+
+    /// The rows whose decision hour `keep` accepts, in order.
+    pub fn retain_hours(self, keep: impl Fn(i64) -> bool) -> ErrorSamples {
+        let mut out = ErrorSamples::empty(self.horizon);
+        let rows = self
+            .decision_hours_utc
+            .into_iter()
+            .zip(self.ambient)
+            .zip(self.solar)
+            .zip(self.forecast_ambient_c)
+            .zip(self.forecast_solar_w_m2)
+            .zip(self.issue_times_utc);
+        for (((((t, a), s), fa), fs), i) in rows {
+            if keep(t) {
+                out.push(t, a, s, fa, fs, i);
+            }
+        }
+        out
+    }
+
     /// Number of decision hours.
     pub fn len(&self) -> usize {
         self.decision_hours_utc.len()
@@ -211,15 +253,7 @@ pub fn error_samples_at(
     }
     let matched = latest_issue_rows(forecasts, &archive.rows, &order, grid_t, grid_v)?;
 
-    let mut out = ErrorSamples {
-        horizon,
-        decision_hours_utc: Vec::new(),
-        ambient: Vec::new(),
-        solar: Vec::new(),
-        forecast_ambient_c: Vec::new(),
-        forecast_solar_w_m2: Vec::new(),
-        issue_times_utc: Vec::new(),
-    };
+    let mut out = ErrorSamples::empty(horizon);
     'hours: for (d, &t) in decision_hours.iter().enumerate() {
         let mut w_amb = Vec::with_capacity(horizon);
         let mut w_sol = Vec::with_capacity(horizon);
@@ -245,12 +279,7 @@ pub fn error_samples_at(
             f_sol.push(fs);
             issues.push(f.issue_time_utc);
         }
-        out.decision_hours_utc.push(t);
-        out.ambient.push(w_amb);
-        out.solar.push(w_sol);
-        out.forecast_ambient_c.push(f_amb);
-        out.forecast_solar_w_m2.push(f_sol);
-        out.issue_times_utc.push(issues);
+        out.push(t, w_amb, w_sol, f_amb, f_sol, issues);
     }
     Ok(out)
 }

@@ -57,6 +57,19 @@ impl Season {
     pub fn contains(&self, t_utc: i64) -> bool {
         (self.start_utc..self.end_utc).contains(&t_utc)
     }
+
+    /// `spans` sorted, with overlapping or touching ones merged.
+    pub fn merge(mut spans: Vec<Season>) -> Vec<Season> {
+        spans.sort_by_key(|s| s.start_utc);
+        let mut out: Vec<Season> = Vec::new();
+        for s in spans {
+            match out.last_mut() {
+                Some(last) if s.start_utc <= last.end_utc => last.end_utc = last.end_utc.max(s.end_utc),
+                _ => out.push(s),
+            }
+        }
+        out
+    }
 }
 
 /// Raw format of the hourly weather observations.
@@ -426,15 +439,7 @@ impl Site {
         let mut s = vec![self.eval];
         s.extend(self.train_spans.iter().copied());
         s.extend(self.extra_import.iter().copied());
-        s.sort_by_key(|x| x.start_utc);
-        let mut out: Vec<Season> = Vec::new();
-        for x in s {
-            match out.last_mut() {
-                Some(last) if x.start_utc <= last.end_utc => last.end_utc = last.end_utc.max(x.end_utc),
-                _ => out.push(x),
-            }
-        }
-        out
+        Season::merge(s)
     }
 }
 
