@@ -12,19 +12,22 @@ use ddrmpc_online::lp::Formulation;
 use ddrmpc_online::model::DiscreteModel;
 use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::step::{Controller, ControllerOptions, Mode, StepInput};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
-struct Rng(u64);
+/// Seeded bench data: ChaCha8 with a fixed seed (as the LP tests use).
+struct Rng(ChaCha8Rng);
 
 impl Rng {
+    fn new(seed: u64) -> Rng {
+        Rng(ChaCha8Rng::seed_from_u64(seed))
+    }
     fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        self.0.random::<f64>()
     }
     fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform().max(1e-300), self.uniform());
+        // Box–Muller; 1 − U keeps the log argument in (0, 1].
+        let (u1, u2) = (1.0 - self.uniform(), self.uniform());
         (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
     }
 }
@@ -72,7 +75,7 @@ fn set(rng: &mut Rng, std0: f64) -> (SvcSet, Vec<f64>) {
 }
 
 fn artifact() -> Artifact {
-    let mut rng = Rng(42);
+    let mut rng = Rng::new(42);
     let (ambient, sa) = set(&mut rng, 1.2);
     let (solar, ss) = set(&mut rng, 60.0);
     let b_v = vec![vec![0.004, 0.15, 0.0], vec![0.006, 0.01, 0.04]];
@@ -133,7 +136,7 @@ struct Hour {
 }
 
 fn hours(n: usize, n_states: usize) -> Vec<Hour> {
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     (0..n)
         .map(|_| {
             let air = 21.0 + 5.0 * rng.uniform();
