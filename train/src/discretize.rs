@@ -168,6 +168,7 @@ impl GreenhouseModel {
     pub fn from_spec(spec: GreenhouseSpec, resolution: NodeResolution) -> Result<GreenhouseModel, ModelError> {
         let network = RcNetwork::build(&spec, resolution);
         let continuous = network.continuous();
+        check_pipe_design(&spec, &network, &continuous)?;
         let discrete = discretize(&continuous, DT_S);
         discrete.check().map_err(ModelError::Invalid)?;
         Ok(GreenhouseModel {
@@ -179,11 +180,62 @@ impl GreenhouseModel {
     }
 }
 
+/// A pipe rail must carry the design load in steady state: the boiler power
+/// that holds `design_air_c` at `design_outside_c` without sun must fit the
+/// boiler, and the water it needs must stay at or below `max_water_c`.
+fn check_pipe_design(spec: &GreenhouseSpec, net: &RcNetwork, m: &ContinuousModel) -> Result<(), ModelError> {
+    let (Some(pipe), Some(node)) = (&spec.heater.pipe, net.pipe_node()) else {
+        return Ok(());
+    };
+    let origin = "greenhouse spec".to_string();
+    let ground = spec.ground.temp_c;
+    let load_w = m.steady_heating_w(pipe.design_air_c, 0.0, pipe.design_outside_c, ground);
+    let water_c = m.steady_state(&[load_w, 0.0, pipe.design_outside_c, ground])[node];
+    if water_c > pipe.max_water_c {
+        return Err(ModelError::Spec(SpecError::Invalid {
+            origin,
+            key: "heater.pipe.length_per_floor_m2".into(),
+            value: pipe.length_per_floor_m2,
+            why: format!(
+                "the rail cannot carry the design load: holding {} °C air at {} °C outside takes {:.1} kW, \
+                 which needs {:.1} °C water, above heater.pipe.max_water_c = {} °C (lay more or thicker pipe)",
+                pipe.design_air_c,
+                pipe.design_outside_c,
+                load_w / 1e3,
+                water_c,
+                pipe.max_water_c
+            ),
+        }));
+    }
+    if load_w > spec.heater.max_power_w {
+        return Err(ModelError::Spec(SpecError::Invalid {
+            origin,
+            key: "heater.max_power_w".into(),
+            value: spec.heater.max_power_w,
+            why: format!(
+                "the boiler cannot carry the design load: holding {} °C air at {} °C outside takes {:.1} kW",
+                pipe.design_air_c,
+                pipe.design_outside_c,
+                load_w / 1e3
+            ),
+        }));
+    }
+    Ok(())
+}
+
 /// Load `spec_path`, build the RC network at `resolution` and discretize it at [`DT_S`].
 /// `GreenhouseModel::discrete` is the controller's model for the default
 /// resolution [`NodeResolution::PerElement`].
 pub fn greenhouse_model(spec_path: &Path, resolution: NodeResolution) -> Result<GreenhouseModel, ModelError> {
-    GreenhouseModel::from_spec(GreenhouseSpec::load(spec_path)?, resolution)
+    GreenhouseModel::from_spec(GreenhouseSpec::load(spec_path)?, resolution).map_err(|e| match e {
+        ModelError::Spec(SpecError::Invalid { key, value, why, .. }) => ModelError::Spec(SpecError::Invalid {
+            origin: spec_path.display().to_string(),
+            key,
+            value,
+            why,
+        }),
+        other => other,
+    })
 }
 
 #[cfg(test)]

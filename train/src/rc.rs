@@ -14,7 +14,10 @@
 
 use std::num::NonZeroUsize;
 
-use crate::spec::{GreenhouseSpec, Layer};
+use crate::spec::{Elements, GreenhouseSpec, HeaterKind, Layer, PipeRail};
+
+/// Name of the pipe-water node of a pipe-heated greenhouse.
+pub const PIPE_NODE: &str = "pipe";
 
 /// Column names of E and B_c.
 pub const INPUTS: [&str; 4] = ["heating", "solar", "ambient", "ground"];
@@ -222,6 +225,9 @@ impl RcNetwork {
         );
         let mut net = b.net;
         net.cover_nodes = roof.start..wall.end;
+        if let (HeaterKind::Pipe, Some(pipe)) = (spec.heater.kind, &spec.heater.pipe) {
+            net.add_pipe(pipe, e, floor.start, roof.start, wall.start);
+        }
 
         let s = &spec.solar;
         let intercepted_m2 = spec.geometry.footprint_m2();
@@ -238,6 +244,43 @@ impl RcNetwork {
 
     pub fn n_states(&self) -> usize {
         self.states.len()
+    }
+
+    /// The pipe rail as the last node: water and steel capacity over the
+    /// floor area, convection and the canopy's share of radiation to the
+    /// air node, radiation to the top node of the floor and to the inner
+    /// nodes of roof and walls (by area); the boiler heats this node only.
+    fn add_pipe(&mut self, pipe: &PipeRail, e: &Elements, floor_top: usize, roof_in: usize, wall_in: usize) {
+        let floor_m2 = e.floor.area_m2;
+        let surface_m2 = pipe.surface_per_floor_m2() * floor_m2;
+        let conv = pipe.convection_w_per_m2k() * surface_m2;
+        let rad = pipe.radiation_w_per_m2k() * surface_m2;
+        let idx = self.states.len();
+        self.states.push(PIPE_NODE.to_string());
+        self.capacities_j_per_k.push(pipe.capacity_per_floor_m2() * floor_m2);
+        self.heater_share.iter_mut().for_each(|s| *s = 0.0);
+        self.heater_share.push(1.0);
+        self.solar_gain_m2.push(0.0);
+        let cover_m2 = e.roof.area_m2 + e.walls.area_m2;
+        for (to, g) in [
+            (AIR, conv + rad * pipe.radiation_to_air_fraction),
+            (floor_top, rad * pipe.radiation_to_floor_fraction),
+            (roof_in, rad * pipe.radiation_to_cover_fraction * e.roof.area_m2 / cover_m2),
+            (wall_in, rad * pipe.radiation_to_cover_fraction * e.walls.area_m2 / cover_m2),
+        ] {
+            if g > 0.0 {
+                self.links.push(Link {
+                    from: idx,
+                    to: Endpoint::Node(to),
+                    conductance_w_per_k: g,
+                });
+            }
+        }
+    }
+
+    /// Index of the pipe-water node, if the greenhouse has one.
+    pub fn pipe_node(&self) -> Option<usize> {
+        self.states.iter().position(|s| s == PIPE_NODE)
     }
 
     /// C ẋ = K x + E [u; solar; ambient; ground], then A_c = C⁻¹K, B_c = C⁻¹E.

@@ -24,6 +24,29 @@ pub struct Horizon {
     pub d: Vec<[f64; 2]>,
     x: Vec<f64>,
     x_next: Vec<f64>,
+    /// A limited state ([`Horizon::with_limit`]): its index, its impulse
+    /// response to u [K/kW] at lags 0..H−1, and this step's free response.
+    pub limit: Option<LimitedNode>,
+}
+
+/// The response of one limited state (e.g. the pipe water) over the horizon.
+#[derive(Debug, Clone)]
+pub struct LimitedNode {
+    pub node: usize,
+    pub g_k_per_kw: Vec<f64>,
+    /// Free response at k = 1..H (u = 0, w = 0) of the last [`Horizon::free_air`].
+    pub free_c: Vec<f64>,
+}
+
+impl LimitedNode {
+    /// Gain of state k (1-based) per kW of u_j.
+    pub fn gain(&self, k: usize, j: usize) -> f64 {
+        if j < k {
+            self.g_k_per_kw[k - 1 - j]
+        } else {
+            0.0
+        }
+    }
 }
 
 impl Horizon {
@@ -53,7 +76,28 @@ impl Horizon {
             d,
             x: vec![0.0; n],
             x_next: vec![0.0; n],
+            limit: None,
         }
+    }
+
+    /// Like [`Horizon::new`], also tracking state `node` (its gains
+    /// e_nodeᵀ A^p B_u and its free response).
+    pub fn with_limit(model: &DiscreteModel, horizon: usize, ground_c: f64, node: usize) -> Horizon {
+        let mut hz = Horizon::new(model, horizon, ground_c);
+        let n = hz.n;
+        let mut row = vec![0.0; n];
+        row[node] = 1.0;
+        let mut g = Vec::with_capacity(horizon);
+        for _ in 0..horizon {
+            g.push(1e3 * (0..n).map(|i| row[i] * model.b_u[i]).sum::<f64>());
+            row = (0..n).map(|j| (0..n).map(|i| row[i] * hz.a[i * n + j]).sum()).collect();
+        }
+        hz.limit = Some(LimitedNode {
+            node,
+            g_k_per_kw: g,
+            free_c: vec![0.0; horizon],
+        });
+        hz
     }
 
     /// g_{k−1−j}: air at step k (1-based) per kW of u_j, zero unless j < k.
@@ -90,6 +134,9 @@ impl Horizon {
             }
             std::mem::swap(&mut self.x, &mut self.x_next);
             out[k] = self.x[AIR];
+            if let Some(l) = self.limit.as_mut() {
+                l.free_c[k] = self.x[l.node];
+            }
         }
     }
 }

@@ -90,6 +90,9 @@ pub struct LpSpec<'a> {
     pub physical_bounds: bool,
     pub scale: &'a WScale,
     pub formulation: Formulation,
+    /// Upper limit of the horizon's limited state ([`Horizon::with_limit`]),
+    /// on the nominal plan: Σ_j g_k,j h_j ≤ max − free_k for k = 1..H.
+    pub limit_max_c: Option<f64>,
     /// The solar scale s_k changes every step ([`MpcLp::set_solar_scale`]):
     /// clear-sky-unit sets, where w_sol,k = s_k(t) w̃_sol,k. Knapsack and
     /// generated formulations only.
@@ -129,6 +132,11 @@ pub struct MpcLp {
     pub layout: Layout,
     /// Index in b of floor row k = 1..H.
     floor_rows: Vec<usize>,
+    /// Index in b of the limit row of state k = 1..H, with the limit.
+    limit_rows: Vec<usize>,
+    limit_max_c: f64,
+    /// This step's right-hand sides of the limit rows.
+    limit_rhs: Vec<f64>,
     /// (index in A.nzval, solar lead) of each physical-bound entry.
     pub forecast_nz: Vec<usize>,
     forecast_lead: Vec<usize>,
@@ -210,6 +218,17 @@ impl MpcLp {
                 }
             }
         }
+        // Limit rows on the nominal plan.
+        let mut limit_rows = Vec::new();
+        if let (Some(_), Some(l)) = (spec.limit_max_c, hz.limit.as_ref()) {
+            for k in 1..=h {
+                let row = lp.le_row(0.0);
+                for j in 0..k {
+                    lp.push(row, layout.h(j), l.gain(k, j));
+                }
+                limit_rows.push(row);
+            }
+        }
         // Input rows.
         for j in 0..h {
             for (sign, rhs) in [(1.0, spec.u_max_kw), (-1.0, 0.0)] {
@@ -229,6 +248,8 @@ impl MpcLp {
         }
         let problem = lp.finish();
         let floor_rows = floor_rows.into_iter().map(|r| problem.row_index(r)).collect();
+        let limit_rows: Vec<usize> = limit_rows.into_iter().map(|r| problem.row_index(r)).collect();
+        let limit_rhs = vec![0.0; limit_rows.len()];
         let forecast_nz = forecast.iter().map(|f| problem.nz_index(f.handle)).collect();
         let forecast_lead = forecast.iter().map(|f| f.lead).collect();
         let groups = resolve_groups(&problem, groups);
@@ -240,6 +261,9 @@ impl MpcLp {
             problem,
             layout,
             floor_rows,
+            limit_rows,
+            limit_max_c: spec.limit_max_c.unwrap_or(f64::INFINITY),
+            limit_rhs,
             forecast_nz,
             forecast_lead,
             solar_scale: scale[h..].to_vec(),
@@ -258,6 +282,17 @@ impl MpcLp {
         }
         for &(r, lead, g) in &self.solar_rhs {
             b[r] = g * self.solar_scale[lead];
+        }
+        for (&r, &v) in self.limit_rows.iter().zip(&self.limit_rhs) {
+            b[r] = v;
+        }
+    }
+
+    /// This step's free response of the limited state (k = 1..H): the limit
+    /// rows' right-hand sides max − free_k (none without limit rows).
+    pub fn set_limit_free(&mut self, free_c: &[f64]) {
+        for (r, f) in self.limit_rhs.iter_mut().zip(free_c) {
+            *r = self.limit_max_c - f;
         }
     }
 

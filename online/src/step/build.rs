@@ -44,7 +44,18 @@ impl Controller {
             return Err(StepError::Formulation { mode, formulation });
         }
         let clear_sky = clear_sky_scale(artifact, mode, &mut scale)?;
-        let horizon = Horizon::new(&artifact.model, h, artifact.site.ground_c);
+        let horizon = match options.node_limit {
+            Some(l) if l.node < artifact.model.n_states() && l.max_c.is_finite() => {
+                Horizon::with_limit(&artifact.model, h, artifact.site.ground_c, l.node)
+            }
+            Some(l) => {
+                return Err(artifact_error(
+                    "node_limit",
+                    format!("state {} with limit {} °C is not a state of the model or not finite", l.node, l.max_c),
+                ))
+            }
+            None => Horizon::new(&artifact.model, h, artifact.site.ground_c),
+        };
         let sets = RobustSets::new(artifact, mode, &scale, sigma_ok)?;
         let spec = LpSpec {
             horizon: &horizon,
@@ -56,6 +67,7 @@ impl Controller {
             scale: &scale,
             formulation,
             solar_scale_per_step: clear_sky.is_some(),
+            limit_max_c: options.node_limit.map(|l| l.max_c),
         };
         let (main, cempc) = build_lps(&spec, mode)?;
         let oracle = oracle_set(artifact, mode);

@@ -119,6 +119,12 @@ impl Controller {
             &self.solar_w_m2,
             &mut self.free_air_c,
         );
+        if let Some(l) = &self.horizon.limit {
+            self.main.set_limit_free(&l.free_c);
+            if let Some(c) = self.cempc.as_mut() {
+                c.set_limit_free(&l.free_c);
+            }
+        }
     }
 }
 

@@ -9,7 +9,16 @@ use crate::mode::Mode;
 use crate::policy::Policy;
 use crate::worst_case::WorstCaseError;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// An upper limit on one state over the horizon: a pipe rail's water at
+/// the boiler's high limit (ARCHITECTURE §5.1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NodeLimit {
+    /// Index of the state in the model.
+    pub node: usize,
+    pub max_c: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerOptions {
     /// Intersect every robust set with B = {w_sol ≥ −v̂_sol} (ARCHITECTURE §4.4).
     pub physical_bounds: bool,
@@ -18,6 +27,10 @@ pub struct ControllerOptions {
     /// heating, turns it off: `worst_case_air_c` then repeats
     /// `predicted_air_c` and `worst_case_ok` is false.
     pub worst_case_report: bool,
+    /// Keep this state at or below its limit along the nominal plan
+    /// (x_k[node] ≤ max for k = 1..H at w = 0; robust modes bound the
+    /// nominal inputs h, not their disturbance feedback).
+    pub node_limit: Option<NodeLimit>,
 }
 
 impl Default for ControllerOptions {
@@ -25,6 +38,7 @@ impl Default for ControllerOptions {
         ControllerOptions {
             physical_bounds: true,
             worst_case_report: true,
+            node_limit: None,
         }
     }
 }

@@ -30,6 +30,6 @@ pub use crate::mode::Mode;
 pub use crate::policy::Policy;
 pub use build::oracle_set;
 pub use controller::Controller;
-pub use io::{
+pub use io::{NodeLimit, 
     ControllerOptions, Status, StepError, StepInput, StepOutput, FALLBACK_MARGIN_K, SLACK_TOL_K, SOLVE_TIME_LIMIT_S,
 };

@@ -82,6 +82,14 @@ impl SolvedLp {
         })
     }
 
+    /// This step's free response of the limited state, here and in `full`.
+    pub(super) fn set_limit_free(&mut self, free_c: &[f64]) {
+        self.lp.set_limit_free(free_c);
+        if let Some(full) = self.full.as_mut() {
+            full.set_limit_free(free_c);
+        }
+    }
+
     /// Load this step's data into the solver.
     fn load(&mut self, free_air_c: &[f64], floors_c: &[f64], solar_w_m2: &[f64]) -> bool {
         self.lp.fill_b(free_air_c, floors_c, &mut self.b);

@@ -94,6 +94,9 @@ pub struct PlantArgs {
     /// Plant with n nodes per layer (the controllers keep the 4-node model).
     #[arg(long)]
     pub plant_nodes_per_layer: Option<NonZeroUsize>,
+    /// The plant's sub-step in seconds, dividing the hour (3600: the hourly plant).
+    #[arg(long, default_value_t = crate::simulate::DEFAULT_SUBSTEP_S)]
+    pub substep_s: f64,
 }
 
 #[cfg(test)]

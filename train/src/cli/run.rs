@@ -228,6 +228,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         observe_air_only: false,
         spec_path: spec.clone(),
         threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),
+        substep_s: args.plant.substep_s,
+        loop_settings: None,
     };
     if let Some((rule, nights)) = nightly {
         let inputs = NightlyInputs {
@@ -296,7 +298,14 @@ fn run_nightly(
     eprintln!("nightly retraining took {:.1} s", t0.elapsed().as_secs_f64());
     let epsilon = inputs.options.epsilon;
     let coverage = season_coverage(&retrained, None, epsilon);
-    let mut list = nightly_strategies(&config.strategies, &retrained)?;
+    // The climate computer's loop does not retrain: it runs in the frozen evaluation.
+    let names: Vec<String> = config
+        .strategies
+        .iter()
+        .filter(|n| !crate::simulate::strategies::needs_loop_tuning(n))
+        .cloned()
+        .collect();
+    let mut list = nightly_strategies(&names, &retrained)?;
     let mut adapted = Vec::new();
     for aci in &opts.aci {
         let scales = aci_scales(&retrained, aci);

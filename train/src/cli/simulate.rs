@@ -19,8 +19,9 @@ use crate::plantlog::{design, LinearPlant, PlantDesign, DESIGNS};
 use crate::simulate::data::{eval_weather, read_forecast_archive, Location};
 use crate::simulate::progress::Progress;
 use crate::simulate::report::{write_reports, ReportContext, Written};
-use crate::simulate::strategies::{all_names, default_names};
-use crate::simulate::{simulate, SimulateConfig, Simulation};
+use crate::simulate::climate_computer::{LoopSettings, Tuning};
+use crate::simulate::strategies::{all_names, default_names, needs_loop_tuning};
+use crate::simulate::{simulate, tune_loop, SimulateConfig, Simulation};
 use crate::site::{Season, Site};
 use crate::spec::{default_spec_path, GreenhouseSpec};
 
@@ -164,9 +165,33 @@ pub fn evaluate(
             req.forecasts.display()
         )
     })?;
+    let mut config = req.config.clone();
+    let tuning = if config.loop_settings.is_none() && config.strategies.iter().any(|n| needs_loop_tuning(n)) {
+        let started = Instant::now();
+        let train = eval_weather(
+            &observations,
+            &archive,
+            location,
+            site.train.start_utc,
+            site.train.hours(),
+            artifact.horizon,
+        )
+        .with_context(|| format!("the training season's weather for tuning LOOP, from {}", req.observations.display()))?;
+        let tuning = tune_loop(artifact, &train, &config)?;
+        eprintln!(
+            "tuned LOOP on the training season ({} settings) in {:.1} s: {}",
+            tuning.candidates.len(),
+            started.elapsed().as_secs_f64(),
+            describe(&tuning.chosen)
+        );
+        config.loop_settings = Some(tuning.chosen);
+        Some(tuning)
+    } else {
+        None
+    };
     let started = Instant::now();
-    let mut progress = Progress::stderr(req.config.strategies.len(), weather.len());
-    let sim = simulate(artifact, wide, weather, &req.config, |done, _total| progress.tick(done))?;
+    let mut progress = Progress::stderr(config.strategies.len(), weather.len());
+    let sim = simulate(artifact, wide, weather, &config, |done, _total| progress.tick(done))?;
     progress.finish();
     eprintln!(
         "simulated {} strategies × {} hours in {:.1} s",
@@ -180,9 +205,74 @@ pub fn evaluate(
         train_season: [format_utc(site.train.start_utc), format_utc(site.train.end_utc)],
         eval_season: [format_utc(req.season.start_utc), format_utc(end)],
     };
-    let written = write_reports(req.out, &sim, artifact, &ctx)
+    let mut written = write_reports(req.out, &sim, artifact, &ctx)
         .with_context(|| format!("writing the reports into {}", req.out.display()))?;
+    if let Some(t) = &tuning {
+        let path = req.out.join("loop_tuning.md");
+        crate::observations::write_file_atomic(&path, tuning_markdown(t).as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+        written.files.push(path);
+    }
     Ok((sim, written))
+}
+
+/// One line of a loop's settings.
+pub fn describe(s: &LoopSettings) -> String {
+    let mut out = format!("margin {:.2} K, air loop K_p {} T_i {:.0} min", s.margin_k, s.air.kp, s.air.ti_s / 60.0);
+    if let Some(w) = s.water {
+        out.push_str(&format!(
+            " (K of water per K), water loop K_p {:.0} W/K T_i {:.0} min, heating curve {}",
+            w.kp,
+            w.ti_s / 60.0,
+            if s.heating_curve { "on" } else { "off" }
+        ));
+    } else {
+        out.push_str(" (W/K)");
+    }
+    out.push_str(&format!(
+        ", day setpoint reached {:.0} min before the floor rises after a {:.0}-min ramp",
+        s.lead_s / 60.0,
+        s.ramp_s / 60.0
+    ));
+    out
+}
+
+/// `loop_tuning.md`: the tuning rule, the chosen settings, every candidate.
+pub fn tuning_markdown(t: &Tuning) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(s, "# LOOP tuned on the training season ({:.0} days)
+", t.train_days);
+    let _ = writeln!(
+        s,
+        "Rule: among the gains below at a 0.5 K margin, the least energy with no checked hour below the floor and \
+         at most {} K·min below the floor per day; then the least margin of the sweep at which those gains meet the \
+         same rule.
+",
+        crate::simulate::climate_computer::TUNING_DEGREE_MIN_PER_DAY
+    );
+    let _ = writeln!(s, "LOOP: {}
+", describe(&t.chosen));
+    let all: Vec<&crate::simulate::climate_computer::Candidate> = t.candidates.iter().collect();
+    for (title, list) in [("The tuned gains at every margin", t.margin_sweep()), ("Every candidate", all)] {
+        let _ = writeln!(s, "## {title}
+");
+        let _ = writeln!(s, "| settings | energy [MWh] | violation hours | below floor [K·min] | safe |");
+        let _ = writeln!(s, "|---|---|---|---|---|");
+        for c in list {
+            let _ = writeln!(
+                s,
+                "| {} | {:.2} | {} | {:.1} | {} |",
+                describe(&c.settings),
+                c.energy_mwh,
+                c.violation_hours,
+                c.degree_minutes,
+                if c.safe(t.train_days) { "yes" } else { "no" }
+            );
+        }
+        let _ = writeln!(s);
+    }
+    s
 }
 
 /// The named plant design on `spec` (default: data/greenhouse.toml).
@@ -236,6 +326,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         },
         spec_path: args.spec.clone().unwrap_or_else(default_spec_path),
         threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),
+        substep_s: args.plant.substep_s,
+        loop_settings: None,
     };
     let req = EvalRequest {
         site: &site,

@@ -24,6 +24,8 @@ pub struct Totals {
     pub violation_hours: usize,
     pub violation_kh: f64,
     pub vented_mwh: f64,
+    /// Degree-minutes below the floor at the plant's sub-steps [K·min].
+    pub degree_minutes_below: f64,
 }
 
 impl Totals {
@@ -36,8 +38,9 @@ impl Totals {
         }
     }
 
-    fn add_hour(&mut self, heating_w: f64, dt_s: f64, deficit_k: f64, vented_j: f64) {
+    fn add_hour(&mut self, heating_w: f64, dt_s: f64, deficit_k: f64, vented_j: f64, degree_min: f64) {
         self.hours += 1;
+        self.degree_minutes_below += degree_min;
         self.energy_mwh += heating_w * dt_s / J_PER_MWH;
         if deficit_k > VIOLATION_TOL_K {
             self.violation_hours += 1;
@@ -81,13 +84,14 @@ pub fn metrics(traj: &Trajectory, hours_utc: &[i64], schedule: &Schedule, dt_s: 
     for (i, &t) in hours_utc.iter().enumerate() {
         let floor_c = schedule.floor_c(t + HOUR_S);
         let deficit_k = floor_c - traj.air_c[i];
-        total.add_hour(traj.heating_w[i], dt_s, deficit_k, traj.vented_j[i]);
+        let dm = traj.degree_min_below[i];
+        total.add_hour(traj.heating_w[i], dt_s, deficit_k, traj.vented_j[i], dm);
         let m = local_month(schedule, t);
         if months.last().is_none_or(|(k, _)| *k != m) {
             months.push((m, Totals::default()));
         }
         if let Some((_, tot)) = months.last_mut() {
-            tot.add_hour(traj.heating_w[i], dt_s, deficit_k, traj.vented_j[i]);
+            tot.add_hour(traj.heating_w[i], dt_s, deficit_k, traj.vented_j[i], dm);
         }
     }
     StrategyMetrics {
@@ -122,6 +126,8 @@ mod tests {
             name: "X".into(),
             heating_w: vec![100_000.0, 0.0, 50_000.0, 0.0],
             air_c: vec![17.5, 18.0 - 0.5e-3, 16.0, 19.0],
+            degree_min_below: vec![30.0, 0.0, 120.0, 0.0],
+            min_margin_k: vec![-0.5, -0.5e-3, -2.0, 1.0],
             vented_j: vec![0.0, 3.6e9, 0.0, 0.0],
             status: vec!["rule"; 4],
             step_ms: vec![1.0, 4.0, 2.0, 3.0],
@@ -134,6 +140,7 @@ mod tests {
         assert!((m.total.violation_kh - 2.5).abs() < 1e-12);
         assert!((m.total.violation_pct() - 50.0).abs() < 1e-12);
         assert!((m.total.vented_mwh - 1.0).abs() < 1e-12);
+        assert_eq!(m.total.degree_minutes_below, 150.0);
         // Decision hours 03:00Z and 04:00Z are Jan 31 EST, 05:00Z and 06:00Z Feb 1.
         assert_eq!(m.months.len(), 2);
         assert_eq!(m.months[0].0, "2018-01");

@@ -15,8 +15,9 @@ use std::sync::atomic::AtomicUsize;
 use std::sync::Arc;
 
 use ddrmpc_online::artifact::Artifact;
-use ddrmpc_online::step::ControllerOptions;
+use ddrmpc_online::step::{ControllerOptions, NodeLimit};
 
+pub mod climate_computer;
 pub mod data;
 pub mod metrics;
 pub mod plant;
@@ -29,8 +30,9 @@ use crate::discretize::{greenhouse_model, ModelError};
 use crate::rc::NodeResolution;
 use data::EvalWeather;
 use metrics::StrategyMetrics;
-use plant::{Plant, PlantError, Ventilation};
-use strategies::{Strategy, StrategyError, Trajectory};
+use climate_computer::{Candidate, LoopSettings, Tuning};
+use plant::{Plant, PlantError, Ventilation, WaterLimit};
+use strategies::{Kind, Strategy, StrategyError, Trajectory};
 
 /// Largest relative difference tolerated between the artifact's model and
 /// the one rebuilt from the spec before the plant refuses to run.
@@ -80,7 +82,15 @@ pub struct SimulateConfig {
     pub spec_path: PathBuf,
     /// Worker threads (strategies run in parallel).
     pub threads: usize,
+    /// The plant's sub-step [s] (ARCHITECTURE §8.1; 3600: the hourly plant).
+    pub substep_s: f64,
+    /// The climate computer's settings tuned on the training season
+    /// ([`tune_loop`]); `LOOP` strategies need them.
+    pub loop_settings: Option<LoopSettings>,
 }
+
+/// The plant's default sub-step [s]: a minute, the climate computer's cycle.
+pub const DEFAULT_SUBSTEP_S: f64 = 60.0;
 
 /// A finished evaluation.
 #[derive(Debug, Clone)]
@@ -137,10 +147,17 @@ pub fn build_plant(artifact: &Artifact, config: &SimulateConfig) -> Result<Plant
         }
         return Ok(plant);
     }
+    let water = |states: &[String]| {
+        let pipe = coarse.spec.heater.pipe.as_ref()?;
+        Some(WaterLimit {
+            node: states.iter().position(|s| s == crate::rc::PIPE_NODE)?,
+            max_c: pipe.max_water_c,
+        })
+    };
     let mut plant = match config.plant_nodes_per_layer {
         None => {
             let vent = config.ventilation.then(|| Ventilation::for_model(&coarse));
-            Plant::new(
+            let mut p = Plant::new(
                 m.clone(),
                 &coarse.continuous.capacities_j_per_k,
                 &m.states,
@@ -148,11 +165,14 @@ pub fn build_plant(artifact: &Artifact, config: &SimulateConfig) -> Result<Plant
                 vent,
                 ground_c,
             )?
+            .with_substep(&coarse.continuous, config.substep_s)?;
+            p.water_limit = water(&m.states);
+            p
         }
         Some(n) => {
             let fine = greenhouse_model(path, NodeResolution::PerLayer(n)).map_err(model_err)?;
             let vent = config.ventilation.then(|| Ventilation::for_model(&fine));
-            Plant::new(
+            let mut p = Plant::new(
                 fine.discrete.clone(),
                 &fine.continuous.capacities_j_per_k,
                 &m.states,
@@ -160,10 +180,84 @@ pub fn build_plant(artifact: &Artifact, config: &SimulateConfig) -> Result<Plant
                 vent,
                 ground_c,
             )?
+            .with_substep(&fine.continuous, config.substep_s)?;
+            p.water_limit = water(&fine.discrete.states);
+            p
         }
     };
+    plant.controller_continuous = Some(coarse.continuous.clone());
     plant.observe_air_only = config.observe_air_only;
     Ok(plant)
+}
+
+/// The closed loop's controller options: no worst-case report (it applies
+/// the heating only), and on a pipe plant the water limit in every plan.
+fn controller_options(artifact: &Artifact, plant: &Plant, config: &SimulateConfig) -> ControllerOptions {
+    let node_limit = plant.water_limit.and_then(|w| {
+        Some(NodeLimit {
+            node: artifact.model.states.iter().position(|s| s == crate::rc::PIPE_NODE)?,
+            max_c: w.max_c,
+        })
+    });
+    ControllerOptions {
+        physical_bounds: config.physical_bounds,
+        worst_case_report: false,
+        node_limit,
+    }
+}
+
+/// Tune the climate computer's loop on `train` (the training season's
+/// observed weather): see [`climate_computer::tune`].
+pub fn tune_loop(artifact: &Arc<Artifact>, train: &EvalWeather, config: &SimulateConfig) -> Result<Tuning, SimulateError> {
+    let plant = build_plant(artifact, config)?;
+    let days = train.len() as f64 / 24.0;
+    let options = controller_options(artifact, &plant, config);
+    let mut failed = None;
+    let tuning = climate_computer::tune(plant.water_limit.is_some(), days, |list| {
+        let strategies: Vec<Strategy> = list
+            .iter()
+            .map(|s| Strategy {
+                name: format!("LOOP tuning {s:?}"),
+                kind: Kind::Loop {
+                    margin_k: None,
+                    settings: Some(*s),
+                },
+                artifact: artifact.clone(),
+                switches: Vec::new(),
+            })
+            .collect();
+        let done = AtomicUsize::new(0);
+        match strategies::run_all(&strategies, &plant, train, options, config.threads, &done, || {}) {
+            Ok(trajs) => trajs
+                .iter()
+                .zip(list)
+                .map(|(t, s)| {
+                    let m = metrics::metrics(t, &train.hours_utc, &artifact.schedule, artifact.model.dt_s);
+                    Candidate {
+                        settings: *s,
+                        energy_mwh: m.total.energy_mwh,
+                        violation_hours: m.total.violation_hours,
+                        degree_minutes: m.total.degree_minutes_below,
+                    }
+                })
+                .collect(),
+            Err(e) => {
+                failed = Some(e);
+                list.iter()
+                    .map(|s| Candidate {
+                        settings: *s,
+                        energy_mwh: f64::INFINITY,
+                        violation_hours: usize::MAX,
+                        degree_minutes: f64::INFINITY,
+                    })
+                    .collect()
+            }
+        }
+    });
+    match failed {
+        Some(e) => Err(e.into()),
+        None => Ok(tuning),
+    }
 }
 
 /// Run the configured strategies over `weather`. `on_tick(done_steps,
@@ -194,12 +288,18 @@ pub fn simulate_strategies(
     if list.is_empty() {
         return Err(SimulateError::NoStrategies);
     }
+    let mut list = list;
+    for s in &mut list {
+        if let Kind::Loop { margin_k, settings } = &mut s.kind {
+            *settings = config.loop_settings.map(|tuned| LoopSettings {
+                margin_k: margin_k.unwrap_or(tuned.margin_k),
+                ..tuned
+            });
+        }
+    }
     let plant = build_plant(artifact, config)?;
     // The closed loop applies the heating only: no worst-case report.
-    let options = ControllerOptions {
-        physical_bounds: config.physical_bounds,
-        worst_case_report: false,
-    };
+    let options = controller_options(artifact, &plant, config);
     let done = AtomicUsize::new(0);
     let total = list.len() * weather.len();
     let trajectories = strategies::run_all(&list, &plant, &weather, options, config.threads, &done, || {

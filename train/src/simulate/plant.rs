@@ -36,7 +36,8 @@
 
 use ddrmpc_online::model::{DiscreteModel, AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 
-use crate::discretize::GreenhouseModel;
+use crate::discretize::{discretize, GreenhouseModel};
+use crate::rc::ContinuousModel;
 
 const KELVIN: f64 = 273.15;
 
@@ -138,6 +139,8 @@ pub enum PlantError {
     SampleTime { plant_s: f64, controller_s: f64 },
     #[error("the plant model is invalid: {0}")]
     Invalid(String),
+    #[error("--substep-s {substep_s}: the sub-step must divide the hour ({hour_s} s) into whole steps")]
+    Substep { substep_s: f64, hour_s: f64 },
 }
 
 impl StateMap {
@@ -226,25 +229,63 @@ impl StateMap {
 pub struct PlantStep {
     /// Heat the vents removed this hour [J].
     pub vented_j: f64,
+    /// Air temperature before the last venting [°C].
+    pub unvented_air_c: f64,
+    /// Heat the heater delivered [J] (less than asked where the boiler's
+    /// high limit held the water at its maximum).
+    pub delivered_j: f64,
+}
+
+/// One sub-step of the plant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SubStep {
+    /// Heat the vents removed [J].
+    pub vented_j: f64,
     /// Air temperature before venting [°C].
     pub unvented_air_c: f64,
+    /// Heating power delivered over the sub-step [W].
+    pub delivered_w: f64,
+}
+
+/// The boiler's high limit: the heated node (the pipe water) never ends a
+/// sub-step above `max_c`; the boiler delivers at most what keeps it there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WaterLimit {
+    pub node: usize,
+    pub max_c: f64,
 }
 
 /// The simulated greenhouse.
+///
+/// Sub-steps (ARCHITECTURE §8.1): the plant advances in `substeps_per_hour`
+/// steps of the exact ZOH of its continuous model at Δt / substeps, the
+/// hour's observed weather held over the hour, the vents and the boiler's
+/// high limit acting at every sub-step. Held inputs make the composition of
+/// the sub-steps equal to the hourly ZOH, so a strategy that holds its
+/// heating for the hour sees the same linear plant as with one step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plant {
+    /// The hourly model (the controllers' sample time).
     pub model: DiscreteModel,
+    /// The model of one sub-step (`model` itself with one sub-step per hour).
+    pub substep_model: DiscreteModel,
+    pub substeps_per_hour: usize,
     pub ventilation: Option<Ventilation>,
     pub ground_c: f64,
     pub map: StateMap,
     /// A plant with a radiative sky term (`plantlog::SkyTerm`): the column
     /// of B for the sky temperature, which follows the observed ambient and
-    /// cloud cover.
+    /// cloud cover (hourly plants only).
     pub sky_b: Option<Vec<f64>>,
     /// The controllers see the air temperature only and estimate the other
     /// nodes with their artifact's Kalman predictor, as the deployed
     /// controller does on `air_c` requests (false: the full state, mapped).
     pub observe_air_only: bool,
+    /// A pipe-heated plant's water limit.
+    pub water_limit: Option<WaterLimit>,
+    /// The controllers' continuous model (decisions inside the hour and the
+    /// climate computer's heating curve discretize it at their own step).
+    pub controller_continuous: Option<ContinuousModel>,
 }
 
 impl Plant {
@@ -269,21 +310,115 @@ impl Plant {
             StateMap::new(&model.states, capacities_j_per_k, controller_states)?
         };
         Ok(Plant {
+            substep_model: model.clone(),
+            substeps_per_hour: 1,
             model,
             ventilation,
             ground_c,
             map,
             sky_b: None,
             observe_air_only: false,
+            water_limit: None,
+            controller_continuous: None,
         })
+    }
+
+    /// Advance in sub-steps of `substep_s` (dividing the hour), the exact
+    /// ZOH of `continuous`, the plant's own continuous model.
+    pub fn with_substep(mut self, continuous: &ContinuousModel, substep_s: f64) -> Result<Plant, PlantError> {
+        let per_hour = self.model.dt_s / substep_s;
+        if !(substep_s.is_finite() && substep_s > 0.0) || (per_hour - per_hour.round()).abs() > 1e-9 || per_hour < 0.5 {
+            return Err(PlantError::Substep {
+                substep_s,
+                hour_s: self.model.dt_s,
+            });
+        }
+        if self.sky_b.is_some() && per_hour.round() as usize != 1 {
+            return Err(PlantError::Invalid(
+                "a plant with a sky term runs in hourly steps only".into(),
+            ));
+        }
+        if continuous.states != self.model.states {
+            return Err(PlantError::Invalid(
+                "the continuous model's states are not the plant's".into(),
+            ));
+        }
+        self.substeps_per_hour = per_hour.round() as usize;
+        self.substep_model = if self.substeps_per_hour == 1 {
+            self.model.clone()
+        } else {
+            discretize(continuous, substep_s)
+        };
+        Ok(self)
     }
 
     pub fn n_states(&self) -> usize {
         self.model.n_states()
     }
 
-    /// Advance `x_c` by one hour in place under heating `heating_w` and the
-    /// hour's observed solar and ambient, then vent.
+    /// Length of a sub-step [s].
+    pub fn substep_s(&self) -> f64 {
+        self.substep_model.dt_s
+    }
+
+    /// Advance `x_c` by one sub-step in place under `heating_w` (cut by the
+    /// water limit) and the hour's observed solar and ambient, then vent.
+    pub fn substep(
+        &self,
+        x_c: &mut [f64],
+        scratch: &mut Vec<f64>,
+        heating_w: f64,
+        ghi_w_m2: f64,
+        ambient_c: f64,
+        cloud_okta: f64,
+    ) -> SubStep {
+        let m = &self.substep_model;
+        let n = m.n_states();
+        let mut v = [0.0; 3];
+        v[V_SOLAR] = ghi_w_m2;
+        v[V_AMBIENT] = ambient_c;
+        v[V_GROUND] = self.ground_c;
+        scratch.clear();
+        for (a_row, bv_row) in m.a.iter().zip(&m.b_v).take(n) {
+            let ax: f64 = a_row.iter().zip(x_c.iter()).map(|(a, x)| a * x).sum();
+            let bv: f64 = bv_row.iter().zip(&v).map(|(b, v)| b * v).sum();
+            scratch.push(ax + bv);
+        }
+        if let Some(sky) = &self.sky_b {
+            let t_sky = sky_temp_c(ambient_c, cloud_okta);
+            for (x, b) in scratch.iter_mut().zip(sky) {
+                *x += b * t_sky;
+            }
+        }
+        let mut delivered_w = heating_w;
+        if let Some(lim) = self.water_limit {
+            let gain = m.b_u[lim.node];
+            if gain > 0.0 {
+                let cap_w = ((lim.max_c - scratch[lim.node]) / gain).max(0.0);
+                delivered_w = delivered_w.min(cap_w);
+            }
+        }
+        for (x, bu) in scratch.iter_mut().zip(&m.b_u) {
+            *x += bu * delivered_w;
+        }
+        x_c.copy_from_slice(scratch);
+        let unvented_air_c = x_c[AIR];
+        let vented_j = match &self.ventilation {
+            Some(vent) => {
+                let out = vent.apply(x_c[AIR], ambient_c, m.dt_s);
+                x_c[AIR] = out.air_c;
+                out.removed_j
+            }
+            None => 0.0,
+        };
+        SubStep {
+            vented_j,
+            unvented_air_c,
+            delivered_w,
+        }
+    }
+
+    /// Advance `x_c` by one hour (all sub-steps) under a constant `heating_w`.
     pub fn step(
         &self,
         x_c: &mut [f64],
@@ -293,38 +428,18 @@ impl Plant {
         ambient_c: f64,
         cloud_okta: f64,
     ) -> PlantStep {
-        let n = self.n_states();
-        let mut v = [0.0; 3];
-        v[V_SOLAR] = ghi_w_m2;
-        v[V_AMBIENT] = ambient_c;
-        v[V_GROUND] = self.ground_c;
-        scratch.clear();
-        let m = &self.model;
-        for ((a_row, bv_row), bu) in m.a.iter().zip(&m.b_v).zip(&m.b_u).take(n) {
-            let ax: f64 = a_row.iter().zip(x_c.iter()).map(|(a, x)| a * x).sum();
-            let bv: f64 = bv_row.iter().zip(&v).map(|(b, v)| b * v).sum();
-            scratch.push(ax + bu * heating_w + bv);
-        }
-        if let Some(sky) = &self.sky_b {
-            let t_sky = sky_temp_c(ambient_c, cloud_okta);
-            for (x, b) in scratch.iter_mut().zip(sky) {
-                *x += b * t_sky;
-            }
-        }
-        x_c.copy_from_slice(scratch);
-        let unvented_air_c = x_c[AIR];
-        let vented_j = match &self.ventilation {
-            Some(vent) => {
-                let out = vent.apply(x_c[AIR], ambient_c, self.model.dt_s);
-                x_c[AIR] = out.air_c;
-                out.removed_j
-            }
-            None => 0.0,
+        let mut out = PlantStep {
+            vented_j: 0.0,
+            unvented_air_c: x_c[AIR],
+            delivered_j: 0.0,
         };
-        PlantStep {
-            vented_j,
-            unvented_air_c,
+        for _ in 0..self.substeps_per_hour {
+            let s = self.substep(x_c, scratch, heating_w, ghi_w_m2, ambient_c, cloud_okta);
+            out.vented_j += s.vented_j;
+            out.unvented_air_c = s.unvented_air_c;
+            out.delivered_j += s.delivered_w * self.substep_s();
         }
+        out
     }
 
     /// The controller's view of the plant state.

@@ -65,10 +65,13 @@ mod tests {
     }
 
     #[test]
-    fn a_pipe_gets_nothing() {
-        // The test harness captures stderr (not a terminal): the bar is hidden.
-        if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-            assert!(Progress::stderr(2, 10).bar.is_hidden());
-        }
+    fn the_bar_is_hidden_exactly_when_stderr_is_not_a_terminal() {
+        // The harness's capture does not change fd 2: under CI (a pipe) this
+        // checks the hidden side, run from a terminal the drawn side.
+        let terminal = std::io::IsTerminal::is_terminal(&std::io::stderr());
+        let p = Progress::stderr(2, 10);
+        assert_eq!(p.bar.is_hidden(), !terminal, "stderr is a terminal: {terminal}");
+        // A hidden target stays hidden wherever the test runs.
+        assert!(Progress::with_target(2, 10, ProgressDrawTarget::hidden()).bar.is_hidden());
     }
 }

@@ -22,8 +22,11 @@ use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::step::{Controller, ControllerOptions, Mode, StepError, StepInput};
 use ddrmpc_online::time::HOUR_S;
 
+use super::climate_computer::{ClimateComputer, HeatingCurve, LoopSettings, PipeLoop};
 use super::data::EvalWeather;
+use super::metrics::VIOLATION_TOL_K;
 use super::plant::Plant;
+use crate::discretize::discretize;
 use crate::calibrate::theta_for;
 
 /// RBC heating power C [W] (the paper's 60 kW).
@@ -56,6 +59,11 @@ pub fn needs_regimes(name: &str) -> bool {
     StrategyId::parse(name).is_some_and(StrategyId::needs_regimes)
 }
 
+/// The climate computer's loops, which need the training season's tuning.
+pub fn needs_loop_tuning(name: &str) -> bool {
+    matches!(StrategyId::parse(name), Some(StrategyId::Loop { .. }))
+}
+
 /// Strategies that need the daily-calibration artifact.
 pub fn needs_wide(name: &str) -> bool {
     StrategyId::parse(name).is_some_and(StrategyId::needs_wide)
@@ -70,7 +78,21 @@ pub enum Kind {
     RuleBased { heating_w: f64, delta_k: f64 },
     /// The online controller in `mode` on the forecast archive.
     Mpc(Mode),
+    /// The climate computer's loop (`LOOP`, `LOOP_m<margin>`): deciding at
+    /// every plant sub-step; `settings` are the training season's tuning,
+    /// filled in by [`super::simulate_strategies`] (`margin_k`: the sweep's
+    /// margin instead of the tuned one).
+    Loop {
+        margin_k: Option<f64>,
+        settings: Option<LoopSettings>,
+    },
+    /// Perfect information deciding every `decision_s` with the floor at
+    /// every decision step (`PB_sub`).
+    PerfectSub { decision_s: f64 },
 }
+
+/// PB_sub's decision step [s].
+pub const PB_SUB_DECISION_S: f64 = 300.0;
 
 #[derive(Debug, Clone)]
 pub struct Strategy {
@@ -93,6 +115,10 @@ pub enum StrategyError {
     Theta { set: &'static str, reason: String },
     #[error("strategy {name}: cannot build the controller: {source}")]
     Controller { name: String, source: StepError },
+    #[error("strategy {0}: the climate computer's loop is tuned on the training season, which this run was not given")]
+    LoopUntuned(String),
+    #[error("strategy {name}: {why}")]
+    Substep { name: String, why: String },
 }
 
 fn retheta(set: &mut SvcSet, name: &'static str, epsilon: f64) -> Result<(), StrategyError> {
@@ -171,6 +197,19 @@ pub fn strategies(
                 }),
                 artifact,
             ),
+            StrategyId::Loop { margin_ck } => mk(
+                Kind::Loop {
+                    margin_k: margin_ck.map(|c| f64::from(c) / 100.0),
+                    settings: None,
+                },
+                artifact,
+            ),
+            StrategyId::PbSub => mk(
+                Kind::PerfectSub {
+                    decision_s: PB_SUB_DECISION_S,
+                },
+                artifact,
+            ),
             StrategyId::Ddrmpc { family, point } => {
                 let kind = Kind::Mpc(family.mode());
                 match point {
@@ -193,6 +232,12 @@ pub struct Trajectory {
     pub heating_w: Vec<f64>,
     /// Air temperature x_{t+1}[air] after venting [°C].
     pub air_c: Vec<f64>,
+    /// Degree-minutes below the floor over the hour's sub-steps [K·min]
+    /// (each sub-step's end against the floor in force then, deficits over
+    /// the violation tolerance only).
+    pub degree_min_below: Vec<f64>,
+    /// Lowest air temperature at the hour's sub-steps less the floor then [K].
+    pub min_margin_k: Vec<f64>,
     /// Heat vented during [t, t+1) [J].
     pub vented_j: Vec<f64>,
     /// `optimal` | `soft` | `fallback` (MPC), `rule` (RBC).
@@ -203,7 +248,46 @@ pub struct Trajectory {
     pub final_state_c: Vec<f64>,
 }
 
-/// Run `strategy` over every hour of `weather`; `done` counts finished steps.
+/// The artifact of a controller deciding every `decision_s` inside the hour:
+/// the controllers' continuous model discretized at that step, the horizon
+/// the same length of time (H hours).
+pub fn substep_artifact(artifact: &Artifact, plant: &Plant, decision_s: f64) -> Result<Artifact, String> {
+    let continuous = plant
+        .controller_continuous
+        .as_ref()
+        .ok_or("the plant carries no continuous model of the controllers (a custom plant runs hourly strategies only)")?;
+    let per_hour = artifact.model.dt_s / decision_s;
+    let sub = plant.substep_s();
+    let ratio = decision_s / sub;
+    if per_hour < 1.0 || (per_hour - per_hour.round()).abs() > 1e-9 || (ratio - ratio.round()).abs() > 1e-9 {
+        return Err(format!(
+            "a decision step of {decision_s} s must divide the hour and be a whole number of plant sub-steps ({sub} s)"
+        ));
+    }
+    let mut a = artifact.clone();
+    a.model = discretize(continuous, decision_s);
+    a.model.states.clone_from(&artifact.model.states);
+    a.dt_s = decision_s;
+    a.horizon = artifact.horizon * per_hour.round() as usize;
+    Ok(a)
+}
+
+/// Per hour: what the plant did over its sub-steps.
+#[derive(Debug, Clone, Copy, Default)]
+struct HourTally {
+    delivered_j: f64,
+    vented_j: f64,
+    degree_min: f64,
+    min_margin_k: f64,
+}
+
+/// Run `strategy` over every hour of `weather`; `done` counts finished hours.
+///
+/// Hourly strategies decide at the start of each hour and hold the heating
+/// for its sub-steps; `LOOP` decides at every sub-step, `PB_sub` at every
+/// `decision_s`. Every sub-step's air is checked against the floor in force
+/// at its end (degree-minutes); the hour's end is the checked hour of the
+/// paper's metrics.
 pub fn run_strategy(
     strategy: &Strategy,
     plant: &Plant,
@@ -214,11 +298,22 @@ pub fn run_strategy(
     let artifact = &*strategy.artifact;
     let schedule: &Schedule = &artifact.schedule;
     let h = weather.horizon;
+    let sub_err = |why: String| StrategyError::Substep {
+        name: strategy.name.clone(),
+        why,
+    };
+    let sub_artifact = match &strategy.kind {
+        Kind::PerfectSub { decision_s } => Some(substep_artifact(artifact, plant, *decision_s).map_err(sub_err)?),
+        _ => None,
+    };
     let build = |artifact: &Artifact| {
         match &strategy.kind {
             Kind::PerfectForecast => Some(Controller::new(artifact, Mode::Cempc, options)),
+            Kind::PerfectSub { .. } => sub_artifact
+                .as_ref()
+                .map(|a| Controller::new(a, Mode::Cempc, options)),
             Kind::Mpc(mode) => Some(Controller::new(artifact, *mode, options)),
-            Kind::RuleBased { .. } => None,
+            Kind::RuleBased { .. } | Kind::Loop { .. } => None,
         }
         .transpose()
         .map_err(|source| StrategyError::Controller {
@@ -227,10 +322,17 @@ pub fn run_strategy(
         })
     };
     let mut controller = build(artifact)?;
+    let mut climate = match &strategy.kind {
+        Kind::Loop { settings, .. } => {
+            let settings = settings.ok_or_else(|| StrategyError::LoopUntuned(strategy.name.clone()))?;
+            Some(climate_computer(settings, artifact, plant).map_err(sub_err)?)
+        }
+        _ => None,
+    };
     let mut estimator = StateEstimator::new(artifact);
     let mut estimator_artifact = strategy.artifact.clone();
     let mut next_switch = 0;
-    if let Some(c) = &controller {
+    if let (Some(c), false) = (&controller, sub_artifact.is_some()) {
         if c.horizon() != h {
             return Err(StrategyError::Controller {
                 name: strategy.name.clone(),
@@ -247,15 +349,20 @@ pub fn run_strategy(
         name: strategy.name.clone(),
         heating_w: Vec::with_capacity(n),
         air_c: Vec::with_capacity(n),
+        degree_min_below: Vec::with_capacity(n),
+        min_margin_k: Vec::with_capacity(n),
         vented_j: Vec::with_capacity(n),
         status: Vec::with_capacity(n),
         step_ms: Vec::with_capacity(n),
         final_state_c: Vec::new(),
     };
-    let mut x = vec![INITIAL_TEMP_C; plant.n_states()];
+    let mut x = initial_state(plant, artifact.site.ground_c, weather.ambient_c.first().copied());
     let mut xc = vec![0.0; plant.map.n_controller()];
     let mut floors = vec![0.0; h];
     let mut scratch = Vec::with_capacity(x.len());
+    let substeps = plant.substeps_per_hour;
+    let sub_s = plant.substep_s();
+    let mut sub_plan = SubPlan::new(sub_artifact.as_ref(), sub_s);
     for i in 0..n {
         let t = weather.hours_utc[i];
         let mut switched = None;
@@ -284,11 +391,13 @@ pub fn run_strategy(
         }
         let leads = weather.lead_range(i);
         let start = Instant::now();
-        let (heating_w, status) = match (&strategy.kind, controller.as_mut()) {
+        let (hour_heating_w, status) = match (&strategy.kind, controller.as_mut()) {
             (Kind::RuleBased { heating_w, delta_k }, _) => {
                 let on = xc[AIR] <= schedule.floor_c(t) + delta_k;
                 (if on { *heating_w } else { 0.0 }, "rule")
             }
+            (Kind::Loop { .. }, _) => (0.0, "loop"),
+            (Kind::PerfectSub { .. }, _) => (0.0, "optimal"),
             (kind, Some(c)) => {
                 let (amb, sol) = if matches!(kind, Kind::PerfectForecast) {
                     (&weather.true_ambient_c[leads.clone()], &weather.true_solar_w_m2[leads])
@@ -307,9 +416,54 @@ pub fn run_strategy(
                 });
                 (out.heating_w, out.status.as_str())
             }
-            (_, None) => unreachable!("every non-rule strategy has a controller"),
+            (_, None) => unreachable!("every MPC strategy has a controller"),
         };
-        let step_ms = start.elapsed().as_secs_f64() * 1e3;
+        let mut status = status;
+        if !matches!(strategy.kind, Kind::PerfectSub { .. } | Kind::Loop { .. }) {
+            traj.step_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+        let mut tally = HourTally {
+            min_margin_k: f64::INFINITY,
+            ..HourTally::default()
+        };
+        let loop_started = Instant::now();
+        for k in 0..substeps {
+            let tau = t + (k as f64 * sub_s).round() as i64;
+            let heating_w = match (&strategy.kind, climate.as_mut(), controller.as_mut()) {
+                (Kind::Loop { .. }, Some(cc), _) => {
+                    let water = plant.water_limit.map(|w| x[w.node]);
+                    cc.control(tau, sub_s, x[AIR], water, weather.ambient_c[i])
+                }
+                (Kind::PerfectSub { .. }, _, Some(c)) => {
+                    let (u, st) = sub_plan.decide(c, k, tau, plant, &x, &mut xc, weather, i, schedule, &mut traj.step_ms);
+                    if st != "optimal" {
+                        status = st;
+                    }
+                    u
+                }
+                _ => hour_heating_w,
+            };
+            let s = plant.substep(
+                &mut x,
+                &mut scratch,
+                heating_w,
+                weather.ghi_w_m2[i],
+                weather.ambient_c[i],
+                weather.cloud_okta[i],
+            );
+            tally.delivered_j += s.delivered_w * sub_s;
+            tally.vented_j += s.vented_j;
+            let end = t + ((k + 1) as f64 * sub_s).round() as i64;
+            let margin = x[AIR] - schedule.floor_c(end);
+            tally.min_margin_k = tally.min_margin_k.min(margin);
+            if -margin > VIOLATION_TOL_K {
+                tally.degree_min -= margin * sub_s / 60.0;
+            }
+        }
+        if matches!(strategy.kind, Kind::Loop { .. }) {
+            traj.step_ms.push(loop_started.elapsed().as_secs_f64() * 1e3 / substeps as f64);
+        }
+        let heating_w = tally.delivered_j / HOUR_S as f64;
         if let Some(prior_c) = &prior_c {
             // What the deployed controller records: the lead-0 weather it planned with.
             let lead0 = weather.lead_range(i).start;
@@ -324,23 +478,133 @@ pub fn run_strategy(
             v[V_GROUND] = estimator_artifact.site.ground_c;
             estimator.record(t, prior_c, xc[AIR], heating_w, v);
         }
-        let s = plant.step(
-            &mut x,
-            &mut scratch,
-            heating_w,
-            weather.ghi_w_m2[i],
-            weather.ambient_c[i],
-            weather.cloud_okta[i],
-        );
         traj.heating_w.push(heating_w);
         traj.air_c.push(x[AIR]);
-        traj.vented_j.push(s.vented_j);
+        traj.degree_min_below.push(tally.degree_min);
+        traj.min_margin_k.push(tally.min_margin_k);
+        traj.vented_j.push(tally.vented_j);
         traj.status.push(status);
-        traj.step_ms.push(step_ms);
         done.fetch_add(1, Ordering::Relaxed);
     }
     traj.final_state_c = x;
     Ok(traj)
+}
+
+/// The state at the start of the season: every node at [`INITIAL_TEMP_C`];
+/// a pipe rail's water at the heating curve's temperature for that air at
+/// the first hour's outside temperature (a boiler that has been running,
+/// not a cold rail), within [`INITIAL_TEMP_C`, its limit].
+pub fn initial_state(plant: &Plant, ground_c: f64, first_ambient_c: Option<f64>) -> Vec<f64> {
+    let mut x = vec![INITIAL_TEMP_C; plant.n_states()];
+    if let (Some(lim), Some(cont), Some(out)) = (plant.water_limit, &plant.controller_continuous, first_ambient_c) {
+        if let Some(pipe) = cont.states.iter().position(|s| s == crate::rc::PIPE_NODE) {
+            let curve = HeatingCurve::from_model(cont, pipe, ground_c);
+            x[lim.node] = curve.water_c(INITIAL_TEMP_C, out).clamp(INITIAL_TEMP_C, lim.max_c);
+        }
+    }
+    x
+}
+
+/// The floor a decision step ending at `end_utc` must hold: the higher of
+/// the floor in force just before its end and the one from its end on, so
+/// that every sub-step inside it is covered (the floors change on the hour).
+pub fn step_floor_c(schedule: &Schedule, end_utc: i64) -> f64 {
+    schedule.floor_c(end_utc).max(schedule.floor_c(end_utc - 1))
+}
+
+/// The climate computer for `plant` with the artifact's schedule and heater.
+fn climate_computer(settings: LoopSettings, artifact: &Artifact, plant: &Plant) -> Result<ClimateComputer, String> {
+    let pipe = match (plant.water_limit, settings.water) {
+        (None, None) => None,
+        (Some(lim), Some(_)) => {
+            let continuous = plant
+                .controller_continuous
+                .as_ref()
+                .ok_or("a pipe plant needs the controllers' continuous model for the heating curve")?;
+            Some(PipeLoop {
+                node: lim.node,
+                max_water_c: lim.max_c,
+                curve: HeatingCurve::from_model(continuous, lim.node, artifact.site.ground_c),
+            })
+        }
+        (Some(_), None) => return Err("the loop has no water loop but the plant is pipe-heated".into()),
+        (None, Some(_)) => return Err("the loop has a water loop but the plant has no pipe".into()),
+    };
+    Ok(ClimateComputer::new(
+        settings,
+        artifact.schedule.clone(),
+        artifact.u_max_w,
+        pipe,
+    ))
+}
+
+/// PB_sub's plan inside the hour: a decision every `every` sub-steps.
+struct SubPlan {
+    every: usize,
+    h: usize,
+    per_hour: usize,
+    heating_w: f64,
+    ambient: Vec<f64>,
+    solar: Vec<f64>,
+    floors: Vec<f64>,
+    decision_s: f64,
+}
+
+impl SubPlan {
+    fn new(artifact: Option<&Artifact>, sub_s: f64) -> SubPlan {
+        let (h, decision_s) = artifact.map_or((0, sub_s), |a| (a.horizon, a.model.dt_s));
+        SubPlan {
+            every: ((decision_s / sub_s).round() as usize).max(1),
+            h,
+            per_hour: (HOUR_S as f64 / decision_s).round() as usize,
+            heating_w: 0.0,
+            ambient: vec![0.0; h],
+            solar: vec![0.0; h],
+            floors: vec![0.0; h],
+            decision_s,
+        }
+    }
+
+    /// At sub-step `k` of hour `i`: a new decision every `every` sub-steps on
+    /// the observed weather held per hour, the floors at every decision step.
+    #[allow(clippy::too_many_arguments)]
+    fn decide(
+        &mut self,
+        c: &mut Controller,
+        k: usize,
+        tau: i64,
+        plant: &Plant,
+        x: &[f64],
+        xc: &mut [f64],
+        weather: &EvalWeather,
+        i: usize,
+        schedule: &Schedule,
+        step_ms: &mut Vec<f64>,
+    ) -> (f64, &'static str) {
+        if k % self.every != 0 {
+            return (self.heating_w, "optimal");
+        }
+        let j0 = k / self.every;
+        let last = weather.len() - 1;
+        for m in 0..self.h {
+            let hour = (i + (j0 + m) / self.per_hour).min(last);
+            self.ambient[m] = weather.ambient_c[hour];
+            self.solar[m] = weather.ghi_w_m2[hour];
+            self.floors[m] = step_floor_c(schedule, tau + ((m + 1) as f64 * self.decision_s).round() as i64);
+        }
+        plant.controller_state(x, xc);
+        let start = Instant::now();
+        let out = c.step(&StepInput {
+            time_utc: tau,
+            x0_c: xc,
+            forecast_ambient_c: &self.ambient,
+            forecast_solar_w_m2: &self.solar,
+            floors_c: &self.floors,
+        });
+        step_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        self.heating_w = out.heating_w;
+        (out.heating_w, out.status.as_str())
+    }
 }
 
 /// Run all strategies on up to `threads` worker threads; results in input order.
@@ -458,7 +722,7 @@ mod tests {
     #[test]
     fn names_are_the_summary_keys() {
         let n = all_names();
-        assert_eq!(n.len(), 30);
+        assert_eq!(n.len(), 40);
         assert_eq!(n[3], "RMPC_0");
         assert_eq!(n[9], "RMPC_6");
         assert_eq!(n[14], "DDRMPC_wide");
@@ -474,7 +738,7 @@ mod tests {
         assert_eq!(n.iter().filter(|s| needs_regimes(s)).count(), 5);
         let d = default_names();
         let without_regimes: Vec<&String> = d.iter().filter(|s| !needs_regimes(s)).collect();
-        assert_eq!(without_regimes.len(), 16, "{d:?}");
+        assert_eq!(without_regimes.len(), 26, "{d:?}");
         assert!(d.contains(&"DDRMPC".to_string()) && d.contains(&"DDRMPC_lcs_wide".to_string()));
         assert!(d
             .iter()

@@ -7,6 +7,8 @@ use std::fmt;
 
 use ddrmpc_online::step::Mode;
 
+use super::climate_computer::{margin_name, LOOP_MARGINS_K};
+
 /// The DDRMPC frontier (ARCHITECTURE §8): ε besides the artifact's own, and
 /// the suffix of its name.
 pub const FRONTIER_EPSILONS: [(f64, &str); 3] = [(0.10, "e10"), (0.20, "e20"), (0.30, "e30")];
@@ -80,6 +82,13 @@ pub enum StrategyId {
         family: SetFamily,
         point: FrontierPoint,
     },
+    /// The climate computer's loop: `LOOP` (tuned margin, `None`) or
+    /// `LOOP_m<margin>` (the sweep, margin in hundredths of a kelvin).
+    Loop {
+        margin_ck: Option<u32>,
+    },
+    /// Perfect information deciding inside the hour (`PB_sub`).
+    PbSub,
 }
 
 impl StrategyId {
@@ -101,6 +110,15 @@ impl StrategyId {
                 point: FrontierPoint::Wide,
             });
         }
+        v.push(StrategyId::PbSub);
+        v.push(StrategyId::Loop { margin_ck: None });
+        v.extend(
+            LOOP_MARGINS_K
+                .iter()
+                .map(|m| StrategyId::Loop {
+                    margin_ck: Some((m * 100.0).round() as u32),
+                }),
+        );
         v
     }
 
@@ -144,6 +162,15 @@ impl StrategyId {
         if let Some(omega) = name.strip_prefix("RMPC_").and_then(|o| o.parse::<u32>().ok()) {
             return Some(StrategyId::Rmpc { omega });
         }
+        if let Some(m) = name.strip_prefix("LOOP_m").and_then(|m| m.parse::<f64>().ok()) {
+            let ck = (m * 100.0).round();
+            if m.is_finite() && (0.0..=1000.0).contains(&ck) && margin_name(ck / 100.0) == name {
+                return Some(StrategyId::Loop {
+                    margin_ck: Some(ck as u32),
+                });
+            }
+            return None;
+        }
         StrategyId::all().into_iter().find(|s| s.to_string() == name)
     }
 }
@@ -155,6 +182,9 @@ impl fmt::Display for StrategyId {
             StrategyId::Rbc => f.write_str("RBC"),
             StrategyId::Cempc => f.write_str("CEMPC"),
             StrategyId::Rmpc { omega } => write!(f, "RMPC_{omega}"),
+            StrategyId::PbSub => f.write_str("PB_sub"),
+            StrategyId::Loop { margin_ck: None } => f.write_str("LOOP"),
+            StrategyId::Loop { margin_ck: Some(ck) } => f.write_str(&margin_name(f64::from(*ck) / 100.0)),
             StrategyId::Ddrmpc { family, point } => {
                 f.write_str(family.prefix())?;
                 match point {
@@ -180,7 +210,12 @@ mod tests {
     #[test]
     fn names_round_trip_and_keep_the_report_order() {
         let names: Vec<String> = StrategyId::all().iter().map(ToString::to_string).collect();
-        assert_eq!(names.len(), 30);
+        assert_eq!(names.len(), 40);
+        assert_eq!(&names[30..33], ["PB_sub", "LOOP", "LOOP_m0.00"]);
+        assert_eq!(names[39], "LOOP_m1.50");
+        assert_eq!(StrategyId::parse("LOOP_m0.30"), Some(StrategyId::Loop { margin_ck: Some(30) }));
+        assert_eq!(StrategyId::parse("LOOP_m0.3"), None, "one spelling per margin");
+        assert_eq!(StrategyId::parse("LOOP_m-1.00"), None);
         assert_eq!(&names[..4], ["PB", "RBC", "CEMPC", "RMPC_0"]);
         assert_eq!(names[10], "DDRMPC");
         assert_eq!(
@@ -200,7 +235,7 @@ mod tests {
             .filter(|s| s.is_default())
             .map(|s| s.to_string())
             .collect();
-        assert_eq!(default.len(), 21);
+        assert_eq!(default.len(), 31);
         assert!(default.contains(&"DDRMPC".to_string()) && !default.contains(&"DDRMPC_e10".to_string()));
         assert!(StrategyId::parse("DDRMPC_lead_wide").unwrap().needs_wide());
         assert!(StrategyId::parse("DDRMPC_reg_e20").unwrap().needs_regimes());

@@ -18,6 +18,9 @@ mod validate;
 
 use validate::{validate, RawSpec};
 
+/// `data/greenhouse-pipes.toml`: the same greenhouse heated by a pipe rail.
+pub const PIPES_SPEC_RELATIVE: &str = "data/greenhouse-pipes.toml";
+
 /// Transmitted-solar fractions to floor and air must add up to one within this.
 const FRACTION_SUM_TOL: f64 = 1e-9;
 
@@ -133,10 +136,106 @@ pub struct Solar {
     pub to_air_fraction: f64,
 }
 
+/// How the heat reaches the greenhouse (ARCHITECTURE §2.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HeaterKind {
+    /// An air heater: `max_power_w` straight into the air node.
+    #[default]
+    Air,
+    /// A boiler heating the water of a pipe rail (a fifth node, `[heater.pipe]`),
+    /// which gives its heat to the air by convection and to the air (canopy),
+    /// floor and cover by radiation.
+    Pipe,
+}
+
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Heater {
+    /// `air` (default) or `pipe`.
+    #[serde(default)]
+    pub kind: HeaterKind,
+    /// Air heater: power into the air. Pipe: the boiler's power into the water.
     pub max_power_w: f64,
+    /// The pipe rail, required with `kind = "pipe"`.
+    pub pipe: Option<PipeRail>,
+}
+
+/// A hot-water heating rail (ARCHITECTURE §2.1): steel tubes filled with
+/// water, laid along the floor. Its heat exchange is linearised around an
+/// operating point (the secant through zero of the nonlinear laws at
+/// `operating_pipe_c` against `operating_air_c`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PipeRail {
+    pub outer_diameter_m: f64,
+    pub wall_thickness_m: f64,
+    /// Metres of tube per m² of floor.
+    pub length_per_floor_m2: f64,
+    pub water_density_kg_per_m3: f64,
+    pub water_specific_heat_j_per_kgk: f64,
+    pub steel_density_kg_per_m3: f64,
+    pub steel_specific_heat_j_per_kgk: f64,
+    /// Long-wave emissivity of the painted tube.
+    pub emissivity: f64,
+    /// Long-wave emissivity of what the tube sees (canopy, floor, cover).
+    pub receiver_emissivity: f64,
+    /// Of the tube's long-wave exchange, the share to the canopy (lumped
+    /// with the air node), to the floor and to the cover (roof and walls, by area).
+    pub radiation_to_air_fraction: f64,
+    pub radiation_to_floor_fraction: f64,
+    pub radiation_to_cover_fraction: f64,
+    /// Linearisation point: water and air temperatures [°C].
+    pub operating_pipe_c: f64,
+    pub operating_air_c: f64,
+    /// The boiler's high limit: the water never exceeds it [°C].
+    pub max_water_c: f64,
+    /// Design condition the rail must carry at `max_water_c` in steady state:
+    /// this air temperature at this outside temperature, no sun [°C].
+    pub design_air_c: f64,
+    pub design_outside_c: f64,
+}
+
+/// Natural convection of a horizontal heating pipe to air, De Zwart (1996)
+/// as used by Vanthoor (2011): 1.99 |ΔT|^0.32 W per m² of tube surface and K.
+pub const PIPE_CONVECTION_COEFF: f64 = 1.99;
+pub const PIPE_CONVECTION_EXPONENT: f64 = 0.32;
+/// Stefan–Boltzmann constant [W/m²K⁴].
+pub const STEFAN_BOLTZMANN: f64 = 5.670_374_419e-8;
+
+impl PipeRail {
+    /// Tube surface per m² of floor [m²/m²]: π φ l.
+    pub fn surface_per_floor_m2(&self) -> f64 {
+        std::f64::consts::PI * self.outer_diameter_m * self.length_per_floor_m2
+    }
+
+    /// Heat capacity of water and steel per m² of floor [J/K per m²].
+    pub fn capacity_per_floor_m2(&self) -> f64 {
+        let outer = self.outer_diameter_m;
+        let inner = outer - 2.0 * self.wall_thickness_m;
+        let quarter_pi = std::f64::consts::FRAC_PI_4;
+        let water = quarter_pi * inner * inner * self.water_density_kg_per_m3 * self.water_specific_heat_j_per_kgk;
+        let steel = quarter_pi
+            * (outer * outer - inner * inner)
+            * self.steel_density_kg_per_m3
+            * self.steel_specific_heat_j_per_kgk;
+        (water + steel) * self.length_per_floor_m2
+    }
+
+    /// Convective coefficient at the operating point [W/m²K of tube surface]:
+    /// the secant 1.99 ΔT^0.32 (De Zwart 1996).
+    pub fn convection_w_per_m2k(&self) -> f64 {
+        let dt = (self.operating_pipe_c - self.operating_air_c).abs();
+        PIPE_CONVECTION_COEFF * dt.powf(PIPE_CONVECTION_EXPONENT)
+    }
+
+    /// Radiative coefficient at the operating point [W/m²K of tube surface]:
+    /// ε_p ε_r σ (T_p² + T_a²)(T_p + T_a), the secant of ε_p ε_r σ (T_p⁴ − T_a⁴).
+    pub fn radiation_w_per_m2k(&self) -> f64 {
+        let tp = self.operating_pipe_c + 273.15;
+        let ta = self.operating_air_c + 273.15;
+        self.emissivity * self.receiver_emissivity * STEFAN_BOLTZMANN * (tp * tp + ta * ta) * (tp + ta)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]

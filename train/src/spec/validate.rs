@@ -111,6 +111,86 @@ impl Checker<'_> {
         self.layers("floor", &e.layers)
     }
 
+    fn heater(&self, h: &Heater) -> Result<(), SpecError> {
+        let p = match (h.kind, &h.pipe) {
+            (HeaterKind::Air, None) => return Ok(()),
+            (HeaterKind::Air, Some(_)) => {
+                return Err(self.missing(
+                    "heater.kind",
+                    "a [heater.pipe] table needs kind = \"pipe\" (the default kind is \"air\")",
+                ))
+            }
+            (HeaterKind::Pipe, None) => {
+                return Err(self.missing(
+                    "heater.pipe",
+                    "kind = \"pipe\" needs the rail: diameter, length per m² of floor, water and steel",
+                ))
+            }
+            (HeaterKind::Pipe, Some(p)) => p,
+        };
+        let key = |f: &str| format!("heater.pipe.{f}");
+        self.positive(&key("outer_diameter_m"), p.outer_diameter_m)?;
+        self.positive(&key("wall_thickness_m"), p.wall_thickness_m)?;
+        if 2.0 * p.wall_thickness_m >= p.outer_diameter_m {
+            return Err(self.invalid(
+                key("wall_thickness_m"),
+                p.wall_thickness_m,
+                format!("leaves no bore in a tube of outer diameter {} m", p.outer_diameter_m),
+            ));
+        }
+        self.positive(&key("length_per_floor_m2"), p.length_per_floor_m2)?;
+        self.positive(&key("water_density_kg_per_m3"), p.water_density_kg_per_m3)?;
+        self.positive(&key("water_specific_heat_j_per_kgk"), p.water_specific_heat_j_per_kgk)?;
+        self.positive(&key("steel_density_kg_per_m3"), p.steel_density_kg_per_m3)?;
+        self.positive(&key("steel_specific_heat_j_per_kgk"), p.steel_specific_heat_j_per_kgk)?;
+        self.fraction(&key("emissivity"), p.emissivity)?;
+        self.fraction(&key("receiver_emissivity"), p.receiver_emissivity)?;
+        self.fraction(&key("radiation_to_air_fraction"), p.radiation_to_air_fraction)?;
+        self.fraction(&key("radiation_to_floor_fraction"), p.radiation_to_floor_fraction)?;
+        self.fraction(&key("radiation_to_cover_fraction"), p.radiation_to_cover_fraction)?;
+        let split = p.radiation_to_air_fraction + p.radiation_to_floor_fraction + p.radiation_to_cover_fraction;
+        if (split - 1.0).abs() > FRACTION_SUM_TOL {
+            return Err(self.invalid(
+                key("radiation_to_cover_fraction"),
+                p.radiation_to_cover_fraction,
+                format!("the radiation fractions to air, floor and cover add up to {split}, must be 1"),
+            ));
+        }
+        self.finite(&key("operating_air_c"), p.operating_air_c)?;
+        self.finite(&key("operating_pipe_c"), p.operating_pipe_c)?;
+        if p.operating_pipe_c <= p.operating_air_c {
+            return Err(self.invalid(
+                key("operating_pipe_c"),
+                p.operating_pipe_c,
+                format!("must lie above operating_air_c = {} (the rail heats)", p.operating_air_c),
+            ));
+        }
+        self.finite(&key("max_water_c"), p.max_water_c)?;
+        if !(p.max_water_c > p.operating_pipe_c && p.max_water_c <= 110.0) {
+            return Err(self.invalid(
+                key("max_water_c"),
+                p.max_water_c,
+                format!(
+                    "must lie above operating_pipe_c = {} and at most 110 °C (an open heating circuit)",
+                    p.operating_pipe_c
+                ),
+            ));
+        }
+        self.finite(&key("design_air_c"), p.design_air_c)?;
+        self.finite(&key("design_outside_c"), p.design_outside_c)?;
+        if p.design_outside_c >= p.design_air_c || p.design_air_c >= p.max_water_c {
+            return Err(self.invalid(
+                key("design_air_c"),
+                p.design_air_c,
+                format!(
+                    "must lie between design_outside_c = {} and max_water_c = {}",
+                    p.design_outside_c, p.max_water_c
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     fn missing(&self, key: &str, why: &'static str) -> SpecError {
         SpecError::Missing {
             origin: self.origin.to_string(),
@@ -168,6 +248,7 @@ pub(super) fn validate(raw: RawSpec, origin: &str) -> Result<GreenhouseSpec, Spe
     }
 
     c.positive("heater.max_power_w", raw.heater.max_power_w)?;
+    c.heater(&raw.heater)?;
     c.finite("ground.temp_c", raw.ground.temp_c)?;
     c.non_negative(
         "ground.slab_to_ground_resistance_m2k_per_w",

@@ -115,6 +115,8 @@ fn totals_json(t: &Totals, pb: Option<f64>) -> Value {
         "extra_energy_pct": pb.map_or(Value::Null, |pb| num(extra_energy_pct(t.energy_mwh, pb))),
         "violation_pct": num(t.violation_pct()),
         "violation_kh": num(t.violation_kh),
+        "violation_hours": t.violation_hours,
+        "degree_minutes_below": num(t.degree_minutes_below),
     })
 }
 
@@ -178,12 +180,12 @@ pub fn summary_json(sim: &Simulation, ctx: &ReportContext, sets: &[(&'static str
 pub fn trajectories_csv(sim: &Simulation, floor_of: impl Fn(i64) -> f64) -> String {
     let w = &sim.weather;
     let mut s = String::with_capacity(96 * w.len() * sim.trajectories.len() + 128);
-    s.push_str("strategy,time_utc,checked_time_utc,floor_c,air_c,heating_w,vented_kwh,ambient_c,ghi_w_m2,status\n");
+    s.push_str("strategy,time_utc,checked_time_utc,floor_c,air_c,heating_w,vented_kwh,ambient_c,ghi_w_m2,status,degree_min_below,min_margin_k\n");
     for traj in &sim.trajectories {
         for (i, &t) in w.hours_utc.iter().enumerate() {
             let _ = writeln!(
                 s,
-                "{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{}",
                 traj.name,
                 format_utc(t),
                 format_utc(t + HOUR_S),
@@ -194,6 +196,8 @@ pub fn trajectories_csv(sim: &Simulation, floor_of: impl Fn(i64) -> f64) -> Stri
                 w.ambient_c[i],
                 w.ghi_w_m2[i],
                 traj.status[i],
+                traj.degree_min_below[i],
+                traj.min_margin_k[i],
             );
         }
     }
