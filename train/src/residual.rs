@@ -338,12 +338,44 @@ mod tests {
         // The air loses 0.3 K more every hour than the model knows; the
         // estimator carries part of it into the other nodes, so the residual
         // grows with the lead and stays negative.
-        let drifting = model_log(&a, 24 * 10, |_| -0.3);
+        let b = -0.3;
+        let drifting = model_log(&a, 24 * 10, |_| b);
         let r = residual_hours(&a, &drifting, i64::MIN, &ResidualOptions::default());
-        let last = &r[r.len() / 2].r_k;
+        let mid = &r[r.len() / 2];
+        let last = &mid.r_k;
         assert!(last.iter().all(|&e| e < 0.0), "{last:?}");
         assert!(last[4] < last[0], "{last:?}");
-        assert!((last[0] + 0.3).abs() < 0.3, "{last:?}");
+        // The same residuals from the error recursion alone, without the log:
+        // the prior's error e = x − x̂ starts at 0 (the log and the
+        // estimator's initialisation both start at 15 °C) and follows
+        // e⁺ = A e − L e_air + b·1_air; the plan starts from x̂ with the air
+        // measured (error ẽ: e with its air zeroed), so lead k is off by
+        // r_k = [Aᵏ ẽ + Σ_{j<k} Aʲ b·1_air]_air.
+        let n = a.model.n_states();
+        let a_times = |x: &[f64]| a.model.step(x, 0.0, &[0.0; 3]);
+        let mut e = vec![0.0; n];
+        for _ in 0..(mid.time_utc - drifting.start_utc) / 3600 {
+            let e_air = e[AIR];
+            e = a_times(&e);
+            for (ei, li) in e.iter_mut().zip(&a.estimator.gain) {
+                *ei -= li * e_air;
+            }
+            e[AIR] += b;
+        }
+        let mut plan_error = e.clone();
+        plan_error[AIR] = 0.0;
+        let mut bias_sum = vec![0.0; n];
+        for (k, &got) in last.iter().enumerate() {
+            plan_error = a_times(&plan_error);
+            bias_sum = a_times(&bias_sum);
+            bias_sum[AIR] += b;
+            let want = plan_error[AIR] + bias_sum[AIR];
+            assert!(
+                (got - want).abs() < 1e-9,
+                "lead {}: {got}, by the recursion {want}",
+                k + 1
+            );
+        }
     }
 
     #[test]

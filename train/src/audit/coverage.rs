@@ -73,13 +73,38 @@ pub(crate) fn coverage(flags: &[bool]) -> Coverage {
     }
 }
 
+/// The fewest samples with which [`coverage_check`] can fail at all. With
+/// all n samples outside the set the interval's upper end is
+/// 1 − (α/2)^{1/n} (α = 1 − [`COVERAGE_CONFIDENCE`]), below 1 − ε only when
+/// n > log(α/2) / log ε: with fewer samples the data cannot contradict the
+/// guarantee whatever the set does, so the check refuses instead of passing.
+/// At the 95 % level: 2 samples for ε = 0.05 or 0.1, 1 for ε = 0.01.
+pub fn min_testable_samples(epsilon: f64) -> usize {
+    let half_alpha = 0.5 * (1.0 - COVERAGE_CONFIDENCE);
+    (half_alpha.ln() / epsilon.ln()).floor() as usize + 1
+}
+
 /// The data contradict "P{w ∈ D} ≥ 1 − ε" when even the upper end of the
-/// coverage interval lies below 1 − ε.
+/// coverage interval lies below 1 − ε. Fewer samples than
+/// [`min_testable_samples`] fail the check: no evidence is not a pass.
 pub(crate) fn coverage_check(what: &str, c: &Coverage, epsilon: f64) -> Check {
     let target = 1.0 - epsilon;
-    let contradicted = c.samples > 0 && c.ci_high < target;
+    let name = format!("coverage of {what} does not contradict P >= 1 - epsilon");
+    let needed = min_testable_samples(epsilon);
+    if c.samples < needed {
+        return check(
+            &name,
+            false,
+            format!(
+                "not tested: {} samples, at least {needed} needed for the check to be able to fail \
+                 against {target:.4}",
+                c.samples
+            ),
+        );
+    }
+    let contradicted = c.ci_high < target;
     check(
-        &format!("coverage of {what} does not contradict P >= 1 - epsilon"),
+        &name,
         !contradicted,
         format!(
             "{}/{} inside, {:.0} % interval {:.4} .. {:.4} against {target:.4}{}",
@@ -118,7 +143,34 @@ mod tests {
         assert!(!coverage_check("x", &c, 0.04).ok);
         let all: Vec<bool> = vec![true; 45];
         assert!(coverage_check("x", &coverage(&all), 0.05).ok);
-        assert!(coverage_check("x", &coverage(&[]), 0.05).ok);
+    }
+
+    #[test]
+    fn too_few_samples_are_not_a_pass() {
+        // No sample, or one inside: nothing was tested.
+        for flags in [&[][..], &[true]] {
+            let c = coverage_check("x", &coverage(flags), 0.05);
+            assert!(!c.ok && c.detail.starts_with("not tested"), "{c:?}");
+        }
+        // Two: both outside contradicts 1 − ε (upper end 1 − √0.025 ≈ 0.842),
+        // both inside does not.
+        assert!(!coverage_check("x", &coverage(&[false, false]), 0.05).ok);
+        assert!(coverage_check("x", &coverage(&[true, true]), 0.05).ok);
+    }
+
+    #[test]
+    fn the_testable_minimum_is_where_the_all_outside_interval_drops_below_target() {
+        // By hand: log 0.025 / log ε = 1.231 (ε = 0.05), 1.602 (0.1),
+        // 0.801 (0.01), 2.661 (0.25).
+        for (epsilon, n) in [(0.05, 2), (0.1, 2), (0.01, 1), (0.25, 3)] {
+            assert_eq!(min_testable_samples(epsilon), n, "epsilon {epsilon}");
+            // The closed form of the upper end with no sample inside.
+            let upper = |n: usize| 1.0 - 0.025f64.powf(1.0 / n as f64);
+            assert!(upper(n) < 1.0 - epsilon, "epsilon {epsilon}");
+            assert!(n == 1 || upper(n - 1) >= 1.0 - epsilon, "epsilon {epsilon}");
+            let all_out = coverage(&vec![false; n]);
+            assert!(!coverage_check("x", &all_out, epsilon).detail.starts_with("not tested"));
+        }
     }
 
     #[test]

@@ -36,8 +36,8 @@ mod regimes;
 mod report;
 mod sets;
 
-pub use coverage::clopper_pearson;
 pub(crate) use coverage::{check, coverage, coverage_check};
+pub use coverage::{clopper_pearson, min_testable_samples};
 use regimes::audit_regimes;
 use sets::audit_set;
 
@@ -188,11 +188,18 @@ pub fn audit(
                 .flat_map(|s| s.train_hours_utc.iter().chain(&s.calib_hours_utc))
                 .copied()
                 .collect();
-            let all =
-                error_samples(observations, forecasts, site, &range, h).map_err(|source| AuditError::Samples {
-                    season: "recent",
-                    source,
-                })?;
+            // A window without a decision hour (`retrain --gate-days 0`) has
+            // no sample: the gate's window check below refuses it.
+            let all = match error_samples(observations, forecasts, site, &range, h) {
+                Ok(all) => all,
+                Err(SamplesError::EmptySeason { .. }) => ErrorSamples::empty(h),
+                Err(source) => {
+                    return Err(AuditError::Samples {
+                        season: "recent",
+                        source,
+                    })
+                }
+            };
             (range, Some(all.retain_hours(|t| !seen.contains(&t))))
         }
     };
@@ -229,6 +236,9 @@ pub fn audit(
         artifact.site.name == site.name && artifact.schedule.utc_offset_h == site.utc_offset_h,
         format!("artifact {:?}, site file {:?}", artifact.site.name, site.name),
     )];
+    if let AuditSeason::Unseen(range) = season {
+        checks.push(unseen_window_check(artifact, &range, measured.decision_hours_utc.len()));
+    }
     let same_calib = artifact.sets.ambient.calib_hours_utc == artifact.sets.solar.calib_hours_utc;
     checks.push(check(
         "both sets calibrated on the same decision hours",
@@ -290,4 +300,33 @@ pub fn audit(
         checks,
         passed,
     })
+}
+
+/// The deploy gate's evidence: the unseen window must hold at least
+/// [`min_testable_samples`] decision hours for the set with the largest ε
+/// (so that the coverage check of every set and prefix can fail), else the
+/// candidate is refused with the numbers.
+fn unseen_window_check(artifact: &Artifact, range: &Season, hours: usize) -> Check {
+    let sets = &artifact.sets;
+    let epsilon = [&sets.ambient, &sets.solar]
+        .into_iter()
+        .chain(sets.solar_clear_sky.iter().map(|cs| &cs.set))
+        .chain(
+            sets.solar_regimes
+                .iter()
+                .flat_map(|r| r.regimes.iter().filter_map(|g| g.set.as_ref().map(|cs| &cs.set))),
+        )
+        .map(|s| s.epsilon)
+        .fold(0.0, f64::max);
+    let needed = min_testable_samples(epsilon);
+    check(
+        "the unseen window has enough decision hours to test every set and prefix",
+        hours >= needed,
+        format!(
+            "{hours} decision hours in {} .. {} that the artifact neither trained nor calibrated on; \
+             at least {needed} needed for epsilon = {epsilon}",
+            format_utc(range.start_utc),
+            format_utc(range.end_utc)
+        ),
+    )
 }

@@ -72,6 +72,8 @@ mod tests {
         let p = Progress::stderr(2, 10);
         assert_eq!(p.bar.is_hidden(), !terminal, "stderr is a terminal: {terminal}");
         // A hidden target stays hidden wherever the test runs.
-        assert!(Progress::with_target(2, 10, ProgressDrawTarget::hidden()).bar.is_hidden());
+        assert!(Progress::with_target(2, 10, ProgressDrawTarget::hidden())
+            .bar
+            .is_hidden());
     }
 }

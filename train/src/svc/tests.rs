@@ -135,21 +135,28 @@ fn support_vector_classes_follow_the_nu_property() {
 }
 
 #[test]
-fn score_is_the_sum_over_support_vectors_by_hand() {
-    // Two 1-D samples far apart plus a cluster: check f against a hand sum.
-    let samples: Vec<Vec<f64>> = [0.0, 0.1, -0.1, 0.05, 0.0, 10.0].iter().map(|&v| vec![v]).collect();
+fn score_of_a_problem_solved_by_hand() {
+    // Three samples at 0 and one at 4: mean 1, variance (1 + 1 + 1 + 9)/3 = 4
+    // (divisor N − 1), so Q = Σ^{-1/2} = 1/2. With K_ii constant and Σα = 1
+    // the dual maximises Σ_ij α_i α_j q|x_i − x_j| = 8 q a (1 − a), a the
+    // weight of the far sample, increasing up to the box C = 1/(Nν) = 1/2:
+    // a = 1/2, the other 1/2 on the point 0. So f(u) = ¼(|u| + |u − 4|).
+    let samples: Vec<Vec<f64>> = [0.0, 0.0, 0.0, 4.0].iter().map(|&v| vec![v]).collect();
     let m = fit_svc(&samples, 0.5, SmoSettings::default()).unwrap();
-    let u = [1.0];
-    let by_hand: f64 = m
-        .support_vectors
+    assert!((m.q[0][0] - 0.5).abs() < 1e-12, "Q = {:?}", m.q);
+    for (u, f) in [(1.0, 1.0), (2.0, 1.0), (6.0, 2.0), (-2.0, 2.0), (4.0, 1.0)] {
+        assert!(
+            (m.score(&[u]) - f).abs() < 1e-9,
+            "f({u}) = {}, by hand {f}",
+            m.score(&[u])
+        );
+    }
+    let far = m
+        .sv_index
         .iter()
-        .zip(&m.alpha)
-        .map(|(sv, a)| a * (m.q[0][0] * (u[0] - sv[0])).abs())
-        .sum();
-    assert!((m.score(&u) - by_hand).abs() < 1e-12);
-    // The far sample is the most outlying and sits at the bound C = 1/3.
-    let far = m.sv_index.iter().position(|&i| i == 5).expect("far sample is an SV");
-    assert!((m.alpha[far] - 1.0 / 3.0).abs() < 1e-9);
+        .position(|&i| i == 3)
+        .expect("the far sample is an SV");
+    assert!((m.alpha[far] - 0.5).abs() < 1e-9, "{:?}", m.alpha);
 }
 
 #[test]
