@@ -282,6 +282,149 @@ fn inconsistent_dimensions_are_named() {
     inconsistent(|a| a.model.disturbances.pop().map(drop).unwrap(), "model.disturbances");
 }
 
+/// The range checks of validate.rs, one field at a time, each named in the
+/// refusal (exit code 19): the documented contract of ARCHITECTURE §6.
+#[test]
+fn out_of_range_fields_are_named() {
+    inconsistent(
+        |a| a.site.latitude_deg = 90.5,
+        "site.latitude_deg = 90.5 is outside [-90, 90]",
+    );
+    inconsistent(|a| a.site.latitude_deg = -91.0, "site.latitude_deg");
+    inconsistent(
+        |a| a.site.longitude_deg = 180.5,
+        "site.longitude_deg = 180.5 is outside [-180, 180]",
+    );
+    inconsistent(|a| a.site.longitude_deg = -181.0, "site.longitude_deg");
+    inconsistent(
+        |a| a.cost.penalty_kwh_per_k = 0.0,
+        "cost.penalty_kwh_per_k = 0 is not positive",
+    );
+    inconsistent(|a| a.cost.penalty_kwh_per_k = -1.0, "cost.penalty_kwh_per_k");
+    inconsistent(|a| a.rmpc_sigma[5] = 0.0, "rmpc_sigma[5] = 0 is not positive");
+    inconsistent(|a| a.rmpc_sigma[0] = -0.1, "rmpc_sigma[0]");
+    inconsistent(
+        |a| a.estimator.process_noise_k2[2] = -0.01,
+        "estimator.process_noise_k2[2] is negative",
+    );
+    inconsistent(
+        |a| a.estimator.measurement_noise_k2 = -1e-3,
+        "estimator.measurement_noise_k2 is negative",
+    );
+    inconsistent(
+        |a| a.sets.ambient.epsilon = 1.0,
+        "sets.ambient.epsilon = 1 is outside (0, 1)",
+    );
+    inconsistent(|a| a.sets.solar.beta = 0.0, "sets.solar.beta = 0 is outside (0, 1)");
+    inconsistent(
+        |a| a.sets.ambient.alpha[0] = 0.0,
+        "sets.ambient.alpha[0] = 0 is not positive",
+    );
+    // The boundaries themselves are valid.
+    for change in [
+        (|a: &mut Artifact| a.site.latitude_deg = 90.0) as fn(&mut Artifact),
+        |a| a.site.longitude_deg = -180.0,
+        |a| a.estimator.measurement_noise_k2 = 0.0,
+        |a| a.estimator.process_noise_k2[0] = 0.0,
+    ] {
+        let mut a = example_artifact(4);
+        change(&mut a);
+        decode(&encode_unchecked(&a)).expect("a boundary value is valid");
+    }
+}
+
+fn clear_sky(a: &mut Artifact) -> &mut ddrmpc_online::artifact::ClearSkySet {
+    a.sets.solar_clear_sky.as_mut().unwrap()
+}
+
+fn regimes(a: &mut Artifact) -> &mut ddrmpc_online::artifact::SolarRegimes {
+    a.sets.solar_regimes.as_mut().unwrap()
+}
+
+#[test]
+fn clear_sky_and_regime_sets_and_prefixes_are_checked() {
+    // The clear-sky-unit set.
+    inconsistent(
+        |a| clear_sky(a).floor_w_m2 = 0.0,
+        "sets.solar_clear_sky.floor_w_m2 = 0 is not positive",
+    );
+    inconsistent(
+        |a| clear_sky(a).scale.push(1.0),
+        "sets.solar_clear_sky.scale has 5 entries, expected horizon = 4",
+    );
+    inconsistent(
+        |a| clear_sky(a).scale[3] = 0.0,
+        "sets.solar_clear_sky.scale[3] = 0 is not positive",
+    );
+    inconsistent(
+        |a| clear_sky(a).set.prefixes.clear(),
+        "sets.solar_clear_sky.set.prefixes has 0 entries",
+    );
+    inconsistent(
+        |a| clear_sky(a).set.alpha.pop().map(drop).unwrap(),
+        "sets.solar_clear_sky.set.alpha",
+    );
+    // Prefixes: their q's size, scores, k* and θ.
+    inconsistent(
+        |a| clear_sky(a).set.prefixes.pop().map(drop).unwrap(),
+        "sets.solar_clear_sky.set.prefixes has 3 entries",
+    );
+    inconsistent(
+        |a| clear_sky(a).set.prefixes[1].q.push(vec![0.0; 2]),
+        "sets.solar_clear_sky.set.prefixes[1].q",
+    );
+    inconsistent(
+        |a| clear_sky(a).set.prefixes[2].calibration_scores.reverse(),
+        "sets.solar_clear_sky.set.prefixes[2].calibration_scores are not ascending",
+    );
+    inconsistent(
+        |a| clear_sky(a).set.prefixes[0].calibration_scores.pop().map(drop).unwrap(),
+        "sets.solar_clear_sky.set.prefixes[0].calibration_scores has",
+    );
+    inconsistent(
+        |a| clear_sky(a).set.prefixes[0].order_statistic_k = 0,
+        "sets.solar_clear_sky.set.prefixes[0].order_statistic_k = 0",
+    );
+    inconsistent(
+        |a| clear_sky(a).set.prefixes[3].theta *= 2.0,
+        "sets.solar_clear_sky.set.prefixes[3].theta",
+    );
+    // The regimes.
+    inconsistent(
+        |a| a.sets.solar_clear_sky = None,
+        "sets.solar_regimes is present but sets.solar_clear_sky",
+    );
+    inconsistent(
+        |a| regimes(a).sun_min_w_m2 = 0.0,
+        "sets.solar_regimes.sun_min_w_m2 = 0 is not positive",
+    );
+    inconsistent(
+        |a| regimes(a).clear_index_min = 1.5,
+        "sets.solar_regimes.clear_index_min = 1.5 is outside (0, 1]",
+    );
+    inconsistent(
+        |a| regimes(a).clear_index_min = 0.0,
+        "sets.solar_regimes.clear_index_min",
+    );
+    inconsistent(
+        |a| regimes(a).regimes.pop().map(drop).unwrap(),
+        "sets.solar_regimes.regimes has 2 entries, expected 3",
+    );
+    inconsistent(|a| regimes(a).regimes.swap(0, 2), "sets.solar_regimes.regimes[0].name");
+    inconsistent(
+        |a| regimes(a).regimes[1].fallback_reason.clear(),
+        "sets.solar_regimes.regimes[1] has neither a set nor a fallback reason",
+    );
+    inconsistent(
+        |a| regimes(a).regimes[2].set.as_mut().unwrap().scale[0] = -1.0,
+        "sets.solar_regimes.regimes[2].set.scale[0]",
+    );
+    inconsistent(
+        |a| regimes(a).regimes[0].set.as_mut().unwrap().set.theta *= 3.0,
+        "sets.solar_regimes.regimes[0].set.set.theta",
+    );
+}
+
 fn non_finite(change: impl FnOnce(&mut Artifact), field: &str) {
     let mut a = example_artifact(4);
     change(&mut a);
@@ -374,7 +517,15 @@ fn finite() -> impl Strategy<Value = f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    // The same 48 cases on every run and machine: a fixed seed (the default
+    // draws one per run), and failures persisted beside this file
+    // (proptest-regressions/) to be committed.
+    #![proptest_config(ProptestConfig {
+        cases: 48,
+        rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_0002),
+        ..ProptestConfig::default()
+    })]
 
     /// Random valid contents (numbers, names, sizes) survive the round trip exactly.
     #[test]

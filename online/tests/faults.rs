@@ -175,8 +175,13 @@ fn full_disk_keeps_the_previous_artifact() {
         Ok(d) => d,
         Err(why) => {
             // Mounting needs root (CI and this project's machines run as
-            // root). The injected-error test covers the same code path.
-            eprintln!("full_disk_keeps_the_previous_artifact: cannot mount a tmpfs ({why}); not run");
+            // root): in CI a machine that cannot is a failure, not a pass.
+            // Elsewhere the injected-error test covers the same code path.
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "cannot mount a tmpfs ({why}): CI must run this test as root"
+            );
+            eprintln!("full_disk_keeps_the_previous_artifact: cannot mount a tmpfs ({why}); NOT RUN (outside CI)");
             return;
         }
     };

@@ -5,12 +5,14 @@
 //! checksum, request lines cut at every byte).
 //!
 //! `DDRMPC_WRITE_FUZZ_SEEDS=1 cargo test -p ddrmpc-online --test fuzz_corpus`
-//! rewrites the generated seeds in `fuzz/seeds/` (see fuzz/README.md).
+//! rewrites the generated seeds in `fuzz/seeds/` (see fuzz/README.md) and
+//! then fails, so that a rewrite is never taken for a check.
 
 use std::path::{Path, PathBuf};
 
+use ddrmpc_online::artifact::FORMAT_VERSION;
 use ddrmpc_online::encoding::fixture::example_artifact;
-use ddrmpc_online::encoding::{encode, HEADER_BYTES};
+use ddrmpc_online::encoding::{decode, encode, sha256, HEADER_BYTES, MAGIC};
 use ddrmpc_online::fuzz_checks::{artifact_bytes, protocol_bytes, PROTOCOL_FUZZ_HORIZON};
 use ddrmpc_online::protocol::{ServeOptions, Server};
 use serde_json::json;
@@ -106,10 +108,15 @@ fn write_seeds(target: &str, seeds: &[(String, Vec<u8>)]) {
 
 #[test]
 fn committed_seeds_are_the_generated_ones() {
-    for (target, seeds) in [("artifact", artifact_seeds()), ("protocol", protocol_seeds())] {
-        if std::env::var_os(WRITE_SEEDS_ENV).is_some() {
-            write_seeds(target, &seeds);
+    let targets = [("artifact", artifact_seeds()), ("protocol", protocol_seeds())];
+    if std::env::var_os(WRITE_SEEDS_ENV).is_some() {
+        for (target, seeds) in &targets {
+            write_seeds(target, seeds);
         }
+        // Never a pass: what was just written would be compared with itself.
+        panic!("seeds written under fuzz/seeds/: commit them and run again without {WRITE_SEEDS_ENV}");
+    }
+    for (target, seeds) in targets {
         for (name, bytes) in &seeds {
             let path = fuzz_dir().join("seeds").join(target).join(name);
             let committed = std::fs::read(&path)
@@ -125,39 +132,57 @@ fn committed_seeds_are_the_generated_ones() {
 
 #[test]
 fn artifact_corpus_replays() {
-    assert!(replay("artifact", artifact_bytes) >= 6);
+    assert_eq!(replay("artifact", artifact_bytes), artifact_seeds().len());
 }
 
 #[test]
 fn protocol_corpus_replays() {
-    assert!(replay("protocol", protocol_bytes) >= 2);
+    assert_eq!(replay("protocol", protocol_bytes), protocol_seeds().len());
+}
+
+/// The artifact contract (ARCHITECTURE §6): the header guards the whole
+/// file, so no damaged header or cut file may load.
+fn assert_refused(file: &[u8], what: &str) {
+    match decode(file) {
+        Ok(_) => panic!("{what}: a damaged file loaded"),
+        Err(e) => assert!(
+            (10..=20).contains(&e.exit_code()),
+            "{what}: exit code {}",
+            e.exit_code()
+        ),
+    }
 }
 
 #[test]
 fn damaged_artifacts_pass_the_artifact_checks() {
     let file = encode(&example_artifact(3));
-    let mut cases = 0;
+    assert!(decode(&file).is_ok(), "the undamaged file loads");
     // Every header byte changed, as a whole file.
     for i in 0..HEADER_BYTES {
         let mut f = file.clone();
         f[i] ^= 0xa5;
+        assert_refused(&f, &format!("header byte {i} changed"));
         let mut input = vec![1u8];
         input.extend_from_slice(&f);
         artifact_bytes(&input);
-        cases += 1;
     }
-    // Truncations of the file, and of the payload under a valid checksum.
+    // Truncations of the file, and of the payload under a valid checksum
+    // (bincode must find the end of the data).
     let payload = &file[HEADER_BYTES..];
     for k in 0..40 {
         let cut = file.len() * k / 40;
+        assert_refused(&file[..cut], &format!("file cut at {cut} of {} bytes", file.len()));
         let mut input = vec![1u8];
         input.extend_from_slice(&file[..cut]);
         artifact_bytes(&input);
         let cut = payload.len() * k / 40;
         let mut input = vec![0u8];
         input.extend_from_slice(&payload[..cut]);
+        assert_refused(
+            &wrapped(&payload[..cut]),
+            &format!("payload cut at {cut} under a valid checksum"),
+        );
         artifact_bytes(&input);
-        cases += 2;
     }
     // Bit flips and byte changes inside the payload with a valid checksum:
     // bincode and validation must refuse or accept, never panic.
@@ -176,9 +201,18 @@ fn damaged_artifacts_pass_the_artifact_checks() {
         let mut input = vec![0u8];
         input.extend_from_slice(&p);
         artifact_bytes(&input);
-        cases += 1;
     }
-    assert_eq!(cases, HEADER_BYTES + 80 + 400);
+}
+
+/// `payload` under a correct header (what `artifact_bytes` does for an even first byte).
+fn wrapped(payload: &[u8]) -> Vec<u8> {
+    let mut f = Vec::with_capacity(HEADER_BYTES + payload.len());
+    f.extend_from_slice(&MAGIC);
+    f.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    f.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    f.extend_from_slice(&sha256(payload));
+    f.extend_from_slice(payload);
+    f
 }
 
 #[test]
