@@ -10,6 +10,9 @@
 //! 3. measures the coverage of each set and of D_amb × D_sol on a season
 //!    (the fraction of its error samples with f(u) ≤ θ) with a Clopper–Pearson
 //!    interval, and states the guarantee P_D{ P{w ∈ D} ≥ 1 − ε } ≥ 1 − β;
+//!    a check on fewer samples than [`min_testable_samples`] fails as "not
+//!    tested" (it could not fail whatever the set), and the deploy gate's
+//!    unseen window must hold at least that many decision hours;
 //! 4. for an artifact with a post-processing, works on the errors of the
 //!    post-processed forecast (the caller passes that archive, made from the
 //!    provider's with the artifact's own post-processing) and checks every
