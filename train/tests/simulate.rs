@@ -17,7 +17,7 @@ const HOURS: usize = 3;
 /// Decision hours of the `simulate` run with PB, RBC, CEMPC and RMPC_6 (a day: both floors).
 const SIM_HOURS: usize = 24;
 
-const STRATEGIES: [&str; 30] = [
+const STRATEGIES: [&str; 40] = [
     "PB",
     "RBC",
     "CEMPC",
@@ -48,7 +48,20 @@ const STRATEGIES: [&str; 30] = [
     "DDRMPC_reg_e20",
     "DDRMPC_reg_e30",
     "DDRMPC_reg_wide",
+    "PB_sub",
+    "LOOP",
+    "LOOP_m0.00",
+    "LOOP_m0.10",
+    "LOOP_m0.20",
+    "LOOP_m0.30",
+    "LOOP_m0.50",
+    "LOOP_m0.75",
+    "LOOP_m1.00",
+    "LOOP_m1.50",
 ];
+
+/// Days of the training season `run` tunes LOOP on here (the main job: all of it).
+const TUNING_DAYS: &str = "3";
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -77,6 +90,7 @@ struct Row {
     air_c: f64,
     heating_w: f64,
     vented_kwh: f64,
+    degree_min: f64,
 }
 
 fn trajectories(dir: &Path) -> BTreeMap<String, Vec<Row>> {
@@ -84,19 +98,29 @@ fn trajectories(dir: &Path) -> BTreeMap<String, Vec<Row>> {
     let mut lines = text.lines();
     assert_eq!(
         lines.next(),
-        Some("strategy,time_utc,checked_time_utc,floor_c,air_c,heating_w,vented_kwh,ambient_c,ghi_w_m2,status")
+        Some(
+            "strategy,time_utc,checked_time_utc,floor_c,air_c,heating_w,vented_kwh,ambient_c,ghi_w_m2,status,\
+             degree_min_below,min_margin_k"
+        )
     );
     let mut out: BTreeMap<String, Vec<Row>> = BTreeMap::new();
     for line in lines {
         let f: Vec<&str> = line.split(',').collect();
-        assert_eq!(f.len(), 10, "{line}");
+        assert_eq!(f.len(), 12, "{line}");
         let num = |i: usize| f[i].parse::<f64>().unwrap_or_else(|_| panic!("field {i} of {line}"));
-        assert!(["optimal", "soft", "fallback", "rule"].contains(&f[9]), "{line}");
+        assert!(
+            ["optimal", "soft", "fallback", "rule", "loop"].contains(&f[9]),
+            "{line}"
+        );
+        // The hour's end is one of its sub-steps: a deficit there is a deficit at the sub-steps.
+        assert!(num(11) <= num(4) - num(3) + 1e-9, "{line}");
+        assert!(num(10) >= 0.0 && (num(10) > 0.0 || num(11) >= -1e-3), "{line}");
         out.entry(f[0].to_string()).or_default().push(Row {
             floor_c: num(3),
             air_c: num(4),
             heating_w: num(5),
             vented_kwh: num(6),
+            degree_min: num(10),
         });
     }
     out
@@ -161,6 +185,8 @@ fn check_reports(dir: &Path, hours: usize, strategies: &[&str]) -> Value {
             "{name}"
         );
         assert!(close(f(s, "vented_mwh"), vented_mwh, 1e-9), "{name}");
+        let degree_min: f64 = rows.iter().map(|r| r.degree_min).sum();
+        assert!(close(f(s, "degree_minutes_below"), degree_min, 1e-9), "{name}");
         assert!(
             rows.iter()
                 .all(|r| r.heating_w >= 0.0 && r.heating_w <= 300_000.0 + 1e-6),
@@ -220,7 +246,8 @@ fn pipeline(site: &str, name: &str, regimes: bool) {
     let mut c = train_bin();
     c.args(["run", "--site", site, "--out"])
         .arg(&out)
-        .args(["--hours", &HOURS.to_string(), "--strategies", "all"]);
+        .args(["--hours", &HOURS.to_string(), "--strategies", "all"])
+        .args(["--loop-tuning-days", TUNING_DAYS]);
     if regimes {
         c.arg("--regimes");
     }
@@ -242,12 +269,18 @@ fn pipeline(site: &str, name: &str, regimes: bool) {
     ] {
         assert!(out.join(file).is_file(), "{site}: {file} missing");
     }
-    let strategies = if regimes { &STRATEGIES[..] } else { &STRATEGIES[..25] };
+    let strategies: Vec<&str> = STRATEGIES
+        .iter()
+        .copied()
+        .filter(|n| regimes || !n.starts_with("DDRMPC_reg"))
+        .collect();
     assert_eq!(
         strategies.iter().filter(|n| n.starts_with("DDRMPC_reg")).count(),
         if regimes { 5 } else { 0 }
     );
-    let summary = check_reports(&out, HOURS, strategies);
+    let summary = check_reports(&out, HOURS, &strategies);
+    let tuning = std::fs::read_to_string(out.join("loop_tuning.md")).expect("loop_tuning.md");
+    assert!(tuning.contains("LOOP: margin"), "{tuning}");
     let audit_txt = std::fs::read_to_string(out.join("audit.txt")).unwrap();
     assert_eq!(
         audit_txt.contains("solar regime sun, forecast clear"),
@@ -305,6 +338,36 @@ fn pipeline(site: &str, name: &str, regimes: bool) {
     if !regimes {
         refused("PB,DDRMPC_reg", "sets.solar_regimes");
     }
+}
+
+/// The pipe-heated greenhouse: a five-node model, the water limit, LOOP's cascade.
+#[test]
+fn nyc_pipes_short_window() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let names = ["PB", "PB_sub", "CEMPC", "RMPC_3", "DDRMPC_lcs", "LOOP", "LOOP_m1.00"];
+    let mut c = train_bin();
+    c.args([
+        "run",
+        "--site",
+        "data/sites/nyc-jfk.toml",
+        "--spec",
+        "data/greenhouse-pipes.toml",
+        "--out",
+    ])
+    .arg(&out)
+    .args([
+        "--hours",
+        "4",
+        "--strategies",
+        &names.join(","),
+        "--loop-tuning-days",
+        TUNING_DAYS,
+    ]);
+    run_ok(c);
+    check_reports(&out, 4, &names);
+    let tuning = std::fs::read_to_string(out.join("loop_tuning.md")).expect("loop_tuning.md");
+    assert!(tuning.contains("water loop"), "the pipe loop is a cascade: {tuning}");
 }
 
 #[test]

@@ -97,6 +97,10 @@ pub struct PlantArgs {
     /// The plant's sub-step in seconds, dividing the hour (3600: the hourly plant).
     #[arg(long, default_value_t = crate::simulate::DEFAULT_SUBSTEP_S)]
     pub substep_s: f64,
+    /// Tune the climate computer's loop (LOOP) on the first N days of the
+    /// training season only [default: the whole training season].
+    #[arg(long)]
+    pub loop_tuning_days: Option<NonZeroUsize>,
 }
 
 #[cfg(test)]

@@ -230,6 +230,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),
         substep_s: args.plant.substep_s,
         loop_settings: None,
+        loop_tuning_hours: args.plant.loop_tuning_days.map(|d| d.get() * 24),
     };
     if let Some((rule, nights)) = nightly {
         let inputs = NightlyInputs {

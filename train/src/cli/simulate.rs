@@ -16,10 +16,10 @@ use crate::cli::args::{PlantArgs, SiteData};
 use crate::observations::read_observations_csv;
 use crate::pipeline::{artifact_forecasts, site_inputs, work_dir};
 use crate::plantlog::{design, LinearPlant, PlantDesign, DESIGNS};
+use crate::simulate::climate_computer::{LoopSettings, Tuning};
 use crate::simulate::data::{eval_weather, read_forecast_archive, Location};
 use crate::simulate::progress::Progress;
 use crate::simulate::report::{write_reports, ReportContext, Written};
-use crate::simulate::climate_computer::{LoopSettings, Tuning};
 use crate::simulate::strategies::{all_names, default_names, needs_loop_tuning};
 use crate::simulate::{simulate, tune_loop, SimulateConfig, Simulation};
 use crate::site::{Season, Site};
@@ -173,10 +173,17 @@ pub fn evaluate(
             &archive,
             location,
             site.train.start_utc,
-            site.train.hours(),
+            config
+                .loop_tuning_hours
+                .map_or(site.train.hours(), |h| h.min(site.train.hours())),
             artifact.horizon,
         )
-        .with_context(|| format!("the training season's weather for tuning LOOP, from {}", req.observations.display()))?;
+        .with_context(|| {
+            format!(
+                "the training season's weather for tuning LOOP, from {}",
+                req.observations.display()
+            )
+        })?;
         let tuning = tune_loop(artifact, &train, &config)?;
         eprintln!(
             "tuned LOOP on the training season ({} settings) in {:.1} s: {}",
@@ -218,7 +225,12 @@ pub fn evaluate(
 
 /// One line of a loop's settings.
 pub fn describe(s: &LoopSettings) -> String {
-    let mut out = format!("margin {:.2} K, air loop K_p {} T_i {:.0} min", s.margin_k, s.air.kp, s.air.ti_s / 60.0);
+    let mut out = format!(
+        "margin {:.2} K, air loop K_p {} T_i {:.0} min",
+        s.margin_k,
+        s.air.kp,
+        s.air.ti_s / 60.0
+    );
     if let Some(w) = s.water {
         out.push_str(&format!(
             " (K of water per K), water loop K_p {:.0} W/K T_i {:.0} min, heating curve {}",
@@ -241,8 +253,12 @@ pub fn describe(s: &LoopSettings) -> String {
 pub fn tuning_markdown(t: &Tuning) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
-    let _ = writeln!(s, "# LOOP tuned on the training season ({:.0} days)
-", t.train_days);
+    let _ = writeln!(
+        s,
+        "# LOOP tuned on the training season ({:.0} days)
+",
+        t.train_days
+    );
     let _ = writeln!(
         s,
         "Rule: among the gains below at a 0.5 K margin, the least energy with no checked hour below the floor and \
@@ -251,13 +267,26 @@ pub fn tuning_markdown(t: &Tuning) -> String {
 ",
         crate::simulate::climate_computer::TUNING_DEGREE_MIN_PER_DAY
     );
-    let _ = writeln!(s, "LOOP: {}
-", describe(&t.chosen));
+    let _ = writeln!(
+        s,
+        "LOOP: {}
+",
+        describe(&t.chosen)
+    );
     let all: Vec<&crate::simulate::climate_computer::Candidate> = t.candidates.iter().collect();
-    for (title, list) in [("The tuned gains at every margin", t.margin_sweep()), ("Every candidate", all)] {
-        let _ = writeln!(s, "## {title}
-");
-        let _ = writeln!(s, "| settings | energy [MWh] | violation hours | below floor [K·min] | safe |");
+    for (title, list) in [
+        ("The tuned gains at every margin", t.margin_sweep()),
+        ("Every candidate", all),
+    ] {
+        let _ = writeln!(
+            s,
+            "## {title}
+"
+        );
+        let _ = writeln!(
+            s,
+            "| settings | energy [MWh] | violation hours | below floor [K·min] | safe |"
+        );
         let _ = writeln!(s, "|---|---|---|---|---|");
         for c in list {
             let _ = writeln!(
@@ -328,6 +357,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),
         substep_s: args.plant.substep_s,
         loop_settings: None,
+        loop_tuning_hours: args.plant.loop_tuning_days.map(|d| d.get() * 24),
     };
     let req = EvalRequest {
         site: &site,

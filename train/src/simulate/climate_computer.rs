@@ -201,7 +201,8 @@ impl ClimateComputer {
                     sp
                 };
                 let ws = self.air_pi.update(e, base, 0.0, pipe.max_water_c, dt_s);
-                let yw = water_c.expect("a pipe plant reports its water temperature") + self.noise.sample(&mut self.rng);
+                let yw =
+                    water_c.expect("a pipe plant reports its water temperature") + self.noise.sample(&mut self.rng);
                 water_pi.update(ws - yw, 0.0, 0.0, self.u_max_w, dt_s)
             }
             _ => self.air_pi.update(e, 0.0, 0.0, self.u_max_w, dt_s),
@@ -236,29 +237,40 @@ impl Candidate {
     }
 }
 
-/// The gains the tuning tries, per heater kind.
+/// The gains the tuning tries, per heater kind (at a 0.5 K margin; [`tune`]
+/// tries each at every margin of the sweep). Pipes: the outer loop's gain
+/// and integral time, with or without the heating curve, four ramps; the
+/// water loop fixed at 50 kW/K and 10 min (the rail's water follows its
+/// setpoint within minutes at that gain, the outer loop is the slow one).
+/// Air heater: gain and integral time, four ramps.
 pub fn gain_grid(pipe: bool) -> Vec<LoopSettings> {
     let mut out = Vec::new();
-    let leads_ramps: &[(f64, f64)] = if pipe {
-        &[(900.0, 1800.0), (1800.0, 3600.0), (3600.0, 3600.0), (2700.0, 5400.0)]
-    } else {
-        &[(0.0, 900.0), (300.0, 900.0), (900.0, 900.0), (300.0, 1800.0)]
+    let base = LoopSettings {
+        margin_k: 0.5,
+        air: PiGains { kp: 0.0, ti_s: 0.0 },
+        water: None,
+        heating_curve: false,
+        lead_s: 0.0,
+        ramp_s: 0.0,
     };
     if pipe {
-        for kp in [2.0, 5.0, 10.0, 20.0] {
-            for ti_min in [10.0, 30.0, 60.0] {
-                for curve in [false, true] {
-                    for &(lead_s, ramp_s) in leads_ramps {
+        for kp in [10.0, 20.0, 40.0, 80.0] {
+            for ti_min in [30.0, 60.0, 120.0, 240.0] {
+                for heating_curve in [false, true] {
+                    for (lead_s, ramp_s) in [(900.0, 1800.0), (1800.0, 1800.0), (1800.0, 3600.0), (3600.0, 3600.0)] {
                         out.push(LoopSettings {
-                            margin_k: 0.5,
-                            air: PiGains { kp, ti_s: ti_min * 60.0 },
+                            air: PiGains {
+                                kp,
+                                ti_s: ti_min * 60.0,
+                            },
                             water: Some(PiGains {
                                 kp: 50_000.0,
                                 ti_s: 600.0,
                             }),
-                            heating_curve: curve,
+                            heating_curve,
                             lead_s,
                             ramp_s,
+                            ..base
                         });
                     }
                 }
@@ -266,18 +278,16 @@ pub fn gain_grid(pipe: bool) -> Vec<LoopSettings> {
         }
     } else {
         for kp_kw in [25.0, 50.0, 100.0, 200.0] {
-            for ti_min in [5.0, 15.0, 30.0, 60.0] {
-                for &(lead_s, ramp_s) in leads_ramps {
+            for ti_min in [2.0, 5.0, 15.0, 30.0] {
+                for (lead_s, ramp_s) in [(0.0, 900.0), (300.0, 900.0), (900.0, 900.0), (300.0, 1800.0)] {
                     out.push(LoopSettings {
-                        margin_k: 0.5,
                         air: PiGains {
                             kp: kp_kw * 1e3,
                             ti_s: ti_min * 60.0,
                         },
-                        water: None,
-                        heating_curve: false,
                         lead_s,
                         ramp_s,
+                        ..base
                     });
                 }
             }
@@ -301,7 +311,12 @@ impl Tuning {
     pub fn margin_sweep(&self) -> Vec<&Candidate> {
         self.candidates
             .iter()
-            .filter(|c| LoopSettings { margin_k: self.chosen.margin_k, ..c.settings } == self.chosen)
+            .filter(|c| {
+                LoopSettings {
+                    margin_k: self.chosen.margin_k,
+                    ..c.settings
+                } == self.chosen
+            })
             .collect()
     }
 }
@@ -314,7 +329,11 @@ impl Tuning {
 pub fn tune(pipe: bool, train_days: f64, mut run: impl FnMut(&[LoopSettings]) -> Vec<Candidate>) -> Tuning {
     let grid: Vec<LoopSettings> = gain_grid(pipe)
         .into_iter()
-        .flat_map(|g| LOOP_MARGINS_K.iter().map(move |&margin_k| LoopSettings { margin_k, ..g }))
+        .flat_map(|g| {
+            LOOP_MARGINS_K
+                .iter()
+                .map(move |&margin_k| LoopSettings { margin_k, ..g })
+        })
         .collect();
     let candidates = run(&grid);
     let chosen = candidates
@@ -364,14 +383,16 @@ mod tests {
     fn the_setpoint_ramps_before_the_day_floor_and_follows_it_down() {
         let s = schedule();
         let cc = ClimateComputer::new(settings(900.0, 1800.0), s.clone(), 3e5, None);
-        // 06:00 EST = 11:00Z. Night floor 18 + 0.5 until 05:15 − 30 min = 04:45 EST.
+        // 06:00 EST = 11:00Z. The day value is reached at 05:45 EST after a
+        // 30-min ramp from 05:15 EST; before that the night floor 18 + 0.5.
         let six = ddrmpc_online::time::parse_utc("2018-01-10T11:00:00Z").unwrap();
         let night = s.night_floor_c + 0.5;
         let day = s.day_floor_c + 0.5;
         assert_eq!(cc.setpoint_c(six - 3 * 3600), night);
         assert_eq!(cc.setpoint_c(six - 2700), night);
-        // Half way through the ramp (05:00 EST): half way between the floors.
-        assert!((cc.setpoint_c(six - 3600) - (night + day) / 2.0).abs() < 1e-12);
+        // Half way through the ramp (05:30 EST): half way between the floors.
+        assert!((cc.setpoint_c(six - 1800) - (night + day) / 2.0).abs() < 1e-12);
+        assert!((cc.setpoint_c(six - 2400) - (night + (day - night) / 6.0)).abs() < 1e-12);
         assert_eq!(cc.setpoint_c(six - 900), day);
         assert_eq!(cc.setpoint_c(six - 1), day);
         assert_eq!(cc.setpoint_c(six + 3600), day);
@@ -416,7 +437,7 @@ mod tests {
                 .collect()
         });
         assert_eq!(tuning.chosen.air.kp, 200_000.0);
-        assert_eq!(tuning.chosen.air.ti_s, 300.0);
+        assert_eq!(tuning.chosen.air.ti_s, 120.0);
         assert_eq!(tuning.chosen.lead_s, 0.0);
         assert_eq!(tuning.chosen.margin_k, 0.3);
         let sweep = tuning.margin_sweep();

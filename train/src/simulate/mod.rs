@@ -28,9 +28,9 @@ pub mod strategy_id;
 
 use crate::discretize::{greenhouse_model, ModelError};
 use crate::rc::NodeResolution;
+use climate_computer::{Candidate, LoopSettings, Tuning};
 use data::EvalWeather;
 use metrics::StrategyMetrics;
-use climate_computer::{Candidate, LoopSettings, Tuning};
 use plant::{Plant, PlantError, Ventilation, WaterLimit};
 use strategies::{Kind, Strategy, StrategyError, Trajectory};
 
@@ -87,6 +87,8 @@ pub struct SimulateConfig {
     /// The climate computer's settings tuned on the training season
     /// ([`tune_loop`]); `LOOP` strategies need them.
     pub loop_settings: Option<LoopSettings>,
+    /// Tune LOOP on the first this many hours of the training season only.
+    pub loop_tuning_hours: Option<usize>,
 }
 
 /// The plant's default sub-step [s]: a minute, the climate computer's cycle.
@@ -208,7 +210,11 @@ fn controller_options(artifact: &Artifact, plant: &Plant, config: &SimulateConfi
 
 /// Tune the climate computer's loop on `train` (the training season's
 /// observed weather): see [`climate_computer::tune`].
-pub fn tune_loop(artifact: &Arc<Artifact>, train: &EvalWeather, config: &SimulateConfig) -> Result<Tuning, SimulateError> {
+pub fn tune_loop(
+    artifact: &Arc<Artifact>,
+    train: &EvalWeather,
+    config: &SimulateConfig,
+) -> Result<Tuning, SimulateError> {
     let plant = build_plant(artifact, config)?;
     let days = train.len() as f64 / 24.0;
     let options = controller_options(artifact, &plant, config);

@@ -578,4 +578,94 @@ mod tests {
         // A node that matches no controller state is refused.
         assert!(StateMap::new(&names(&["air", "floorx"]), &[1.0, 1.0], &names(&["air", "floor"])).is_err());
     }
+
+    fn pipes_path() -> std::path::PathBuf {
+        default_spec_path().with_file_name("greenhouse-pipes.toml")
+    }
+
+    #[test]
+    fn minute_substeps_compose_to_the_hourly_zoh() {
+        for spec in [default_spec_path(), pipes_path()] {
+            let gm = greenhouse_model(&spec, NodeResolution::PerElement).unwrap();
+            let m = &gm.discrete;
+            let hourly = Plant::new(
+                m.clone(),
+                &gm.continuous.capacities_j_per_k,
+                &m.states,
+                3600.0,
+                None,
+                18.0,
+            )
+            .unwrap();
+            let minute = hourly.clone().with_substep(&gm.continuous, 60.0).unwrap();
+            assert_eq!(minute.substeps_per_hour, 60);
+            let mut scratch = Vec::new();
+            let x0: Vec<f64> = (0..m.n_states()).map(|i| 15.0 + 3.0 * i as f64).collect();
+            let (mut a, mut b) = (x0.clone(), x0);
+            hourly.step(&mut a, &mut scratch, 80_000.0, 250.0, -7.0, 3.0);
+            let s = minute.step(&mut b, &mut scratch, 80_000.0, 250.0, -7.0, 3.0);
+            for (p, q) in a.iter().zip(&b) {
+                assert!((p - q).abs() < 1e-9, "{}: {a:?} vs {b:?}", spec.display());
+            }
+            assert!((s.delivered_j - 80_000.0 * 3600.0).abs() < 1e-3);
+        }
+        let gm = greenhouse_model(&default_spec_path(), NodeResolution::PerElement).unwrap();
+        let p = Plant::new(
+            gm.discrete.clone(),
+            &gm.continuous.capacities_j_per_k,
+            &gm.discrete.states,
+            3600.0,
+            None,
+            18.0,
+        )
+        .unwrap();
+        assert!(matches!(
+            p.clone().with_substep(&gm.continuous, 7.0),
+            Err(PlantError::Substep { .. })
+        ));
+        assert!(p.with_substep(&gm.continuous, 0.0).is_err());
+    }
+
+    #[test]
+    fn the_boilers_high_limit_holds_the_water_and_cuts_the_heat() {
+        let gm = greenhouse_model(&pipes_path(), NodeResolution::PerElement).unwrap();
+        let m = &gm.discrete;
+        let pipe = m.states.iter().position(|s| s == "pipe").expect("a pipe node");
+        assert_eq!(pipe, 4);
+        let mut plant = Plant::new(
+            m.clone(),
+            &gm.continuous.capacities_j_per_k,
+            &m.states,
+            3600.0,
+            None,
+            18.0,
+        )
+        .unwrap()
+        .with_substep(&gm.continuous, 60.0)
+        .unwrap();
+        plant.water_limit = Some(WaterLimit {
+            node: pipe,
+            max_c: 95.0,
+        });
+        let mut x = vec![20.0, 19.0, 5.0, 5.0, 94.9];
+        let sm = plant.substep_model.clone();
+        let free: f64 = (0..5).map(|j| sm.a[pipe][j] * x[j]).sum::<f64>()
+            + sm.b_v[pipe][V_SOLAR] * 0.0
+            + sm.b_v[pipe][V_AMBIENT] * -10.0
+            + sm.b_v[pipe][V_GROUND] * 18.0;
+        let want_w = (95.0 - free) / sm.b_u[pipe];
+        let mut scratch = Vec::new();
+        let s = plant.substep(&mut x, &mut scratch, 300_000.0, 0.0, -10.0, 8.0);
+        assert!((x[pipe] - 95.0).abs() < 1e-9, "{x:?}");
+        assert!(
+            (s.delivered_w - want_w).abs() < 1e-6 * want_w,
+            "{} vs {want_w}",
+            s.delivered_w
+        );
+        assert!(s.delivered_w < 300_000.0 && s.delivered_w > 0.0);
+        // Below the limit the boiler gives what it is asked.
+        let mut y = vec![20.0, 19.0, 5.0, 5.0, 40.0];
+        let s = plant.substep(&mut y, &mut scratch, 100_000.0, 0.0, -10.0, 8.0);
+        assert_eq!(s.delivered_w, 100_000.0);
+    }
 }

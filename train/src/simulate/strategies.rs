@@ -26,8 +26,8 @@ use super::climate_computer::{ClimateComputer, HeatingCurve, LoopSettings, PipeL
 use super::data::EvalWeather;
 use super::metrics::VIOLATION_TOL_K;
 use super::plant::Plant;
-use crate::discretize::discretize;
 use crate::calibrate::theta_for;
+use crate::discretize::discretize;
 
 /// RBC heating power C [W] (the paper's 60 kW).
 pub const RBC_HEATING_W: f64 = 60_000.0;
@@ -252,10 +252,9 @@ pub struct Trajectory {
 /// the controllers' continuous model discretized at that step, the horizon
 /// the same length of time (H hours).
 pub fn substep_artifact(artifact: &Artifact, plant: &Plant, decision_s: f64) -> Result<Artifact, String> {
-    let continuous = plant
-        .controller_continuous
-        .as_ref()
-        .ok_or("the plant carries no continuous model of the controllers (a custom plant runs hourly strategies only)")?;
+    let continuous = plant.controller_continuous.as_ref().ok_or(
+        "the plant carries no continuous model of the controllers (a custom plant runs hourly strategies only)",
+    )?;
     let per_hour = artifact.model.dt_s / decision_s;
     let sub = plant.substep_s();
     let ratio = decision_s / sub;
@@ -309,9 +308,7 @@ pub fn run_strategy(
     let build = |artifact: &Artifact| {
         match &strategy.kind {
             Kind::PerfectForecast => Some(Controller::new(artifact, Mode::Cempc, options)),
-            Kind::PerfectSub { .. } => sub_artifact
-                .as_ref()
-                .map(|a| Controller::new(a, Mode::Cempc, options)),
+            Kind::PerfectSub { .. } => sub_artifact.as_ref().map(|a| Controller::new(a, Mode::Cempc, options)),
             Kind::Mpc(mode) => Some(Controller::new(artifact, *mode, options)),
             Kind::RuleBased { .. } | Kind::Loop { .. } => None,
         }
@@ -435,7 +432,8 @@ pub fn run_strategy(
                     cc.control(tau, sub_s, x[AIR], water, weather.ambient_c[i])
                 }
                 (Kind::PerfectSub { .. }, _, Some(c)) => {
-                    let (u, st) = sub_plan.decide(c, k, tau, plant, &x, &mut xc, weather, i, schedule, &mut traj.step_ms);
+                    let (u, st) =
+                        sub_plan.decide(c, k, tau, plant, &x, &mut xc, weather, i, schedule, &mut traj.step_ms);
                     if st != "optimal" {
                         status = st;
                     }
@@ -461,7 +459,8 @@ pub fn run_strategy(
             }
         }
         if matches!(strategy.kind, Kind::Loop { .. }) {
-            traj.step_ms.push(loop_started.elapsed().as_secs_f64() * 1e3 / substeps as f64);
+            traj.step_ms
+                .push(loop_started.elapsed().as_secs_f64() * 1e3 / substeps as f64);
         }
         let heating_w = tally.delivered_j / HOUR_S as f64;
         if let Some(prior_c) = &prior_c {
@@ -617,10 +616,10 @@ pub fn run_all(
     done: &AtomicUsize,
     mut on_tick: impl FnMut(),
 ) -> Result<Vec<Trajectory>, StrategyError> {
-    // Longest first (SVC modes, then RMPC, then the rest), so that no worker
+    // Longest first (PB_sub and the SVC modes, then RMPC, then the rest), so that no worker
     // is left alone with a long strategy at the end; results stay in input order.
     let cost = |s: &Strategy| match s.kind {
-        Kind::Mpc(Mode::Ddrmpc) => 0,
+        Kind::Mpc(Mode::Ddrmpc) | Kind::PerfectSub { .. } => 0,
         Kind::Mpc(Mode::DdrmpcLead | Mode::DdrmpcLeadCs | Mode::DdrmpcRegime) => 1,
         Kind::Mpc(Mode::Rmpc { .. }) => 2,
         _ => 3,

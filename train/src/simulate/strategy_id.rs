@@ -112,13 +112,9 @@ impl StrategyId {
         }
         v.push(StrategyId::PbSub);
         v.push(StrategyId::Loop { margin_ck: None });
-        v.extend(
-            LOOP_MARGINS_K
-                .iter()
-                .map(|m| StrategyId::Loop {
-                    margin_ck: Some((m * 100.0).round() as u32),
-                }),
-        );
+        v.extend(LOOP_MARGINS_K.iter().map(|m| StrategyId::Loop {
+            margin_ck: Some((m * 100.0).round() as u32),
+        }));
         v
     }
 
@@ -213,7 +209,10 @@ mod tests {
         assert_eq!(names.len(), 40);
         assert_eq!(&names[30..33], ["PB_sub", "LOOP", "LOOP_m0.00"]);
         assert_eq!(names[39], "LOOP_m1.50");
-        assert_eq!(StrategyId::parse("LOOP_m0.30"), Some(StrategyId::Loop { margin_ck: Some(30) }));
+        assert_eq!(
+            StrategyId::parse("LOOP_m0.30"),
+            Some(StrategyId::Loop { margin_ck: Some(30) })
+        );
         assert_eq!(StrategyId::parse("LOOP_m0.3"), None, "one spelling per margin");
         assert_eq!(StrategyId::parse("LOOP_m-1.00"), None);
         assert_eq!(&names[..4], ["PB", "RBC", "CEMPC", "RMPC_0"]);
