@@ -15,11 +15,16 @@ pub const TEMP_RANGE_C: (f64, f64) = (-60.0, 70.0);
 pub const OKTA_RANGE: (f64, f64) = (0.0, 8.0);
 pub const GHI_RANGE_W_M2: (f64, f64) = (0.0, 1500.0);
 pub const OMEGA_RANGE: (f64, f64) = (0.0, 100.0);
+/// Accepted pipe-water temperature range [°C] (an open heating circuit).
+pub const PIPE_RANGE_C: (f64, f64) = (0.0, 110.0);
+/// Name of the pipe-water state of a pipe-heated greenhouse's model.
+pub const PIPE_STATE: &str = "pipe";
 
-const REQUEST_KEYS: [&str; 9] = [
+const REQUEST_KEYS: [&str; 10] = [
     "time_utc",
     "state_c",
     "air_c",
+    "pipe_c",
     "forecast",
     "measured_ghi_w_m2",
     "measured_temp_c",
@@ -34,6 +39,9 @@ const FORECAST_KEYS: [&str; 3] = ["temp_c", "cloud_okta", "ghi_w_m2"];
 pub(super) struct Request {
     pub(super) time_utc: i64,
     pub(super) state: StateGiven,
+    /// The measured pipe water with `air_c` (pipe-heated models only):
+    /// (its state index, °C).
+    pub(super) pipe_c: Option<(usize, f64)>,
     pub(super) forecast_ambient_c: Vec<f64>,
     pub(super) forecast_solar_w_m2: Vec<f64>,
     pub(super) measured: Measured,
@@ -69,8 +77,22 @@ pub(super) fn parse_request(value: &Value, artifact: &Artifact) -> Result<Reques
     let state = match (obj.get("state_c"), obj.get("air_c")) {
         (Some(_), Some(_)) => return Err("give either state_c or air_c, not both".into()),
         (None, None) => return Err("missing field state_c (all nodes) or air_c (air only)".into()),
-        (Some(s), None) => StateGiven::Full(numbers("state_c", s, n, TEMP_RANGE_C, "°C")?),
+        (Some(s), None) => StateGiven::Full(state_numbers(s, artifact)?),
         (None, Some(a)) => StateGiven::Air(number("air_c", a, TEMP_RANGE_C, "°C")?),
+    };
+    let pipe_node = artifact.model.states.iter().position(|s| s == PIPE_STATE);
+    let pipe_c = match (obj.get("pipe_c"), pipe_node, &state) {
+        (None, _, _) => None,
+        (Some(_), None, _) => {
+            return Err(format!(
+                "pipe_c is for pipe-heated greenhouses, and this artifact's model has no pipe state (states: {})",
+                artifact.model.states.join(", ")
+            ))
+        }
+        (Some(_), Some(_), StateGiven::Full(_)) => {
+            return Err("pipe_c goes with air_c; with state_c the pipe water is one of the nodes".into())
+        }
+        (Some(v), Some(i), StateGiven::Air(_)) => Some((i, number("pipe_c", v, PIPE_RANGE_C, "°C")?)),
     };
     let h = artifact.horizon;
     let forecast = match obj.get("forecast") {
@@ -112,11 +134,26 @@ pub(super) fn parse_request(value: &Value, artifact: &Artifact) -> Result<Reques
     Ok(Request {
         time_utc,
         state,
+        pipe_c,
         forecast_ambient_c,
         forecast_solar_w_m2,
         measured,
         mode,
     })
+}
+
+/// `state_c`: every node in [`TEMP_RANGE_C`], the pipe water in [`PIPE_RANGE_C`].
+fn state_numbers(v: &Value, artifact: &Artifact) -> Result<Vec<f64>, String> {
+    let states = &artifact.model.states;
+    let wide = (TEMP_RANGE_C.0.min(PIPE_RANGE_C.0), TEMP_RANGE_C.1.max(PIPE_RANGE_C.1));
+    let x = numbers("state_c", v, states.len(), wide, "°C")?;
+    for (i, (name, &t)) in states.iter().zip(&x).enumerate() {
+        let (lo, hi) = if name == PIPE_STATE { PIPE_RANGE_C } else { TEMP_RANGE_C };
+        if !(lo..=hi).contains(&t) {
+            return Err(format!("state_c[{i}] ({name}) = {t} °C is outside [{lo}, {hi}] °C"));
+        }
+    }
+    Ok(x)
 }
 
 fn parse_forecast(

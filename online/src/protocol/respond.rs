@@ -64,7 +64,12 @@ impl Server {
                         format_utc(req.time_utc)
                     );
                 }
-                (e.state_c, Some((e.kind, e.prior_c)))
+                let mut state_c = e.state_c;
+                if let Some((i, t)) = req.pipe_c {
+                    // A measured node replaces its estimate (ARCHITECTURE §7).
+                    state_c[i] = t;
+                }
+                (state_c, Some((e.kind, e.prior_c)))
             }
         };
         let h = self.artifact.horizon;

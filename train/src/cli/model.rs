@@ -53,6 +53,23 @@ struct ModelReport<'a> {
     spectral_radius: f64,
     u_max_w: f64,
     ground_c: f64,
+    /// A pipe-heated greenhouse: the rail and its design check.
+    pipe: Option<PipeReport>,
+}
+
+#[derive(Debug, Serialize)]
+struct PipeReport {
+    capacity_j_per_k: f64,
+    /// Sum of the rail's conductances to air, floor and cover [W/K].
+    conductance_w_per_k: f64,
+    time_constant_s: f64,
+    max_water_c: f64,
+    design_air_c: f64,
+    design_outside_c: f64,
+    /// Steady boiler power holding the design air at the design outside temperature, no sun.
+    design_load_w: f64,
+    /// The water temperature that load needs.
+    design_water_c: f64,
 }
 
 #[derive(Debug, Serialize)]
@@ -109,6 +126,25 @@ fn report(model: &GreenhouseModel, spec: String) -> anyhow::Result<ModelReport<'
         spectral_radius: spectral_radius(&d.a)?,
         u_max_w: model.spec.heater.max_power_w,
         ground_c,
+        pipe: pipe_report(model),
+    })
+}
+
+fn pipe_report(model: &GreenhouseModel) -> Option<PipeReport> {
+    let p = model.spec.heater.pipe.as_ref()?;
+    let node = model.network.pipe_node()?;
+    let c = &model.continuous;
+    let ground = model.spec.ground.temp_c;
+    let load = c.steady_heating_w(p.design_air_c, 0.0, p.design_outside_c, ground);
+    Some(PipeReport {
+        capacity_j_per_k: c.capacities_j_per_k[node],
+        conductance_w_per_k: -c.k[node][node],
+        time_constant_s: model.network.node_time_constants_s()[node],
+        max_water_c: p.max_water_c,
+        design_air_c: p.design_air_c,
+        design_outside_c: p.design_outside_c,
+        design_load_w: load,
+        design_water_c: c.steady_state(&[load, 0.0, p.design_outside_c, ground])[node],
     })
 }
 
@@ -158,4 +194,18 @@ fn print_text(r: &ModelReport) {
         r.u_max_w / 1000.0
     );
     println!("spectral radius of A: {:.6}", r.spectral_radius);
+    if let Some(p) = &r.pipe {
+        println!(
+            "pipe rail: {:.2} MJ/K, {:.0} W/K to air, floor and cover, time constant {:.1} min; the design load \
+             ({} °C air at {} °C outside, no sun) is {:.1} kW and needs {:.1} °C water (limit {} °C)",
+            p.capacity_j_per_k / 1e6,
+            p.conductance_w_per_k,
+            p.time_constant_s / 60.0,
+            p.design_air_c,
+            p.design_outside_c,
+            p.design_load_w / 1e3,
+            p.design_water_c,
+            p.max_water_c
+        );
+    }
 }
