@@ -73,7 +73,6 @@ pub(super) fn parse_request(value: &Value, artifact: &Artifact) -> Result<Reques
             "time_utc {time_text} is not on the hour (decisions are every {step_s} s)"
         ));
     }
-    let n = artifact.model.n_states();
     let state = match (obj.get("state_c"), obj.get("air_c")) {
         (Some(_), Some(_)) => return Err("give either state_c or air_c, not both".into()),
         (None, None) => return Err("missing field state_c (all nodes) or air_c (air only)".into()),

@@ -245,6 +245,13 @@ pub fn report_text(id: &Identification) -> String {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let spec_path = args.spec.clone().unwrap_or_else(default_spec_path);
     let base = GreenhouseSpec::load(&spec_path)?;
+    if base.heater.pipe.is_some() {
+        anyhow::bail!(
+            "{}: identify learns the parameters of an air-heated greenhouse; a pipe rail's parameters \
+             (heater.pipe) are not identified from a log yet",
+            spec_path.display()
+        );
+    }
     let log = read_log(&args.log)?;
     eprintln!("{}: {}", args.log.display(), log.report);
     let options = IdentifyOptions {
