@@ -306,13 +306,20 @@ pub fn record_day(f: &Fitted) -> Vec<String> {
     lines
 }
 
-/// The committed day; `regenerate` (the day test, when
-/// `DDRMPC_E2E_REGENERATE` is set) writes it afresh first. Its times, forecasts and input kinds must be those of the fitted site
-/// data; the states are the recording's (they depend on the controller).
+/// The committed day. `regenerate` (the day test, when
+/// `DDRMPC_E2E_REGENERATE` is set) records it afresh, writes it and fails:
+/// a test that compared the controller with a day it had just recorded from
+/// that controller would pass whatever the controller did. Its times,
+/// forecasts and input kinds must be those of the fitted site data; the
+/// states are the recording's (they depend on the controller).
 pub fn day_lines(f: &Fitted, regenerate: bool) -> Vec<String> {
     let path = workspace_root().join(DAY_FIXTURE);
     if regenerate {
         std::fs::write(&path, joined(&record_day(f))).unwrap();
+        panic!(
+            "{} recorded afresh: review and commit it, then run again without {REGENERATE_ENV}",
+            path.display()
+        );
     }
     let body = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let lines: Vec<String> = body.lines().map(String::from).collect();

@@ -324,3 +324,67 @@ fn a_killed_retrain_leaves_a_whole_artifact() {
         "only {killed} of 10 retrains were killed (full run {full:?})"
     );
 }
+
+/// The files beside the deployed artifact's name, sorted.
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn an_empty_unseen_window_is_refused_with_the_numbers() {
+    // `--gate-days 0`: no decision hour to test the sets on. The gate needs
+    // at least 2 for ε = 0.05 (with all n outside, the 95 % interval's upper
+    // end 1 − 0.025^{1/n} drops below 0.95 only from n = 2), so it refuses.
+    let dir = tempfile::tempdir().unwrap();
+    let work = dir.path().join("work");
+    let srv = dir.path().join("srv");
+    std::fs::create_dir_all(&srv).unwrap();
+    let deployed = srv.join("controller.ddrmpc");
+    let o = output(retrain(FIRST, &deployed, &work, &["--gate-days", "0"]));
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let e = stderr(&o);
+    let last = e.lines().last().unwrap();
+    assert!(
+        last.starts_with(
+            "ddrmpc-train retrain: not deployed: the gate refused the candidate: \
+             the unseen window has enough decision hours to test every set and prefix: 0 decision hours"
+        ),
+        "{e}"
+    );
+    assert!(last.contains("at least 2 needed for epsilon = 0.05"), "{last}");
+    // Nothing deployed, no candidate left: only the audit of the refusal.
+    assert_eq!(files_in(&srv), ["controller.ddrmpc.rejected.txt"]);
+    let audit = std::fs::read_to_string(srv.join("controller.ddrmpc.rejected.txt")).unwrap();
+    assert!(audit.contains("not tested: 0 samples"), "{audit}");
+}
+
+#[test]
+fn an_error_after_the_gate_leaves_the_deployed_artifact_and_no_candidate() {
+    // A candidate that passes the gate (FIRST), but `history/` cannot be
+    // made (a file of that name): the run fails with exit 1 before the
+    // rename, the deployed artifact is the old one and no candidate is left.
+    let dir = tempfile::tempdir().unwrap();
+    let work = dir.path().join("work");
+    let srv = dir.path().join("srv");
+    std::fs::create_dir_all(&srv).unwrap();
+    let deployed = srv.join("controller.ddrmpc");
+    let old = ddrmpc_online::encoding::fixture::example_artifact(6);
+    ddrmpc_online::encoding::save(&deployed, &old).unwrap();
+    let old_bytes = std::fs::read(&deployed).unwrap();
+    std::fs::write(srv.join("history"), b"not a directory").unwrap();
+    let o = output(retrain(FIRST, &deployed, &work, &[]));
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = stderr(&o);
+    let last = e.lines().last().unwrap();
+    assert!(
+        last.starts_with("ddrmpc-train: error: keeping the previous artifact: creating"),
+        "{e}"
+    );
+    assert_eq!(std::fs::read(&deployed).unwrap(), old_bytes);
+    assert_eq!(files_in(&srv), ["controller.ddrmpc", "history"]);
+}

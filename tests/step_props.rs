@@ -84,8 +84,11 @@ fn random_hours_give_bounded_heating_and_robust_optimal_plans() {
     let counts = RefCell::new([0usize; 3]);
     let mut runner = TestRunner::new(Config {
         cases: 40,
-        // Deterministic: the same cases on every run and machine.
+        // Deterministic: the same cases on every run and machine (a fixed
+        // seed; the default draws one per run). A failure names its case and
+        // reruns the same, so nothing is persisted.
         rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_0001),
         failure_persistence: None,
         ..Config::default()
     });
