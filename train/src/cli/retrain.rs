@@ -186,7 +186,7 @@ fn keep_previous(output: &Path, dir: &Path, keep: usize) -> anyhow::Result<Optio
         .ok()
         .and_then(|a| parse_utc(&a.provenance.created_at_utc).ok())
         .map_or_else(|| UNREADABLE.to_string(), |t| format_utc(t).replace([':', '-'], ""));
-    let entries = || -> anyhow::Result<Vec<((bool, String, u64), PathBuf)>> {
+    let entries = || -> anyhow::Result<Vec<(HistoryKey, PathBuf)>> {
         Ok(std::fs::read_dir(&history)
             .with_context(|| format!("reading {}", history.display()))?
             .filter_map(|e| e.ok().map(|e| e.path()))
@@ -227,6 +227,10 @@ fn keep_previous(output: &Path, dir: &Path, keep: usize) -> anyhow::Result<Optio
     }
     Ok(kept)
 }
+
+/// How history files sort, oldest first: readable creation time (an
+/// unreadable one first), the stamp, the collision number.
+type HistoryKey = (bool, String, u64);
 
 /// `(stamp, n)` of a history file `<stem>-<stamp>[.<n>].ddrmpc` of this
 /// artifact (n = 0 without a suffix); `None` for anything else, such as the
