@@ -184,12 +184,15 @@ fn damaged_artifacts_exit_with_their_documented_codes() {
 // ---------------------------------------------------------------------------
 // A retraining job killed while it runs.
 
-/// `ddrmpc-train fit` onto an existing artifact, SIGKILLed at points spread
-/// over its whole run (import, fit, calibration, the write itself): the
-/// artifact at the path is always the previous one or the new one, whole,
-/// and loads; the next fit completes normally.
+/// `ddrmpc-train fit` onto an existing artifact, aborted (no unwinding, as
+/// a SIGKILL) before every stage of every atomic write it makes
+/// (`DDRMPC_ABORT_AT`: the import's files, the artifact; deterministic
+/// points, not times guessed from a measured run): the artifact at the path
+/// is always the previous one or the new one, whole, and loads; the next
+/// fit completes normally.
 #[test]
 fn killed_retrain_leaves_the_previous_artifact_loadable() {
+    use std::os::unix::process::ExitStatusExt;
     let f = fitted();
     let old = std::fs::read(&f.path).unwrap();
     let dir = tempfile::tempdir().unwrap();
@@ -208,60 +211,52 @@ fn killed_retrain_leaves_the_previous_artifact_loadable() {
             .stderr(Stdio::null());
         cmd
     };
-    // The artifact the killed job would have written, and how long it takes.
+    // The artifact the killed job would have written. Every run imports
+    // into a fresh work directory, so that each writes the same files; the
+    // artifact records the path of its observations, so they share one name.
     let reference = dir.path().join("reference.ddrmpc");
-    let started = std::time::Instant::now();
-    // One work directory for every fit: the artifact records the path of the
-    // observations it was fitted on.
     let work = dir.path().join("work");
-    let status = fit("8", &work, &reference).status().unwrap();
-    let first = started.elapsed();
-    assert!(status.success());
-    // The kill points are fractions of a full run: take the faster of two
-    // runs, so that one run slowed by a busy machine does not push them past
-    // the end of the later ones.
-    let started = std::time::Instant::now();
     assert!(fit("8", &work, &reference).status().unwrap().success());
-    let full = first.min(started.elapsed());
     let new = std::fs::read(&reference).unwrap();
     assert_ne!(old, new, "seed 8 must give another artifact than seed 7");
 
     let target = dir.path().join("deployed.ddrmpc");
     std::fs::write(&target, &old).unwrap();
-    let (mut killed, mut finished) = (0, 0);
-    for i in 0..12u32 {
-        // 0 %, 9 %, …, 100 % of a full run, then a little beyond.
-        let delay = full.mul_f64(f64::from(i) / 11.0 * 1.05);
-        let mut child = fit("8", &work, &target).spawn().unwrap();
-        std::thread::sleep(delay);
-        match child.try_wait().unwrap() {
-            Some(status) => {
-                assert!(status.success(), "the fit failed on its own: {status:?}");
-                finished += 1;
+    let (mut aborted, mut writes) = (0, 0);
+    'writes: for n in 1..100 {
+        for stage in encoding::WriteStage::ALL {
+            let point = format!("{n}:{}", stage.name());
+            let _ = std::fs::remove_dir_all(&work);
+            let mut cmd = fit("8", &work, &target);
+            cmd.env(encoding::ABORT_AT_ENV, &point);
+            let status = cmd.status().unwrap();
+            let now = std::fs::read(&target).unwrap();
+            assert!(
+                now == old || now == new,
+                "abort at {point}: the artifact is neither the old nor the new one ({} bytes)",
+                now.len()
+            );
+            encoding::load(&target).unwrap_or_else(|e| panic!("abort at {point}: {e}"));
+            if status.signal() == Some(6) {
+                aborted += 1;
+                // Put the old one back for the next abort.
+                std::fs::write(&target, &old).unwrap();
+                continue;
             }
-            None => {
-                child.kill().unwrap();
-                child.wait().unwrap();
-                killed += 1;
-            }
+            // No n-th write: the fit went through.
+            assert!(status.success(), "{point}: the fit failed on its own: {status:?}");
+            assert_eq!(
+                stage,
+                encoding::WriteStage::Create,
+                "write {n} aborted at some stages only"
+            );
+            assert_eq!(now, new, "the fit run again after the aborts replaces the artifact");
+            writes = n - 1;
+            break 'writes;
         }
-        let now = std::fs::read(&target).unwrap();
-        assert!(
-            now == old || now == new,
-            "kill {i} after {delay:?}: the artifact is neither the old nor the new one ({} bytes)",
-            now.len()
-        );
-        encoding::load(&target).unwrap_or_else(|e| panic!("kill {i} after {delay:?}: {e}"));
-        // Put the old one back for the next kill.
-        std::fs::write(&target, &old).unwrap();
     }
-    assert!(
-        killed >= 6,
-        "only {killed} of 12 fits were killed before they ended (full run {full:?})"
-    );
-    // The job run again after the kills completes and replaces the artifact.
-    let status = fit("8", &work, &target).status().unwrap();
-    assert!(status.success());
-    assert_eq!(std::fs::read(&target).unwrap(), new);
-    eprintln!("killed retrain: {killed} killed, {finished} finished on their own, full run {full:?}");
+    // At least the import's observations and forecasts and the artifact.
+    assert!(writes >= 3, "{writes} atomic writes in a fit");
+    assert_eq!(aborted, 6 * writes);
+    eprintln!("killed retrain: aborted at each of the 6 stages of {writes} writes");
 }

@@ -10,10 +10,10 @@
 //! - a `retrain` killed at any point leaves the deployed artifact whole.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 
 use ddrmpc_e2e::{binary, workspace_root};
-use ddrmpc_online::encoding::load;
+use ddrmpc_online::encoding::{load, WriteStage, ABORT_AT_ENV};
 use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
 
 const UNTIL: &str = "2016-03-01T06:00:00Z";
@@ -283,46 +283,54 @@ fn retrain_deploys_through_the_gate_and_keeps_history() {
     assert!(!deployed.with_file_name("controller.ddrmpc.candidate").exists());
 }
 
+/// A `retrain` aborted before every stage of every atomic write it makes
+/// (`DDRMPC_ABORT_AT`: deterministic points, not times guessed from a
+/// measured run) leaves the deployed artifact whole, the old one or the new
+/// one, and the next run deploys.
 #[test]
 fn a_killed_retrain_leaves_a_whole_artifact() {
+    use std::os::unix::process::ExitStatusExt;
     let dir = tempfile::tempdir().unwrap();
     let work = dir.path().join("work");
     let deployed = dir.path().join("controller.ddrmpc");
     let o = output(retrain(FIRST, &deployed, &work, &[]));
     assert!(o.status.success(), "{}", stderr(&o));
     let old = std::fs::read(&deployed).unwrap();
-    let next = SECOND;
-    let started = std::time::Instant::now();
     let reference = dir.path().join("reference.ddrmpc");
     std::fs::write(&reference, &old).unwrap();
-    let o = output(retrain(next, &reference, &work, &[]));
+    let o = output(retrain(SECOND, &reference, &work, &[]));
     assert!(o.status.success(), "{}", stderr(&o));
-    let full = started.elapsed();
     let new = std::fs::read(&reference).unwrap();
     assert_ne!(old, new);
-    let mut killed = 0;
-    for i in 0..10u32 {
-        let delay = full.mul_f64(f64::from(i) / 9.0 * 1.05);
-        let mut cmd = retrain(next, &deployed, &work, &[]);
-        let mut child = cmd.stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
-        std::thread::sleep(delay);
-        if child.try_wait().unwrap().is_none() {
-            child.kill().unwrap();
-            child.wait().unwrap();
-            killed += 1;
+    let (mut aborted, mut writes) = (0, 0);
+    'writes: for n in 1..100 {
+        for stage in WriteStage::ALL {
+            let point = format!("{n}:{}", stage.name());
+            let mut cmd = retrain(SECOND, &deployed, &work, &[]);
+            cmd.env(ABORT_AT_ENV, &point);
+            let o = output(cmd);
+            let now = std::fs::read(&deployed).unwrap();
+            assert!(
+                now == old || now == new,
+                "abort at {point}: neither the old nor the new artifact"
+            );
+            load(&deployed).unwrap_or_else(|e| panic!("abort at {point}: {e}"));
+            if o.status.signal() == Some(6) {
+                aborted += 1;
+                std::fs::write(&deployed, &old).unwrap();
+                continue;
+            }
+            // No n-th write: the run went through and deployed.
+            assert!(o.status.success(), "{point}: {}", stderr(&o));
+            assert_eq!(stage, WriteStage::Create, "write {n} aborted at some stages only");
+            assert_eq!(now, new, "a run that went through deployed the new artifact");
+            writes = n - 1;
+            break 'writes;
         }
-        let now = std::fs::read(&deployed).unwrap();
-        assert!(
-            now == old || now == new,
-            "kill {i} after {delay:?}: neither the old nor the new artifact"
-        );
-        load(&deployed).unwrap_or_else(|e| panic!("kill {i} after {delay:?}: {e}"));
-        std::fs::write(&deployed, &old).unwrap();
     }
-    assert!(
-        killed >= 5,
-        "only {killed} of 10 retrains were killed (full run {full:?})"
-    );
+    // At least the candidate and the audit of the deployed one.
+    assert!(writes >= 2, "{writes} atomic writes in a retrain");
+    assert_eq!(aborted, 6 * writes);
 }
 
 /// The files beside the deployed artifact's name, sorted.

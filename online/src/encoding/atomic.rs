@@ -4,6 +4,8 @@
 use std::fs::File;
 use std::io::{self, Write};
 use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::OnceLock;
 
 /// Write `bytes` to `path` so that a reader sees either the old file or the
 /// whole new one: a temporary file in the same directory, written, fsynced,
@@ -13,8 +15,38 @@ use std::path::Path;
 /// previous file, if any, stays whole and loadable). A process killed before
 /// the rename leaves at most a `.NAME.tmpPID` file beside `path`, which no
 /// reader opens and the next write of another process does not reuse.
+///
+/// With [`ABORT_AT_ENV`] set to `N:STAGE`, the N-th call of this process
+/// aborts it before that stage.
 pub fn write_atomic(path: impl AsRef<Path>, bytes: &[u8]) -> io::Result<()> {
-    write_atomic_with(path.as_ref(), bytes, &mut |_| Ok(()))
+    static WRITES: AtomicUsize = AtomicUsize::new(0);
+    let n = WRITES.fetch_add(1, Ordering::SeqCst) + 1;
+    let abort_at = abort_point();
+    write_atomic_with(path.as_ref(), bytes, &mut |stage| {
+        if abort_at == Some((n, stage)) {
+            // No unwinding, no cleanup: what a SIGKILL or a power cut leaves.
+            std::process::abort();
+        }
+        Ok(())
+    })
+}
+
+/// `DDRMPC_ABORT_AT=N:STAGE` (STAGE a [`WriteStage::name`]): the N-th
+/// [`write_atomic`] of the process (1-based) aborts it before STAGE. The kill
+/// tests (`tests/artifact_faults.rs`, `tests/retrain.rs`) stop a real
+/// `ddrmpc-train` this way at every stage of every write it makes, instead
+/// of at times guessed from a measured run. A value that does not parse is
+/// ignored (those tests check that the process did abort).
+pub const ABORT_AT_ENV: &str = "DDRMPC_ABORT_AT";
+
+fn abort_point() -> Option<(usize, WriteStage)> {
+    static POINT: OnceLock<Option<(usize, WriteStage)>> = OnceLock::new();
+    *POINT.get_or_init(|| {
+        let value = std::env::var(ABORT_AT_ENV).ok()?;
+        let (n, stage) = value.split_once(':')?;
+        let stage = WriteStage::ALL.into_iter().find(|s| s.name() == stage)?;
+        Some((n.parse().ok()?, stage))
+    })
 }
 
 /// The points of [`write_atomic`] where a write can fail or a process can
@@ -36,6 +68,18 @@ pub enum WriteStage {
 }
 
 impl WriteStage {
+    /// The stage's name in [`ABORT_AT_ENV`].
+    pub fn name(self) -> &'static str {
+        match self {
+            WriteStage::Create => "create",
+            WriteStage::Write => "write",
+            WriteStage::HalfWritten => "half-written",
+            WriteStage::Sync => "sync",
+            WriteStage::Rename => "rename",
+            WriteStage::SyncDir => "sync-dir",
+        }
+    }
+
     /// Every stage, in the order they happen.
     pub const ALL: [WriteStage; 6] = [
         WriteStage::Create,

@@ -44,7 +44,7 @@ pub mod fixture;
 mod save;
 mod validate;
 
-pub use atomic::{write_atomic, write_atomic_with, WriteStage};
+pub use atomic::{write_atomic, write_atomic_with, WriteStage, ABORT_AT_ENV};
 pub use codec::{
     decode, encode, load, load_identified, read_identified, Loaded, HEADER_BYTES, MAGIC, MAX_PAYLOAD_BYTES,
 };
