@@ -227,3 +227,115 @@ fn fit_audit_refit_and_tamper_on_chicago() {
         "{report}"
     );
 }
+
+/// `run --retrain nightly` over the first three days of the evaluation
+/// season, with adaptive conformal scaling (ARCHITECTURE §8.3), checked
+/// against the contract: one rolling fit at each local midnight of the
+/// season on the recent 60 days whose horizon was observed by it, each
+/// set's next-day coverage over all the days' decision hours, and the ACI
+/// recursion log s_{d+1} = log s_d + γ (m_d − ε) from s_0 = 1 with m_d a
+/// share of day d's 24 hours.
+#[test]
+fn nightly_retraining_refits_each_midnight_and_scales_by_the_misses() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let site = chicago();
+    let (gamma, epsilon) = (0.05, 0.05);
+    let o = train(&[
+        "run",
+        "--site",
+        site.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--hours",
+        "72",
+        "--retrain",
+        "nightly",
+        "--window",
+        "60d",
+        "--aci-gamma",
+        "0.05",
+        "--strategies",
+        "DDRMPC",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("nightly.json")).unwrap()).unwrap();
+    assert_eq!(report["history_rule"], "recent 60 d");
+    // The eval season starts 2017-01-01 local (UTC−6): midnights at 06:00Z.
+    // H = 5: a night's history ends at m − 4 h and starts 60 days before m.
+    let nights = report["nights"].as_array().unwrap();
+    assert_eq!(nights.len(), 3, "{report}");
+    let first = ddrmpc_online::time::parse_utc("2017-01-01T06:00:00Z").unwrap();
+    for (d, night) in nights.iter().enumerate() {
+        let m = first + 86_400 * d as i64;
+        let fmt = ddrmpc_online::time::format_utc;
+        assert_eq!(night["start_utc"], fmt(m), "night {d}");
+        let spans = night["spans"].as_str().unwrap();
+        assert!(
+            spans.starts_with(&format!("{} .. ", fmt(m - 60 * 86_400))),
+            "night {d}: {spans}"
+        );
+        assert!(
+            spans.ends_with(&format!(" .. {}", fmt(m - 4 * 3600))),
+            "night {d}: {spans}"
+        );
+        assert!(night["kept_previous"].is_null(), "night {d}: {night}");
+        assert!(night["fit_s"].as_f64().unwrap() > 0.0);
+    }
+    let aci = &report["aci"][0];
+    assert_eq!(aci["rule"]["gamma"], gamma);
+    assert_eq!(aci["rule"]["target"], epsilon);
+    for (set, key) in [
+        ("ambient", "ambient"),
+        ("solar", "solar"),
+        ("solar (clear-sky units)", "clear_sky"),
+    ] {
+        let cov = aci["coverage"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["set"] == set)
+            .unwrap_or_else(|| panic!("no coverage of {set}: {aci}"));
+        let (inside, samples) = (cov["inside"].as_u64().unwrap(), cov["samples"].as_u64().unwrap());
+        assert_eq!(samples, 72, "{set}: three days of decision hours");
+        assert_eq!(cov["days"], 3);
+        assert!((cov["fraction"].as_f64().unwrap() - inside as f64 / 72.0).abs() < 1e-12);
+        let scales: Vec<f64> = aci["scales"][key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s.as_f64().unwrap())
+            .collect();
+        assert_eq!(scales.len(), 3, "{set}");
+        assert_eq!(scales[0], 1.0, "{set}: s_0 = 1");
+        // Each step gives back m_d = log(s_{d+1}/s_d)/γ + ε, which must be a
+        // number of day d's 24 hours (no clamp is reached from 1 in two days
+        // with γ = 0.05).
+        let mut misses = 0;
+        let mut below = 0;
+        for d in 0..2 {
+            let m = (scales[d + 1] / scales[d]).ln() / gamma + epsilon;
+            let hours = (24.0 * m).round();
+            assert!(
+                (24.0 * m - hours).abs() < 1e-6 && (0.0..=24.0).contains(&hours),
+                "{set}: m_{d} = {m}"
+            );
+            misses += hours as u64;
+            below += u64::from(m > epsilon);
+        }
+        // Days 0 and 1 are part of the season's misses and of its days below 1 − ε.
+        assert!(
+            misses <= samples - inside,
+            "{set}: {misses} misses on days 0–1, {} in all",
+            samples - inside
+        );
+        let days_below = cov["days_below_target"].as_u64().unwrap();
+        assert!(
+            (below..=below + 1).contains(&days_below),
+            "{set}: {days_below} days below, {below} on days 0–1"
+        );
+    }
+    let md = std::fs::read_to_string(out.join("nightly.md")).unwrap();
+    assert!(md.contains("ambient") && md.contains("solar"), "{md}");
+}
