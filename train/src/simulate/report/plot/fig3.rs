@@ -52,6 +52,7 @@ pub fn fig3_data(
         picks.push((m.name.clone(), format!("RMPC Ω={omega} ({why})"), RMPC_COLOR));
     }
     picks.push(("DDRMPC".into(), "DDRMPC (ε=0.05)".into(), DDRMPC_COLOR));
+    picks.push(("LOOP".into(), "LOOP (climate computer)".into(), LOOP_COLOR));
 
     let mut series: Vec<Series> = picks
         .into_iter()

@@ -42,6 +42,8 @@ const DDRMPC_COLOR: RGBColor = RGBColor(0x94, 0x67, 0xbd);
 const DDRMPC_LEAD_COLOR: RGBColor = RGBColor(0x8c, 0x56, 0x4b);
 const DDRMPC_LCS_COLOR: RGBColor = RGBColor(0x17, 0xa0, 0xb0);
 const DDRMPC_REG_COLOR: RGBColor = RGBColor(0xbc, 0xbd, 0x22);
+const LOOP_COLOR: RGBColor = RGBColor(0xe3, 0x77, 0xc2);
+const PB_SUB_COLOR: RGBColor = RGBColor(0x7f, 0x7f, 0x7f);
 const FLOOR_COLOR: RGBColor = RGBColor(0x33, 0x33, 0x33);
 
 #[derive(Debug, thiserror::Error)]
@@ -94,6 +96,9 @@ pub struct Tradeoff {
     pub ddrmpc_lcs: Vec<TradeoffPoint>,
     /// The `DDRMPC_reg` family (context-conditioned clear-sky-unit sets).
     pub ddrmpc_reg: Vec<TradeoffPoint>,
+    /// The climate computer's margin sweep (`LOOP_m<margin>`), from the
+    /// riskiest to the safest.
+    pub loop_sweep: Vec<TradeoffPoint>,
     /// RBC, CEMPC, PB (those present) with their colours.
     pub singles: Vec<(TradeoffPoint, RGBColor)>,
 }

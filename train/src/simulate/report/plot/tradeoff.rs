@@ -70,13 +70,25 @@ pub fn tradeoff_data(site: &str, metrics: &[StrategyMetrics]) -> Option<Tradeoff
         ("DDRMPC_reg", "ε=0.05"),
         ("DDRMPC_reg_wide", "wide"),
     ]);
-    let singles = [("RBC", RBC_COLOR), ("CEMPC", CEMPC_COLOR), ("PB", PB_COLOR)]
+    let sweep: Vec<(String, String)> = crate::simulate::climate_computer::LOOP_MARGINS_K
         .iter()
-        .filter_map(|(name, color)| {
-            let m = metrics.iter().find(|m| m.name == *name)?;
-            Some((point(m, name.to_string()), *color))
-        })
+        .map(|&m| (crate::simulate::climate_computer::margin_name(m), format!("{m:.2} K")))
         .collect();
+    let sweep_refs: Vec<(&str, &str)> = sweep.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
+    let loop_sweep = frontier(&sweep_refs);
+    let singles = [
+        ("RBC", RBC_COLOR),
+        ("CEMPC", CEMPC_COLOR),
+        ("PB", PB_COLOR),
+        ("PB_sub", PB_SUB_COLOR),
+        ("LOOP", LOOP_COLOR),
+    ]
+    .iter()
+    .filter_map(|(name, color)| {
+        let m = metrics.iter().find(|m| m.name == *name)?;
+        Some((point(m, name.to_string()), *color))
+    })
+    .collect();
     Some(Tradeoff {
         title: format!("{site}: extra heating energy against floor violations"),
         rmpc,
@@ -84,6 +96,7 @@ pub fn tradeoff_data(site: &str, metrics: &[StrategyMetrics]) -> Option<Tradeoff
         ddrmpc_lead,
         ddrmpc_lcs,
         ddrmpc_reg,
+        loop_sweep,
         singles,
     })
 }
@@ -128,6 +141,7 @@ pub(super) fn draw_tradeoff<DB: DrawingBackend>(
         .chain(&t.ddrmpc_lead)
         .chain(&t.ddrmpc_lcs)
         .chain(&t.ddrmpc_reg)
+        .chain(&t.loop_sweep)
         .chain(t.singles.iter().map(|(p, _)| p))
         .collect();
     let x_hi = all.iter().map(|p| symlog_x(p.violation_pct)).fold(0.0f64, f64::max);
@@ -195,6 +209,13 @@ pub(super) fn draw_tradeoff<DB: DrawingBackend>(
             &t.ddrmpc_reg,
             DDRMPC_REG_COLOR,
             "DDRMPC_reg frontier (ε, wide)",
+            HPos::Left,
+            8,
+        ),
+        (
+            &t.loop_sweep,
+            LOOP_COLOR,
+            "LOOP margin sweep (0 … 1.5 K)",
             HPos::Left,
             8,
         ),
