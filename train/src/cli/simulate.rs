@@ -261,10 +261,8 @@ pub fn tuning_markdown(t: &Tuning) -> String {
     );
     let _ = writeln!(
         s,
-        "Rule: among the gains below at a 0.5 K margin, the least energy with no checked hour below the floor and \
-         at most {} K·min below the floor per day; then the least margin of the sweep at which those gains meet the \
-         same rule.
-",
+        "Rule: every gain setting at every margin of the sweep; LOOP is the least energy with no checked hour below \
+         the floor and at most {} K·min below the floor per day of the training season.\n",
         crate::simulate::climate_computer::TUNING_DEGREE_MIN_PER_DAY
     );
     let _ = writeln!(
