@@ -357,6 +357,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         loop_settings: None,
         loop_tuning_hours: args.plant.loop_tuning_days.map(|d| d.get() * 24),
     };
+    let mut config = config;
+    if config.custom_plant.is_some() && (args.strategies.is_empty() || args.strategies.iter().any(|s| s == "all")) {
+        // A --plant-design plant steps hourly (its sky term is hourly): the
+        // strategies that decide inside the hour are left out of the default set.
+        config.strategies.retain(|n| !needs_loop_tuning(n) && n != "PB_sub");
+    }
     let req = EvalRequest {
         site: &site,
         observations: &observations,
