@@ -179,7 +179,7 @@ fn value_ranges_and_time_forms_at_their_edges() {
         ),
         (
             with(&["state_c"], json!([20.0, 20.0, 70.01, 20.0])),
-            "state_c[2] = 70.01 is outside",
+            "state_c[2] (roof) = 70.01 °C is outside",
         ),
         (
             with(&["forecast", "ghi_w_m2"], json!(edge(-0.01, 1500.0))),

@@ -45,7 +45,7 @@ fn bad_requests_are_answered_with_errors_naming_the_field() {
         (with(&|r| r["state_c"][3] = json!("inf")), "state_c[3]"),
         (
             with(&|r| r["state_c"][0] = json!(71.0)),
-            "state_c[0] = 71 is outside [-60, 70]",
+            "state_c[0] (air) = 71 °C is outside [-60, 70] °C",
         ),
         (with(&|r| r["forecast"]["temp_c"][0] = json!(-61)), "forecast.temp_c[0]"),
         (
