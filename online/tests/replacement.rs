@@ -3,7 +3,9 @@
 //! one"): the clients' requests carry H forecast values and `state_c` of
 //! the model's length, stepped every `dt_s`, so an artifact with another
 //! horizon, state count or time step is refused with the reason, and one
-//! of the same structure takes over.
+//! of the same structure takes over. The state estimator restarts with the
+//! new artifact (ARCHITECTURE §7, "Hot reload"): its model may differ, so
+//! the old one's prior is not carried into it.
 
 use ddrmpc_online::artifact::Artifact;
 use ddrmpc_online::encoding::fixture::example_artifact;
@@ -72,4 +74,42 @@ fn another_structure_is_refused_and_the_same_taken() {
         .replacement(loaded(newer.clone()))
         .expect("a compatible artifact");
     assert_eq!(next.artifact(), &newer);
+}
+
+/// An `air_c` request for hour `i` after 2018-01-05T10:00Z.
+fn air_only(i: i64) -> String {
+    let t = ddrmpc_online::time::parse_utc("2018-01-05T10:00:00Z").unwrap() + 3600 * i;
+    serde_json::json!({
+        "time_utc": ddrmpc_online::time::format_utc(t),
+        "air_c": 15.0 + 0.2 * i as f64,
+        "forecast": {"temp_c": [-5.0, -4.5, -4.0, -3.0, -2.0, -1.0], "cloud_okta": [8.0, 7.0, 5.0, 3.0, 2.0, 2.0]},
+    })
+    .to_string()
+}
+
+fn estimator_of(answer: &str) -> String {
+    let v: serde_json::Value = serde_json::from_str(answer).unwrap();
+    v["estimator"]
+        .as_str()
+        .unwrap_or_else(|| panic!("no estimator in {answer}"))
+        .to_string()
+}
+
+#[test]
+fn the_estimator_restarts_with_the_replacement_and_time_carries_over() {
+    let mut server = Server::new(example_artifact(6), ServeOptions::default());
+    assert_eq!(estimator_of(&server.respond(&air_only(0))), "initialised");
+    assert_eq!(estimator_of(&server.respond(&air_only(1))), "predicted");
+    let mut newer = example_artifact(6);
+    newer.provenance.created_at_utc = "2018-05-01T00:00:00Z".into();
+    let mut server = server.replacement(loaded(newer)).unwrap();
+    // The next hour: a server that had kept the prior would predict.
+    assert_eq!(estimator_of(&server.respond(&air_only(2))), "initialised");
+    assert_eq!(estimator_of(&server.respond(&air_only(3))), "predicted");
+    // The latest accepted time carried over: an earlier hour is refused.
+    let back: serde_json::Value = serde_json::from_str(&server.respond(&air_only(1))).unwrap();
+    assert!(
+        back["error"].as_str().is_some_and(|e| e.contains("goes backwards")),
+        "{back}"
+    );
 }
