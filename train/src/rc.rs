@@ -265,8 +265,14 @@ impl RcNetwork {
         for (to, g) in [
             (AIR, conv + rad * pipe.radiation_to_air_fraction),
             (floor_top, rad * pipe.radiation_to_floor_fraction),
-            (roof_in, rad * pipe.radiation_to_cover_fraction * e.roof.area_m2 / cover_m2),
-            (wall_in, rad * pipe.radiation_to_cover_fraction * e.walls.area_m2 / cover_m2),
+            (
+                roof_in,
+                rad * pipe.radiation_to_cover_fraction * e.roof.area_m2 / cover_m2,
+            ),
+            (
+                wall_in,
+                rad * pipe.radiation_to_cover_fraction * e.walls.area_m2 / cover_m2,
+            ),
         ] {
             if g > 0.0 {
                 self.links.push(Link {

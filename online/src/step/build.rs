@@ -51,7 +51,10 @@ impl Controller {
             Some(l) => {
                 return Err(artifact_error(
                     "node_limit",
-                    format!("state {} with limit {} °C is not a state of the model or not finite", l.node, l.max_c),
+                    format!(
+                        "state {} with limit {} °C is not a state of the model or not finite",
+                        l.node, l.max_c
+                    ),
                 ))
             }
             None => Horizon::new(&artifact.model, h, artifact.site.ground_c),

@@ -30,6 +30,7 @@ pub use crate::mode::Mode;
 pub use crate::policy::Policy;
 pub use build::oracle_set;
 pub use controller::Controller;
-pub use io::{NodeLimit, 
-    ControllerOptions, Status, StepError, StepInput, StepOutput, FALLBACK_MARGIN_K, SLACK_TOL_K, SOLVE_TIME_LIMIT_S,
+pub use io::{
+    ControllerOptions, NodeLimit, Status, StepError, StepInput, StepOutput, FALLBACK_MARGIN_K, SLACK_TOL_K,
+    SOLVE_TIME_LIMIT_S,
 };

@@ -162,7 +162,10 @@ impl Checker<'_> {
             return Err(self.invalid(
                 key("operating_pipe_c"),
                 p.operating_pipe_c,
-                format!("must lie above operating_air_c = {} (the rail heats)", p.operating_air_c),
+                format!(
+                    "must lie above operating_air_c = {} (the rail heats)",
+                    p.operating_air_c
+                ),
             ));
         }
         self.finite(&key("max_water_c"), p.max_water_c)?;
