@@ -269,7 +269,7 @@ pub fn frontier(metrics: &[StrategyMetrics]) -> Vec<FrontierPoint> {
         .collect();
     metrics
         .iter()
-        .filter(|m| m.name.starts_with("DDRMPC"))
+        .filter(|m| m.name.starts_with("DDRMPC") || m.name.starts_with("LOOP"))
         .map(|m| {
             let v = m.total.violation_pct();
             FrontierPoint {
@@ -350,7 +350,7 @@ pub fn table_frontier(points: &[FrontierPoint]) -> Table {
         ]);
     }
     Table {
-        title: "Frontier: DDRMPC against the RMPC Ω sweep at equal violation share".into(),
+        title: "Frontier: DDRMPC and LOOP against the RMPC Ω sweep at equal violation share".into(),
         markdown: md_table(&md_header, &md_rows),
         csv: csv_table(&header, &csv_rows),
     }
