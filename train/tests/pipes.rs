@@ -190,3 +190,44 @@ fn the_air_heater_spec_is_unchanged_by_the_kind() {
     assert_eq!(a.discrete, b.discrete);
     assert_eq!(a.discrete.n_states(), 4);
 }
+
+#[test]
+fn identify_refuses_a_pipe_spec_naming_what_it_cannot_learn() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ddrmpc-train"))
+        .args([
+            "identify",
+            "--log",
+            "no-such-log.csv",
+            "-o",
+            "never-written.toml",
+            "--spec",
+        ])
+        .arg(pipes())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("heater.pipe") && err.contains("greenhouse-pipes.toml"),
+        "{err}"
+    );
+    assert!(!std::path::Path::new("never-written.toml").exists());
+}
+
+#[test]
+fn model_prints_the_rail_and_its_design_check() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ddrmpc-train"))
+        .args(["model", "--json", "--spec"])
+        .arg(pipes())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let p = &v["pipe"];
+    let gm = greenhouse_model(&pipes(), NodeResolution::PerElement).unwrap();
+    let tau = gm.network.node_time_constants_s()[4];
+    assert!((p["time_constant_s"].as_f64().unwrap() - tau).abs() < 1e-6 * tau);
+    let water = p["design_water_c"].as_f64().unwrap();
+    assert!(water <= p["max_water_c"].as_f64().unwrap(), "{p}");
+    assert_eq!(v["states"].as_array().unwrap().len(), 5);
+}
