@@ -17,7 +17,7 @@ const HOURS: usize = 3;
 /// Decision hours of the `simulate` run with PB, RBC, CEMPC and RMPC_6 (a day: both floors).
 const SIM_HOURS: usize = 24;
 
-const STRATEGIES: [&str; 40] = [
+const STRATEGIES: [&str; 41] = [
     "PB",
     "RBC",
     "CEMPC",
@@ -58,6 +58,7 @@ const STRATEGIES: [&str; 40] = [
     "LOOP_m0.75",
     "LOOP_m1.00",
     "LOOP_m1.50",
+    "CEMPC_15m",
 ];
 
 /// Days of the training season `run` tunes LOOP on here (the main job: all of it).
@@ -378,4 +379,20 @@ fn chicago_pipeline_short_window() {
 #[test]
 fn nyc_pipeline_short_window() {
     pipeline("data/sites/nyc-jfk.toml", "nyc-jfk", false);
+}
+
+/// An unknown strategy name is refused before anything is imported or fitted.
+#[test]
+fn run_refuses_an_unknown_strategy_before_the_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut c = train_bin();
+    c.args(["run", "--site", "data/sites/nyc-jfk.toml", "--out"])
+        .arg(&out)
+        .args(["--strategies", "PB,MAGIC"]);
+    let o = c.output().unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("unknown strategy `MAGIC`"), "{err}");
+    assert!(!out.exists(), "nothing written before the refusal");
 }

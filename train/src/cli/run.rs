@@ -32,6 +32,7 @@ use crate::pipeline::{prepare_site, Forecaster};
 use crate::simulate::progress::Progress;
 use crate::simulate::report::{write_reports, ReportContext};
 use crate::simulate::simulate_strategies;
+use crate::simulate::strategies::{StrategyError, StrategyId};
 use crate::simulate::SimulateConfig;
 use crate::site::Site;
 use crate::spec::default_spec_path;
@@ -103,6 +104,15 @@ pub enum Retrain {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
+    // A strategy name is checked before the fit and the retraining, not after them.
+    if let Some(bad) = args
+        .strategies
+        .iter()
+        .map(|s| s.trim())
+        .find(|s| !s.is_empty() && *s != "all" && StrategyId::parse(s).is_none())
+    {
+        return Err(StrategyError::Unknown(bad.to_string()).into());
+    }
     let site = Site::load(&args.site)?;
     let out = &args.out;
     let spec = args.spec.clone().unwrap_or_else(default_spec_path);

@@ -89,7 +89,13 @@ pub enum Kind {
     /// Perfect information deciding every `decision_s` with the floor at
     /// every decision step (`PB_sub`).
     PerfectSub { decision_s: f64 },
+    /// CEMPC deciding every `decision_s` on the forecast issued at the hour,
+    /// held per hour, the floor at every decision step (`CEMPC_15m`).
+    CertaintySub { decision_s: f64 },
 }
+
+/// CEMPC_15m's decision step [s].
+pub const CEMPC_SUB_DECISION_S: f64 = 900.0;
 
 /// PB_sub's decision step [s].
 pub const PB_SUB_DECISION_S: f64 = 300.0;
@@ -210,6 +216,12 @@ pub fn strategies(
                 },
                 artifact,
             ),
+            StrategyId::CempcSub => mk(
+                Kind::CertaintySub {
+                    decision_s: CEMPC_SUB_DECISION_S,
+                },
+                artifact,
+            ),
             StrategyId::Ddrmpc { family, point } => {
                 let kind = Kind::Mpc(family.mode());
                 match point {
@@ -302,13 +314,17 @@ pub fn run_strategy(
         why,
     };
     let sub_artifact = match &strategy.kind {
-        Kind::PerfectSub { decision_s } => Some(substep_artifact(artifact, plant, *decision_s).map_err(sub_err)?),
+        Kind::PerfectSub { decision_s } | Kind::CertaintySub { decision_s } => {
+            Some(substep_artifact(artifact, plant, *decision_s).map_err(sub_err)?)
+        }
         _ => None,
     };
     let build = |artifact: &Artifact| {
         match &strategy.kind {
             Kind::PerfectForecast => Some(Controller::new(artifact, Mode::Cempc, options)),
-            Kind::PerfectSub { .. } => sub_artifact.as_ref().map(|a| Controller::new(a, Mode::Cempc, options)),
+            Kind::PerfectSub { .. } | Kind::CertaintySub { .. } => {
+                sub_artifact.as_ref().map(|a| Controller::new(a, Mode::Cempc, options))
+            }
             Kind::Mpc(mode) => Some(Controller::new(artifact, *mode, options)),
             Kind::RuleBased { .. } | Kind::Loop { .. } => None,
         }
@@ -394,7 +410,7 @@ pub fn run_strategy(
                 (if on { *heating_w } else { 0.0 }, "rule")
             }
             (Kind::Loop { .. }, _) => (0.0, "loop"),
-            (Kind::PerfectSub { .. }, _) => (0.0, "optimal"),
+            (Kind::PerfectSub { .. } | Kind::CertaintySub { .. }, _) => (0.0, "optimal"),
             (kind, Some(c)) => {
                 let (amb, sol) = if matches!(kind, Kind::PerfectForecast) {
                     (&weather.true_ambient_c[leads.clone()], &weather.true_solar_w_m2[leads])
@@ -416,7 +432,10 @@ pub fn run_strategy(
             (_, None) => unreachable!("every MPC strategy has a controller"),
         };
         let mut status = status;
-        if !matches!(strategy.kind, Kind::PerfectSub { .. } | Kind::Loop { .. }) {
+        if !matches!(
+            strategy.kind,
+            Kind::PerfectSub { .. } | Kind::CertaintySub { .. } | Kind::Loop { .. }
+        ) {
             traj.step_ms.push(start.elapsed().as_secs_f64() * 1e3);
         }
         let mut tally = HourTally {
@@ -431,9 +450,17 @@ pub fn run_strategy(
                     let water = plant.water_limit.map(|w| x[w.node]);
                     cc.control(tau, sub_s, x[AIR], water, weather.ambient_c[i])
                 }
-                (Kind::PerfectSub { .. }, _, Some(c)) => {
-                    let (u, st) =
-                        sub_plan.decide(c, k, tau, plant, &x, &mut xc, weather, i, schedule, &mut traj.step_ms);
+                (Kind::PerfectSub { .. } | Kind::CertaintySub { .. }, _, Some(c)) => {
+                    let forecast = matches!(strategy.kind, Kind::CertaintySub { .. });
+                    let (u, st) = sub_plan.decide(
+                        c,
+                        k,
+                        tau,
+                        (plant, &x, &mut xc),
+                        (weather, i, forecast),
+                        schedule,
+                        &mut traj.step_ms,
+                    );
                     if st != "optimal" {
                         status = st;
                     }
@@ -565,18 +592,17 @@ impl SubPlan {
     }
 
     /// At sub-step `k` of hour `i`: a new decision every `every` sub-steps on
-    /// the observed weather held per hour, the floors at every decision step.
+    /// the observed weather held per hour (`forecast`: the forecast issued
+    /// at the hour, held per hour, its last lead past the horizon), the
+    /// floors at every decision step.
     #[allow(clippy::too_many_arguments)]
     fn decide(
         &mut self,
         c: &mut Controller,
         k: usize,
         tau: i64,
-        plant: &Plant,
-        x: &[f64],
-        xc: &mut [f64],
-        weather: &EvalWeather,
-        i: usize,
+        (plant, x, xc): (&Plant, &[f64], &mut [f64]),
+        (weather, i, forecast): (&EvalWeather, usize, bool),
         schedule: &Schedule,
         step_ms: &mut Vec<f64>,
     ) -> (f64, &'static str) {
@@ -585,10 +611,18 @@ impl SubPlan {
         }
         let j0 = k / self.every;
         let last = weather.len() - 1;
+        let leads = weather.lead_range(i);
         for m in 0..self.h {
-            let hour = (i + (j0 + m) / self.per_hour).min(last);
-            self.ambient[m] = weather.ambient_c[hour];
-            self.solar[m] = weather.ghi_w_m2[hour];
+            let ahead = (j0 + m) / self.per_hour;
+            if forecast {
+                let lead = leads.start + ahead.min(weather.horizon - 1);
+                self.ambient[m] = weather.forecast_ambient_c[lead];
+                self.solar[m] = weather.forecast_solar_w_m2[lead];
+            } else {
+                let hour = (i + ahead).min(last);
+                self.ambient[m] = weather.ambient_c[hour];
+                self.solar[m] = weather.ghi_w_m2[hour];
+            }
             self.floors[m] = step_floor_c(schedule, tau + ((m + 1) as f64 * self.decision_s).round() as i64);
         }
         plant.controller_state(x, xc);
@@ -619,7 +653,7 @@ pub fn run_all(
     // Longest first (PB_sub and the SVC modes, then RMPC, then the rest), so that no worker
     // is left alone with a long strategy at the end; results stay in input order.
     let cost = |s: &Strategy| match s.kind {
-        Kind::Mpc(Mode::Ddrmpc) | Kind::PerfectSub { .. } => 0,
+        Kind::Mpc(Mode::Ddrmpc) | Kind::PerfectSub { .. } | Kind::CertaintySub { .. } => 0,
         Kind::Mpc(Mode::DdrmpcLead | Mode::DdrmpcLeadCs | Mode::DdrmpcRegime) => 1,
         Kind::Mpc(Mode::Rmpc { .. }) => 2,
         _ => 3,
@@ -721,7 +755,7 @@ mod tests {
     #[test]
     fn names_are_the_summary_keys() {
         let n = all_names();
-        assert_eq!(n.len(), 40);
+        assert_eq!(n.len(), 41);
         assert_eq!(n[3], "RMPC_0");
         assert_eq!(n[9], "RMPC_6");
         assert_eq!(n[14], "DDRMPC_wide");

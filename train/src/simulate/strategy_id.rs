@@ -89,6 +89,8 @@ pub enum StrategyId {
     },
     /// Perfect information deciding inside the hour (`PB_sub`).
     PbSub,
+    /// CEMPC deciding every 15 minutes on the hour's forecast (`CEMPC_15m`).
+    CempcSub,
 }
 
 impl StrategyId {
@@ -115,6 +117,7 @@ impl StrategyId {
         v.extend(LOOP_MARGINS_K.iter().map(|m| StrategyId::Loop {
             margin_ck: Some((m * 100.0).round() as u32),
         }));
+        v.push(StrategyId::CempcSub);
         v
     }
 
@@ -122,6 +125,7 @@ impl StrategyId {
     /// paper's DDRMPC, and the clear-sky and regime families whole.
     pub fn is_default(self) -> bool {
         match self {
+            StrategyId::CempcSub => false,
             StrategyId::Ddrmpc { family, point } => {
                 matches!(family, SetFamily::ClearSky | SetFamily::Regime)
                     || (family == SetFamily::Joint && point == FrontierPoint::Fitted)
@@ -179,6 +183,7 @@ impl fmt::Display for StrategyId {
             StrategyId::Cempc => f.write_str("CEMPC"),
             StrategyId::Rmpc { omega } => write!(f, "RMPC_{omega}"),
             StrategyId::PbSub => f.write_str("PB_sub"),
+            StrategyId::CempcSub => f.write_str("CEMPC_15m"),
             StrategyId::Loop { margin_ck: None } => f.write_str("LOOP"),
             StrategyId::Loop { margin_ck: Some(ck) } => f.write_str(&margin_name(f64::from(*ck) / 100.0)),
             StrategyId::Ddrmpc { family, point } => {
@@ -206,7 +211,8 @@ mod tests {
     #[test]
     fn names_round_trip_and_keep_the_report_order() {
         let names: Vec<String> = StrategyId::all().iter().map(ToString::to_string).collect();
-        assert_eq!(names.len(), 40);
+        assert_eq!(names.len(), 41);
+        assert_eq!(names[40], "CEMPC_15m");
         assert_eq!(&names[30..33], ["PB_sub", "LOOP", "LOOP_m0.00"]);
         assert_eq!(names[39], "LOOP_m1.50");
         assert_eq!(
