@@ -335,6 +335,33 @@ fn pipeline(site: &str, name: &str, regimes: bool) {
     };
     // A name that is not a strategy is refused, naming it.
     refused("PB,MAGIC", "MAGIC");
+    // On the hourly plant the default set leaves out what decides inside the
+    // hour; named, PB_sub is refused with the reason.
+    let hourly_out = dir.path().join("hourly");
+    let mut c = train_bin();
+    c.args(["simulate", "--site", site, "--artifact"])
+        .arg(out.join("artifact.ddrmpc"))
+        .arg("--observations")
+        .arg(out.join("observations.csv"))
+        .arg("--forecasts")
+        .arg(out.join("forecasts.csv"))
+        .args(["--hours", "2", "--substep-s", "3600", "--out"])
+        .arg(&hourly_out);
+    run_ok(c);
+    let hourly: Value =
+        serde_json::from_str(&std::fs::read_to_string(hourly_out.join("summary.json")).unwrap()).unwrap();
+    let names: Vec<&String> = hourly["strategies"].as_object().unwrap().keys().collect();
+    assert!(names.iter().any(|n| *n == "PB"), "{names:?}");
+    assert!(
+        names.iter().all(|n| !n.starts_with("LOOP") && *n != "PB_sub"),
+        "{names:?}"
+    );
+    let mut c = simulate("2", "PB,PB_sub");
+    c.args(["--substep-s", "3600", "--out"])
+        .arg(dir.path().join("refused-hourly"));
+    let o = c.output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("plant sub-steps (3600 s)"));
     // Without regimes in the artifact, asking for the family names what is missing.
     if !regimes {
         refused("PB,DDRMPC_reg", "sets.solar_regimes");

@@ -242,6 +242,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         loop_settings: None,
         loop_tuning_hours: args.plant.loop_tuning_days.map(|d| d.get() * 24),
     };
+    let mut config = config;
+    crate::cli::simulate::hourly_defaults(&mut config, &args.strategies);
     if let Some((rule, nights)) = nightly {
         let inputs = NightlyInputs {
             site: &site,

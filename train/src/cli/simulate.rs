@@ -20,7 +20,7 @@ use crate::simulate::climate_computer::{LoopSettings, Tuning};
 use crate::simulate::data::{eval_weather, read_forecast_archive, Location};
 use crate::simulate::progress::Progress;
 use crate::simulate::report::{write_reports, ReportContext, Written};
-use crate::simulate::strategies::{all_names, default_names, needs_loop_tuning};
+use crate::simulate::strategies::{all_names, decides_inside_the_hour, default_names, needs_loop_tuning};
 use crate::simulate::{simulate, tune_loop, SimulateConfig, Simulation};
 use crate::site::{Season, Site};
 use crate::spec::{default_spec_path, GreenhouseSpec};
@@ -223,6 +223,16 @@ pub fn evaluate(
     Ok((sim, written))
 }
 
+/// On an hourly plant (`--substep-s 3600`, or a `--plant-design` plant) the
+/// strategies that decide inside the hour are left out of the default set
+/// (and of `all`); named, they are refused with the reason.
+pub fn hourly_defaults(config: &mut SimulateConfig, given: &[String]) {
+    let listed = given.is_empty() || given.iter().any(|s| s == "all");
+    if listed && config.substep_s >= 3600.0 {
+        config.strategies.retain(|n| !decides_inside_the_hour(n));
+    }
+}
+
 /// One line of a loop's settings.
 pub fn describe(s: &LoopSettings) -> String {
     let mut out = format!(
@@ -358,11 +368,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         loop_tuning_hours: args.plant.loop_tuning_days.map(|d| d.get() * 24),
     };
     let mut config = config;
-    if config.custom_plant.is_some() && (args.strategies.is_empty() || args.strategies.iter().any(|s| s == "all")) {
-        // A --plant-design plant steps hourly (its sky term is hourly): the
-        // strategies that decide inside the hour are left out of the default set.
-        config.strategies.retain(|n| !needs_loop_tuning(n) && n != "PB_sub");
+    if config.custom_plant.is_some() {
+        // A --plant-design plant steps hourly (its sky term is hourly).
+        config.substep_s = 3600.0;
     }
+    hourly_defaults(&mut config, &args.strategies);
     let req = EvalRequest {
         site: &site,
         observations: &observations,

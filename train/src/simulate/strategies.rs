@@ -59,6 +59,15 @@ pub fn needs_regimes(name: &str) -> bool {
     StrategyId::parse(name).is_some_and(StrategyId::needs_regimes)
 }
 
+/// Strategies that decide inside the hour (PB_sub, CEMPC_15m, the loops):
+/// they need a plant with sub-steps.
+pub fn decides_inside_the_hour(name: &str) -> bool {
+    matches!(
+        StrategyId::parse(name),
+        Some(StrategyId::Loop { .. } | StrategyId::PbSub | StrategyId::CempcSub)
+    )
+}
+
 /// The climate computer's loops, which need the training season's tuning.
 pub fn needs_loop_tuning(name: &str) -> bool {
     matches!(StrategyId::parse(name), Some(StrategyId::Loop { .. }))
