@@ -338,15 +338,8 @@ fn pipeline(site: &str, name: &str, regimes: bool) {
     // On the hourly plant the default set leaves out what decides inside the
     // hour; named, PB_sub is refused with the reason.
     let hourly_out = dir.path().join("hourly");
-    let mut c = train_bin();
-    c.args(["simulate", "--site", site, "--artifact"])
-        .arg(out.join("artifact.ddrmpc"))
-        .arg("--observations")
-        .arg(out.join("observations.csv"))
-        .arg("--forecasts")
-        .arg(out.join("forecasts.csv"))
-        .args(["--hours", "2", "--substep-s", "3600", "--out"])
-        .arg(&hourly_out);
+    let mut c = simulate("2", "all");
+    c.args(["--substep-s", "3600", "--out"]).arg(&hourly_out);
     run_ok(c);
     let hourly: Value =
         serde_json::from_str(&std::fs::read_to_string(hourly_out.join("summary.json")).unwrap()).unwrap();

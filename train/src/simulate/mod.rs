@@ -19,6 +19,7 @@ use ddrmpc_online::step::{ControllerOptions, NodeLimit};
 
 pub mod climate_computer;
 pub mod data;
+mod inside_hour;
 pub mod metrics;
 pub mod plant;
 pub mod progress;

@@ -22,12 +22,13 @@ use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::step::{Controller, ControllerOptions, Mode, StepError, StepInput};
 use ddrmpc_online::time::HOUR_S;
 
-use super::climate_computer::{ClimateComputer, HeatingCurve, LoopSettings, PipeLoop};
+use super::climate_computer::LoopSettings;
 use super::data::EvalWeather;
+use super::inside_hour::{climate_computer, SubPlan};
+pub use super::inside_hour::{initial_state, step_floor_c, substep_artifact};
 use super::metrics::VIOLATION_TOL_K;
 use super::plant::Plant;
 use crate::calibrate::theta_for;
-use crate::discretize::discretize;
 
 /// RBC heating power C [W] (the paper's 60 kW).
 pub const RBC_HEATING_W: f64 = 60_000.0;
@@ -269,29 +270,6 @@ pub struct Trajectory {
     pub final_state_c: Vec<f64>,
 }
 
-/// The artifact of a controller deciding every `decision_s` inside the hour:
-/// the controllers' continuous model discretized at that step, the horizon
-/// the same length of time (H hours).
-pub fn substep_artifact(artifact: &Artifact, plant: &Plant, decision_s: f64) -> Result<Artifact, String> {
-    let continuous = plant.controller_continuous.as_ref().ok_or(
-        "the plant carries no continuous model of the controllers (a custom plant runs hourly strategies only)",
-    )?;
-    let per_hour = artifact.model.dt_s / decision_s;
-    let sub = plant.substep_s();
-    let ratio = decision_s / sub;
-    if per_hour < 1.0 || (per_hour - per_hour.round()).abs() > 1e-9 || (ratio - ratio.round()).abs() > 1e-9 {
-        return Err(format!(
-            "a decision step of {decision_s} s must divide the hour and be a whole number of plant sub-steps ({sub} s)"
-        ));
-    }
-    let mut a = artifact.clone();
-    a.model = discretize(continuous, decision_s);
-    a.model.states.clone_from(&artifact.model.states);
-    a.dt_s = decision_s;
-    a.horizon = artifact.horizon * per_hour.round() as usize;
-    Ok(a)
-}
-
 /// Per hour: what the plant did over its sub-steps.
 #[derive(Debug, Clone, Copy, Default)]
 struct HourTally {
@@ -525,130 +503,6 @@ pub fn run_strategy(
     Ok(traj)
 }
 
-/// The state at the start of the season: every node at [`INITIAL_TEMP_C`];
-/// a pipe rail's water at the heating curve's temperature for that air at
-/// the first hour's outside temperature (a boiler that has been running,
-/// not a cold rail), within [`INITIAL_TEMP_C`, its limit].
-pub fn initial_state(plant: &Plant, ground_c: f64, first_ambient_c: Option<f64>) -> Vec<f64> {
-    let mut x = vec![INITIAL_TEMP_C; plant.n_states()];
-    if let (Some(lim), Some(cont), Some(out)) = (plant.water_limit, &plant.controller_continuous, first_ambient_c) {
-        if let Some(pipe) = cont.states.iter().position(|s| s == crate::rc::PIPE_NODE) {
-            let curve = HeatingCurve::from_model(cont, pipe, ground_c);
-            x[lim.node] = curve.water_c(INITIAL_TEMP_C, out).clamp(INITIAL_TEMP_C, lim.max_c);
-        }
-    }
-    x
-}
-
-/// The floor a decision step ending at `end_utc` must hold: the higher of
-/// the floor in force just before its end and the one from its end on, so
-/// that every sub-step inside it is covered (the floors change on the hour).
-pub fn step_floor_c(schedule: &Schedule, end_utc: i64) -> f64 {
-    schedule.floor_c(end_utc).max(schedule.floor_c(end_utc - 1))
-}
-
-/// The climate computer for `plant` with the artifact's schedule and heater.
-fn climate_computer(settings: LoopSettings, artifact: &Artifact, plant: &Plant) -> Result<ClimateComputer, String> {
-    let pipe = match (plant.water_limit, settings.water) {
-        (None, None) => None,
-        (Some(lim), Some(_)) => {
-            let continuous = plant
-                .controller_continuous
-                .as_ref()
-                .ok_or("a pipe plant needs the controllers' continuous model for the heating curve")?;
-            Some(PipeLoop {
-                node: lim.node,
-                max_water_c: lim.max_c,
-                curve: HeatingCurve::from_model(continuous, lim.node, artifact.site.ground_c),
-            })
-        }
-        (Some(_), None) => return Err("the loop has no water loop but the plant is pipe-heated".into()),
-        (None, Some(_)) => return Err("the loop has a water loop but the plant has no pipe".into()),
-    };
-    Ok(ClimateComputer::new(
-        settings,
-        artifact.schedule.clone(),
-        artifact.u_max_w,
-        pipe,
-    ))
-}
-
-/// PB_sub's plan inside the hour: a decision every `every` sub-steps.
-struct SubPlan {
-    every: usize,
-    h: usize,
-    per_hour: usize,
-    heating_w: f64,
-    ambient: Vec<f64>,
-    solar: Vec<f64>,
-    floors: Vec<f64>,
-    decision_s: f64,
-}
-
-impl SubPlan {
-    fn new(artifact: Option<&Artifact>, sub_s: f64) -> SubPlan {
-        let (h, decision_s) = artifact.map_or((0, sub_s), |a| (a.horizon, a.model.dt_s));
-        SubPlan {
-            every: ((decision_s / sub_s).round() as usize).max(1),
-            h,
-            per_hour: (HOUR_S as f64 / decision_s).round() as usize,
-            heating_w: 0.0,
-            ambient: vec![0.0; h],
-            solar: vec![0.0; h],
-            floors: vec![0.0; h],
-            decision_s,
-        }
-    }
-
-    /// At sub-step `k` of hour `i`: a new decision every `every` sub-steps on
-    /// the observed weather held per hour (`forecast`: the forecast issued
-    /// at the hour, held per hour, its last lead past the horizon), the
-    /// floors at every decision step.
-    #[allow(clippy::too_many_arguments)]
-    fn decide(
-        &mut self,
-        c: &mut Controller,
-        k: usize,
-        tau: i64,
-        (plant, x, xc): (&Plant, &[f64], &mut [f64]),
-        (weather, i, forecast): (&EvalWeather, usize, bool),
-        schedule: &Schedule,
-        step_ms: &mut Vec<f64>,
-    ) -> (f64, &'static str) {
-        if k % self.every != 0 {
-            return (self.heating_w, "optimal");
-        }
-        let j0 = k / self.every;
-        let last = weather.len() - 1;
-        let leads = weather.lead_range(i);
-        for m in 0..self.h {
-            let ahead = (j0 + m) / self.per_hour;
-            if forecast {
-                let lead = leads.start + ahead.min(weather.horizon - 1);
-                self.ambient[m] = weather.forecast_ambient_c[lead];
-                self.solar[m] = weather.forecast_solar_w_m2[lead];
-            } else {
-                let hour = (i + ahead).min(last);
-                self.ambient[m] = weather.ambient_c[hour];
-                self.solar[m] = weather.ghi_w_m2[hour];
-            }
-            self.floors[m] = step_floor_c(schedule, tau + ((m + 1) as f64 * self.decision_s).round() as i64);
-        }
-        plant.controller_state(x, xc);
-        let start = Instant::now();
-        let out = c.step(&StepInput {
-            time_utc: tau,
-            x0_c: xc,
-            forecast_ambient_c: &self.ambient,
-            forecast_solar_w_m2: &self.solar,
-            floors_c: &self.floors,
-        });
-        step_ms.push(start.elapsed().as_secs_f64() * 1e3);
-        self.heating_w = out.heating_w;
-        (out.heating_w, out.status.as_str())
-    }
-}
-
 /// Run all strategies on up to `threads` worker threads; results in input order.
 pub fn run_all(
     strategies: &[Strategy],
@@ -706,85 +560,4 @@ pub fn run_all(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// P(Bin(n, p) ≤ m) by direct summation in f64 (small n only).
-    fn cdf(n: usize, p: f64, m: usize) -> f64 {
-        let mut c = 1.0f64;
-        let mut total = 0.0;
-        for j in 0..=m {
-            if j > 0 {
-                c = c * (n - j + 1) as f64 / j as f64;
-            }
-            total += c * p.powi(j as i32) * (1.0 - p).powi((n - j) as i32);
-        }
-        total
-    }
-
-    #[test]
-    fn frontier_theta_is_the_order_statistic_of_direct_binomial_sums() {
-        let scores: Vec<f64> = (1..=45).map(|i| i as f64 * 0.5).collect();
-        // The paper's setting: N = 45, ε = 0.05, β = 0.10 → the maximum (k* = 45),
-        // since 1 − 0.95^45 = 0.9006 ≥ 0.9.
-        assert_eq!(theta_for(&scores, 0.05, 0.10).unwrap(), (22.5, 45));
-        for eps in [0.10, 0.20, 0.30] {
-            let (theta, k) = theta_for(&scores, eps, 0.10).unwrap();
-            assert_eq!(theta, scores[k - 1]);
-            assert!(cdf(45, 1.0 - eps, k - 1) >= 0.9, "ε {eps}: k {k}");
-            assert!(
-                k == 1 || cdf(45, 1.0 - eps, k - 2) < 0.9,
-                "ε {eps}: k {k} not the smallest"
-            );
-        }
-        let mut set = SvcSet {
-            q: vec![vec![1.0]],
-            support_vectors: vec![vec![0.0]],
-            alpha: vec![1.0],
-            theta: 22.5,
-            nu: 0.05,
-            l: vec![1.0],
-            n_train: 100,
-            n_bsv: 1,
-            n_calib: 45,
-            epsilon: 0.05,
-            beta: 0.10,
-            calibration_scores: scores.clone(),
-            order_statistic_k: 45,
-            train_hours_utc: vec![],
-            calib_hours_utc: vec![],
-            prefixes: vec![],
-        };
-        retheta(&mut set, "ambient", 0.20).unwrap();
-        assert!(set.theta < 22.5 && set.epsilon == 0.20 && set.theta == scores[set.order_statistic_k - 1]);
-        set.calibration_scores.swap(0, 1);
-        assert!(retheta(&mut set, "ambient", 0.20).is_err());
-    }
-
-    #[test]
-    fn names_are_the_summary_keys() {
-        let n = all_names();
-        assert_eq!(n.len(), 41);
-        assert_eq!(n[3], "RMPC_0");
-        assert_eq!(n[9], "RMPC_6");
-        assert_eq!(n[14], "DDRMPC_wide");
-        assert_eq!(n[15], "DDRMPC_lead");
-        assert_eq!(n[18], "DDRMPC_lead_e30");
-        assert_eq!(n[19], "DDRMPC_lead_wide");
-        assert_eq!(n[20], "DDRMPC_lcs");
-        assert_eq!(n[23], "DDRMPC_lcs_e30");
-        assert_eq!(n[24], "DDRMPC_lcs_wide");
-        assert_eq!(n[25], "DDRMPC_reg");
-        assert_eq!(n[29], "DDRMPC_reg_wide");
-        assert_eq!(n.iter().filter(|s| needs_wide(s)).count(), 4);
-        assert_eq!(n.iter().filter(|s| needs_regimes(s)).count(), 5);
-        let d = default_names();
-        let without_regimes: Vec<&String> = d.iter().filter(|s| !needs_regimes(s)).collect();
-        assert_eq!(without_regimes.len(), 26, "{d:?}");
-        assert!(d.contains(&"DDRMPC".to_string()) && d.contains(&"DDRMPC_lcs_wide".to_string()));
-        assert!(d
-            .iter()
-            .all(|s| !s.starts_with("DDRMPC_lead") && !s.starts_with("DDRMPC_e")));
-        assert!(d.iter().all(|s| n.contains(s)));
-    }
-}
+mod tests;
