@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The model-mismatch study of README "Closed loops on greenhouses that are not
-# the model": for each plant design, a 90-day winter log (Chicago O'Hare,
+# The model-mismatch study of docs/guides/identify.md "Closed loops on greenhouses
+# that are not the model": for each plant design, a 90-day winter log (Chicago O'Hare,
 # 9 January - 8 April 2016, the thermostat of `log`), `identify` on its first
 # 18 days, and three artifacts on the site's training season: the spec model,
 # the identified model, the identified model with the log's residual bound

@@ -1,4 +1,4 @@
-//! A short soak (the long one is `ddrmpc-soak`, README "Reliability"): a
+//! A short soak (the long one is `ddrmpc-soak`, docs/guides/reliability.md): a
 //! fitted Chicago artifact, the first 400 hours of a real season replayed in
 //! closed loop through the debug `ddrmpc-online` for 1500 lines (three passes),
 //! 1 % malformed, every mode in turn.

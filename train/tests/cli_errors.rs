@@ -1,6 +1,6 @@
 //! What `ddrmpc-train` says and returns when it cannot do its job: one
 //! error line, each message in it once, naming the file and the field; and
-//! the exit codes of the README's table (1 an error, 2 a usage error, 3 a
+//! the exit codes of docs/guides/reliability.md's table (1 an error, 2 a usage error, 3 a
 //! failed audit, 10–20 an unusable artifact). The failed audit itself (exit
 //! 3 on a tampered artifact) is run by `tests/pipeline.rs`.
 
@@ -105,7 +105,7 @@ fn an_invalid_value_names_the_file_and_key_once() {
 
 #[test]
 fn exit_codes_usage_input_and_artifact_are_apart_from_a_failed_audit() {
-    // The README's table documents 3 for a failed audit.
+    // The exit-code table (docs/guides/reliability.md) documents 3 for a failed audit.
     assert_eq!(AUDIT_FAILED_EXIT, 3);
     let dir = tempfile::tempdir().unwrap();
     let site = project().join("data/sites/chicago-ohare.toml");

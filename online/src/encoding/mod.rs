@@ -13,21 +13,8 @@
 //!
 //! This module (its `codec.rs`) is the only one that knows bincode, so the
 //! byte format can move without touching the artifact types' users. The loader refuses a file it
-//! cannot trust, each reason with its own message and process exit code:
-//!
-//! | code | refusal |
-//! |---|---|
-//! | 10 | I/O: the file is missing or unreadable |
-//! | 11 | empty file |
-//! | 12 | truncated: header or payload shorter than declared |
-//! | 13 | wrong magic (not an artifact) |
-//! | 14 | format version this build does not read |
-//! | 15 | declared payload length above `MAX_PAYLOAD_BYTES` (checked before allocating) |
-//! | 16 | checksum mismatch (the payload was changed or damaged) |
-//! | 17 | bincode cannot decode the payload |
-//! | 18 | trailing bytes after the payload |
-//! | 19 | inconsistent contents (dimensions, ranges, versions) |
-//! | 20 | a non-finite number (the field is named) |
+//! cannot trust, each reason with its own message and process exit code 10–20 (the table:
+//! docs/guides/reliability.md, "Exit codes").
 //!
 //! One idea a file: `error.rs` (the refusals and their codes), `digest.rs`
 //! (SHA-256 and hex), `finite.rs` (the non-finite check), `validate.rs`
