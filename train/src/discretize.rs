@@ -166,9 +166,21 @@ pub struct GreenhouseModel {
 
 impl GreenhouseModel {
     pub fn from_spec(spec: GreenhouseSpec, resolution: NodeResolution) -> Result<GreenhouseModel, ModelError> {
+        let model = GreenhouseModel::without_design_check(spec, resolution)?;
+        check_pipe_design(&model.spec, &model.network, &model.continuous)?;
+        Ok(model)
+    }
+
+    /// The model of `spec` without the pipe rail's design-load check: the
+    /// trial values of an identification, whose rail may not carry the
+    /// design load on the way to (or at) what the log says. A spec the
+    /// toolchain runs on goes through [`GreenhouseModel::from_spec`].
+    pub fn without_design_check(
+        spec: GreenhouseSpec,
+        resolution: NodeResolution,
+    ) -> Result<GreenhouseModel, ModelError> {
         let network = RcNetwork::build(&spec, resolution);
         let continuous = network.continuous();
-        check_pipe_design(&spec, &network, &continuous)?;
         let discrete = discretize(&continuous, DT_S);
         discrete.check().map_err(ModelError::Invalid)?;
         Ok(GreenhouseModel {

@@ -247,17 +247,19 @@ impl RcNetwork {
     }
 
     /// The pipe rail as the last node: water and steel capacity over the
-    /// floor area, convection and the canopy's share of radiation to the
+    /// floor area (times the spec's `capacity_factor`; every conductance
+    /// times its `heat_transfer_factor`), convection and the canopy's share of radiation to the
     /// air node, radiation to the top node of the floor and to the inner
     /// nodes of roof and walls (by area); the boiler heats this node only.
     fn add_pipe(&mut self, pipe: &PipeRail, e: &Elements, floor_top: usize, roof_in: usize, wall_in: usize) {
         let floor_m2 = e.floor.area_m2;
         let surface_m2 = pipe.surface_per_floor_m2() * floor_m2;
-        let conv = pipe.convection_w_per_m2k() * surface_m2;
-        let rad = pipe.radiation_w_per_m2k() * surface_m2;
+        let conv = pipe.convection_w_per_m2k() * surface_m2 * pipe.heat_transfer_factor;
+        let rad = pipe.radiation_w_per_m2k() * surface_m2 * pipe.heat_transfer_factor;
         let idx = self.states.len();
         self.states.push(PIPE_NODE.to_string());
-        self.capacities_j_per_k.push(pipe.capacity_per_floor_m2() * floor_m2);
+        self.capacities_j_per_k
+            .push(pipe.capacity_per_floor_m2() * floor_m2 * pipe.capacity_factor);
         self.heater_share.iter_mut().for_each(|s| *s = 0.0);
         self.heater_share.push(1.0);
         self.solar_gain_m2.push(0.0);

@@ -310,6 +310,7 @@ mod tests {
                 heating_w: Some(u),
                 temp_c: Some(amb),
                 ghi_w_m2: Some(ghi),
+                pipe_c: None,
             });
             let mut v = [0.0; 3];
             v[V_SOLAR] = ghi;

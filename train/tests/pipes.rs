@@ -151,6 +151,16 @@ fn specs_that_cannot_heat_are_refused_naming_the_field() {
     assert!(no_bore.contains("heater.pipe.wall_thickness_m"), "{no_bore}");
     let hot = refusal(|t| t.replace("max_water_c = 95.0", "max_water_c = 150.0"));
     assert!(hot.contains("heater.pipe.max_water_c"), "{hot}");
+    // The identified factors (absent: 1) must be positive.
+    for key in ["heat_transfer_factor", "capacity_factor"] {
+        let zero = refusal(|t| {
+            t.replace(
+                "design_outside_c = -20.0",
+                &format!("design_outside_c = -20.0\n{key} = 0.0"),
+            )
+        });
+        assert!(zero.contains(&format!("heater.pipe.{key}")), "{zero}");
+    }
     let air_kind = refusal(|t| t.replace("kind = \"pipe\"", "kind = \"air\""));
     assert!(air_kind.contains("heater.kind"), "{air_kind}");
     let unknown = refusal(|t| t.replace("kind = \"pipe\"", "kind = \"steam\""));
@@ -189,29 +199,6 @@ fn the_air_heater_spec_is_unchanged_by_the_kind() {
     let b = greenhouse_model(&path, NodeResolution::PerElement).unwrap();
     assert_eq!(a.discrete, b.discrete);
     assert_eq!(a.discrete.n_states(), 4);
-}
-
-#[test]
-fn identify_refuses_a_pipe_spec_naming_what_it_cannot_learn() {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ddrmpc-train"))
-        .args([
-            "identify",
-            "--log",
-            "no-such-log.csv",
-            "-o",
-            "never-written.toml",
-            "--spec",
-        ])
-        .arg(pipes())
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("heater.pipe") && err.contains("greenhouse-pipes.toml"),
-        "{err}"
-    );
-    assert!(!std::path::Path::new("never-written.toml").exists());
 }
 
 #[test]

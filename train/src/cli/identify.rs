@@ -1,6 +1,9 @@
 //! `ddrmpc-train identify`: fit the RC model's physical parameters to a
 //! greenhouse log (`identify/log.rs`), validate on its held-out part, write
-//! the identified spec.
+//! the identified spec. On a pipe-heated spec the log carries the measured
+//! water (`pipe_c`) and the rail's conductance and capacity are fitted too;
+//! the identified spec must still pass the rail's design-load check
+//! (`discretize::GreenhouseModel::from_spec`), or nothing is written.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -10,15 +13,18 @@ use anyhow::Context;
 use ddrmpc_online::encoding::{hex, sha256, write_atomic};
 use ddrmpc_online::time::format_utc;
 
+use crate::discretize::GreenhouseModel;
 use crate::identify::log::read_log;
 use crate::identify::params::Param;
 use crate::identify::record::{spec_toml, IdentificationRecord, Notes, ParameterRecord, RmseRecord};
-use crate::identify::{identify, Identification, IdentifyOptions, PartRmse, DEFAULT_PARAMS};
+use crate::identify::{default_params, identify, Identification, IdentifyOptions, PartRmse, Validation};
+use crate::rc::NodeResolution;
 use crate::spec::{default_spec_path, GreenhouseSpec};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Greenhouse log CSV (`time_utc,air_c,heating_w,temp_c,ghi_w_m2`, hourly UTC).
+    /// Greenhouse log CSV (`time_utc,air_c,heating_w,temp_c,ghi_w_m2`, hourly UTC;
+    /// with `pipe_c`, the measured pipe water, on a pipe-heated spec).
     #[arg(long)]
     pub log: PathBuf,
     /// Spec to start from [default: data/greenhouse.toml].
@@ -34,7 +40,8 @@ pub struct Args {
     #[arg(long, default_value_t = 0.5)]
     pub holdout_fraction: f64,
     /// Parameters to fit (comma-separated) [default: envelope-ua,air-capacity,
-    /// solar-transmittance,solar-to-air,floor-capacity].
+    /// solar-transmittance,solar-to-air,floor-capacity, and on a pipe-heated
+    /// spec pipe-heat-transfer,pipe-capacity].
     #[arg(long, value_enum, value_delimiter = ',')]
     pub params: Vec<Param>,
     /// Air at or above this is taken as vented and not predicted [°C].
@@ -45,9 +52,10 @@ pub struct Args {
     pub burn_in_h: usize,
 }
 
-fn rmse_records(model: &str, part: &str, r: &PartRmse, horizon: usize) -> [RmseRecord; 2] {
+fn rmse_records(output: Option<&str>, model: &str, part: &str, r: &PartRmse, horizon: usize) -> [RmseRecord; 2] {
     let finite = |v: f64| v.is_finite().then_some(v);
     [(1, &r.one_step), (horizon, &r.h_step)].map(|(lead, l)| RmseRecord {
+        output: output.map(str::to_string),
         model: model.to_string(),
         part: part.to_string(),
         lead_h: lead,
@@ -68,15 +76,20 @@ pub fn record(id: &Identification, log: &Path, start_spec: &Path) -> anyhow::Res
         })?)))
     };
     let o = &id.options;
-    let v = &id.validation;
     let mut rmse = Vec::new();
-    for (model, part, r) in [
-        ("spec", "fit", &v.spec_fit),
-        ("identified", "fit", &v.identified_fit),
-        ("spec", "holdout", &v.spec_holdout),
-        ("identified", "holdout", &v.identified_holdout),
+    for (output, v) in [
+        (None, Some(&id.validation)),
+        (Some("pipe"), id.pipe_validation.as_ref()),
     ] {
-        rmse.extend(rmse_records(model, part, r, o.horizon));
+        let Some(v) = v else { continue };
+        for (model, part, r) in [
+            ("spec", "fit", &v.spec_fit),
+            ("identified", "fit", &v.identified_fit),
+            ("spec", "holdout", &v.spec_holdout),
+            ("identified", "holdout", &v.identified_holdout),
+        ] {
+            rmse.extend(rmse_records(output, model, part, r, o.horizon));
+        }
     }
     Ok(IdentificationRecord {
         log: log.display().to_string(),
@@ -97,6 +110,8 @@ pub fn record(id: &Identification, log: &Path, start_spec: &Path) -> anyhow::Res
         process_std_air_k: o.noise.process_std_air_k,
         process_std_other_k: o.noise.process_std_other_k,
         measurement_std_k: o.noise.measurement_std_k,
+        pipe_measurement_std_k: id.pipe_weight.map(|_| o.noise.pipe_measurement_std_k),
+        pipe_residual_weight: id.pipe_weight,
         parameters: id
             .estimates
             .iter()
@@ -142,6 +157,8 @@ fn notes(id: &Identification) -> Notes {
             Param::FloorCapacity => &["elements.floor.layers[0].density_kg_per_m3"],
             Param::FloorFilm => &["elements.floor.inside_surface_w_per_m2k"],
             Param::GroundResistance => &["ground.slab_to_ground_resistance_m2k_per_w"],
+            Param::PipeHeatTransfer => &["heater.pipe.heat_transfer_factor"],
+            Param::PipeCapacity => &["heater.pipe.capacity_factor"],
         };
         let scaled = matches!(e.param, Param::EnvelopeUa | Param::FloorCapacity);
         for k in keys {
@@ -216,13 +233,26 @@ pub fn report_text(id: &Identification) -> String {
             if e.determined() { "yes" } else { "no" }
         );
     }
+    rmse_table(&mut s, "air temperature", &id.validation, h);
+    if let (Some(v), Some(w)) = (&id.pipe_validation, id.pipe_weight) {
+        let _ = writeln!(
+            s,
+            "\npipe water: its errors weigh {w:.3} against the air's in the cost (the ratio of the two \
+             predicted innovation stds at the start spec)"
+        );
+        rmse_table(&mut s, "pipe water", v, h);
+    }
+    s
+}
+
+/// One RMSE table (Markdown) of `what`.
+fn rmse_table(s: &mut String, what: &str, v: &Validation, h: usize) {
     let _ = writeln!(s);
     let _ = writeln!(
         s,
-        "| air temperature RMSE [K] | part | 1-step all / night / sunlit | {h}-step all / night / sunlit |"
+        "| {what} RMSE [K] | part | 1-step all / night / sunlit | {h}-step all / night / sunlit |"
     );
     let _ = writeln!(s, "|---|---|---|---|");
-    let v = &id.validation;
     for (model, part, r) in [
         ("spec", "fit", &v.spec_fit),
         ("identified", "fit", &v.identified_fit),
@@ -239,24 +269,16 @@ pub fn report_text(id: &Identification) -> String {
         };
         let _ = writeln!(s, "| {model} | {part} | {} | {} |", l(&r.one_step), l(&r.h_step));
     }
-    s
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let spec_path = args.spec.clone().unwrap_or_else(default_spec_path);
     let base = GreenhouseSpec::load(&spec_path)?;
-    if base.heater.pipe.is_some() {
-        anyhow::bail!(
-            "{}: identify learns the parameters of an air-heated greenhouse; a pipe rail's parameters \
-             (heater.pipe) are not identified from a log yet",
-            spec_path.display()
-        );
-    }
     let log = read_log(&args.log)?;
     eprintln!("{}: {}", args.log.display(), log.report);
     let options = IdentifyOptions {
         params: if args.params.is_empty() {
-            DEFAULT_PARAMS.to_vec()
+            default_params(&base)
         } else {
             args.params.clone()
         },
@@ -267,6 +289,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ..IdentifyOptions::default()
     };
     let id = identify(&base, &log, &options).with_context(|| format!("identifying from {}", args.log.display()))?;
+    if let Err(e) = GreenhouseModel::from_spec(id.spec.clone(), NodeResolution::PerElement) {
+        print!("{}", report_text(&id));
+        anyhow::bail!(
+            "the identified spec is refused, so {} is not written: {e}\n(the log's greenhouse, as identified, \
+             fails the spec's check; the table above has its values)",
+            args.output.display()
+        );
+    }
     let rec = record(&id, &args.log, &spec_path)?;
     let header = format!(
         "Greenhouse spec identified by `ddrmpc-train identify` from the log {}\n\

@@ -1,6 +1,7 @@
 //! `ddrmpc-train log`: the log a greenhouse that is not the model would
 //! write (`plantlog.rs`), heated by a thermostat with a random setpoint
-//! schedule over a site's real observed weather.
+//! schedule over a site's real observed weather. A pipe-heated spec's plant
+//! logs its water too (`pipe_c`).
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -62,7 +63,7 @@ pub fn describe(d: &PlantDesign) -> String {
             "differs from"
         }
     );
-    for param in ALL {
+    for param in ALL.into_iter().filter(|p| p.applies(&d.spec)) {
         let _ = writeln!(
             s,
             "  {:<20} {:>12} {}",
@@ -111,10 +112,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("writing {}", args.output.display()))?;
     print!("{}", describe(&d));
     println!(
-        "logged {} h from {} ({} vented), seed {}; wrote {}",
+        "logged {} h from {} ({} vented{}), seed {}; wrote {}",
         log.rows.len(),
         format_utc(start),
         log.vented_hours,
+        if plant.pipe.is_some() {
+            format!(
+                ", {} at the boiler's high limit; with the pipe water, pipe_c",
+                log.water_limited_hours
+            )
+        } else {
+            String::new()
+        },
         args.seed,
         args.output.display()
     );

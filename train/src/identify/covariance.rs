@@ -53,13 +53,14 @@ pub(super) fn mat_mul(a: &[Vec<f64>], b: &[Vec<f64>]) -> Vec<Vec<f64>> {
 }
 
 /// The sandwich covariance of the coordinates: (JᵀJ)⁻¹ S (JᵀJ)⁻¹ with S the
-/// Newey–West sum of the windows' score products up to `lag` hours apart.
-/// Also returns the naive σ̂²(JᵀJ)⁻¹.
+/// Newey–West sum of the windows' score products up to `lag` hours apart
+/// (a window's score sums its `block` residuals: H of the air, and H of the
+/// water on a pipe-heated greenhouse). Also returns the naive σ̂²(JᵀJ)⁻¹.
 pub(super) fn covariances(
     plan: &WindowPlan,
     r: &[f64],
     j: &[Vec<f64>],
-    horizon: usize,
+    block: usize,
     lag: usize,
 ) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
     let p = j.first().map_or(0, Vec::len);
@@ -67,8 +68,8 @@ pub(super) fn covariances(
     let scores: Vec<Vec<f64>> = (0..plan.windows.len())
         .map(|w| {
             let mut s = vec![0.0; p];
-            for k in 0..horizon {
-                let i = w * horizon + k;
+            for k in 0..block {
+                let i = w * block + k;
                 for (sc, jc) in s.iter_mut().zip(&j[i]) {
                     *sc += jc * r[i];
                 }
@@ -78,9 +79,9 @@ pub(super) fn covariances(
         .collect();
     let mut meat = vec![vec![0.0; p]; p];
     for (a, sa) in scores.iter().enumerate() {
-        let ta = plan.windows[a].0;
+        let ta = plan.windows[a].start;
         for (b, sb) in scores.iter().enumerate().skip(a) {
-            let gap = plan.windows[b].0 - ta;
+            let gap = plan.windows[b].start - ta;
             if gap > lag {
                 break;
             }

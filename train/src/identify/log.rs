@@ -10,13 +10,17 @@
 //! - `air_c`: greenhouse air temperature measured at t [°C];
 //! - `heating_w`: mean heating power delivered over [t, t + 1 h) [W];
 //! - `temp_c`, `ghi_w_m2`: outside air temperature [°C] and global horizontal
-//!   irradiance [W/m²] over the same hour (the weather station's hourly values).
+//!   irradiance [W/m²] over the same hour (the weather station's hourly values);
+//! - `pipe_c` (a pipe-heated greenhouse's log, and only its): the pipe
+//!   rail's water temperature measured at t [°C], the name of the online
+//!   requests' field; `heating_w` is then the boiler's power into the water.
 //!
 //! Columns are found by name and may come in any order; other columns are
 //! allowed and ignored (their names are reported). An empty field is a
 //! missing value. Rows must be sorted and on the hour; hours may be missing
 //! (a gap). [`LogReport`] counts both kinds of gap. Any other bad field is an
-//! error naming the file, the line and the column.
+//! error naming the file, the line and the column. Whether the log must have
+//! `pipe_c` depends on the spec's heater ([`GreenhouseLog::check_heater`]).
 
 use std::fmt::{self, Write as _};
 use std::path::{Path, PathBuf};
@@ -25,11 +29,15 @@ use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
 
 /// The columns every log must have, in the order [`log_csv_string`] writes them.
 pub const LOG_COLUMNS: [&str; 5] = ["time_utc", "air_c", "heating_w", "temp_c", "ghi_w_m2"];
+/// The measured pipe water's column (pipe-heated greenhouses), written after [`LOG_COLUMNS`].
+pub const PIPE_COLUMN: &str = "pipe_c";
 
 /// Plausible ranges: a value outside is a unit or sensor error, refused with its line.
 const AIR_RANGE_C: (f64, f64) = (-40.0, 70.0);
 const TEMP_RANGE_C: (f64, f64) = (-60.0, 60.0);
 const GHI_MAX_W_M2: f64 = 1500.0;
+/// The online protocol's range of `pipe_c` (an open heating circuit).
+pub const PIPE_RANGE_C: (f64, f64) = (0.0, 110.0);
 
 /// One hour of the log. `None` is a missing value.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,9 +48,23 @@ pub struct LogRow {
     pub heating_w: Option<f64>,
     pub temp_c: Option<f64>,
     pub ghi_w_m2: Option<f64>,
+    /// Pipe water at the start of the hour [°C] (pipe-heated greenhouses).
+    pub pipe_c: Option<f64>,
 }
 
 impl LogRow {
+    /// An hour with every value missing.
+    pub fn empty(time_utc: i64) -> LogRow {
+        LogRow {
+            time_utc,
+            air_c: None,
+            heating_w: None,
+            temp_c: None,
+            ghi_w_m2: None,
+            pipe_c: None,
+        }
+    }
+
     /// Heating, ambient and solar all present: the model can be stepped over this hour.
     pub fn inputs(&self) -> Option<(f64, f64, f64)> {
         Some((self.heating_w?, self.ghi_w_m2?, self.temp_c?))
@@ -69,6 +91,10 @@ pub struct LogReport {
     pub gaps: Vec<(i64, usize)>,
     /// Empty fields per column (`air_c`, `heating_w`, `temp_c`, `ghi_w_m2`).
     pub empty_fields: [usize; 4],
+    /// The header has [`PIPE_COLUMN`] (1-based column number).
+    pub pipe_column: Option<usize>,
+    /// Empty `pipe_c` fields.
+    pub empty_pipe_fields: usize,
     /// Columns present but not used.
     pub ignored_columns: Vec<String>,
 }
@@ -86,6 +112,9 @@ impl fmt::Display for LogReport {
             if n > 0 {
                 write!(f, ", {n} empty {name}")?;
             }
+        }
+        if self.empty_pipe_fields > 0 {
+            write!(f, ", {} empty {PIPE_COLUMN}", self.empty_pipe_fields)?;
         }
         if !self.ignored_columns.is_empty() {
             write!(f, "; columns ignored: {}", self.ignored_columns.join(", "))?;
@@ -124,6 +153,17 @@ pub enum LogError {
     },
     #[error("{path}: the log has no rows")]
     Empty { path: PathBuf },
+    #[error(
+        "{path}: line 1: the header lacks column `pipe_c`: the spec heats with a pipe rail (heater.kind = \"pipe\"), \
+         whose parameters are fitted to the measured pipe water (a pipe-heated greenhouse's log needs {}, pipe_c)",
+        LOG_COLUMNS.join(", ")
+    )]
+    MissingPipeColumn { path: PathBuf },
+    #[error(
+        "{path}: line 1: column {column} `pipe_c` is the measured water of a pipe rail, and the spec heats the air \
+         (heater.kind = \"air\"): identify from the pipe-heated spec, or drop the column"
+    )]
+    UnexpectedPipeColumn { path: PathBuf, column: usize },
 }
 
 /// Read a log file.
@@ -158,14 +198,11 @@ fn parse_value(
     Ok(Some(v))
 }
 
-/// Parse the text of a log; `path` only names it in errors.
-pub fn parse_log(path: &Path, text: &str) -> Result<GreenhouseLog, LogError> {
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .unwrap_or("")
-        .trim_end_matches('\r')
-        .trim_start_matches('\u{feff}');
+/// Where the columns are: the header's names, the five [`LOG_COLUMNS`]' and `pipe_c`'s indices.
+type Columns = (Vec<String>, [usize; 5], Option<usize>);
+
+/// The header's columns; duplicates and a missing required column are refused.
+fn header_columns(path: &Path, header: &str) -> Result<Columns, LogError> {
     let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
     for (i, n) in names.iter().enumerate() {
         if names[..i].contains(n) {
@@ -185,12 +222,57 @@ pub fn parse_log(path: &Path, text: &str) -> Result<GreenhouseLog, LogError> {
                 column: want,
             })?;
     }
+    let pipe_col = names.iter().position(|n| n == PIPE_COLUMN);
+    Ok((names, col, pipe_col))
+}
+
+/// The sorted rows on their hourly grid, the gaps counted in `report`.
+fn on_grid(path: &Path, rows: Vec<LogRow>, mut report: LogReport) -> Result<GreenhouseLog, LogError> {
+    let (first, last) = match (rows.first(), rows.last()) {
+        (Some(f), Some(l)) => (f.time_utc, l.time_utc),
+        _ => {
+            return Err(LogError::Empty {
+                path: path.to_path_buf(),
+            })
+        }
+    };
+    report.rows = rows.len();
+    let n = ((last - first) / HOUR_S) as usize + 1;
+    let mut hours: Vec<LogRow> = (0..n).map(|i| LogRow::empty(first + i as i64 * HOUR_S)).collect();
+    for r in &rows {
+        hours[((r.time_utc - first) / HOUR_S) as usize] = *r;
+    }
+    for w in rows.windows(2) {
+        let missing = ((w[1].time_utc - w[0].time_utc) / HOUR_S - 1) as usize;
+        if missing > 0 {
+            report.missing_hours += missing;
+            report.gaps.push((w[0].time_utc + HOUR_S, missing));
+        }
+    }
+    Ok(GreenhouseLog {
+        path: path.to_path_buf(),
+        start_utc: first,
+        hours,
+        report,
+    })
+}
+
+/// Parse the text of a log; `path` only names it in errors.
+pub fn parse_log(path: &Path, text: &str) -> Result<GreenhouseLog, LogError> {
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .unwrap_or("")
+        .trim_end_matches('\r')
+        .trim_start_matches('\u{feff}');
+    let (names, col, pipe_col) = header_columns(path, header)?;
     let mut report = LogReport {
         ignored_columns: names
             .iter()
-            .filter(|n| !LOG_COLUMNS.contains(&n.as_str()))
+            .filter(|n| !LOG_COLUMNS.contains(&n.as_str()) && *n != PIPE_COLUMN)
             .cloned()
             .collect(),
+        pipe_column: pipe_col.map(|c| c + 1),
         ..LogReport::default()
     };
     let mut rows: Vec<LogRow> = Vec::new();
@@ -234,7 +316,14 @@ pub fn parse_log(path: &Path, text: &str) -> Result<GreenhouseLog, LogError> {
             heating_w: parse_value(parts[col[2]], "heating_w", (0.0, f64::MAX), &err)?,
             temp_c: parse_value(parts[col[3]], "temp_c", TEMP_RANGE_C, &err)?,
             ghi_w_m2: parse_value(parts[col[4]], "ghi_w_m2", (0.0, GHI_MAX_W_M2), &err)?,
+            pipe_c: match pipe_col {
+                Some(c) => parse_value(parts[c], PIPE_COLUMN, PIPE_RANGE_C, &err)?,
+                None => None,
+            },
         };
+        if pipe_col.is_some() && row.pipe_c.is_none() {
+            report.empty_pipe_fields += 1;
+        }
         for (k, v) in [row.air_c, row.heating_w, row.temp_c, row.ghi_w_m2].iter().enumerate() {
             if v.is_none() {
                 report.empty_fields[k] += 1;
@@ -242,56 +331,42 @@ pub fn parse_log(path: &Path, text: &str) -> Result<GreenhouseLog, LogError> {
         }
         rows.push(row);
     }
-    let (first, last) = match (rows.first(), rows.last()) {
-        (Some(f), Some(l)) => (f.time_utc, l.time_utc),
-        _ => {
-            return Err(LogError::Empty {
-                path: path.to_path_buf(),
-            })
-        }
-    };
-    report.rows = rows.len();
-    let n = ((last - first) / HOUR_S) as usize + 1;
-    let mut hours: Vec<LogRow> = (0..n)
-        .map(|i| LogRow {
-            time_utc: first + i as i64 * HOUR_S,
-            air_c: None,
-            heating_w: None,
-            temp_c: None,
-            ghi_w_m2: None,
-        })
-        .collect();
-    for r in &rows {
-        hours[((r.time_utc - first) / HOUR_S) as usize] = *r;
-    }
-    for w in rows.windows(2) {
-        let missing = ((w[1].time_utc - w[0].time_utc) / HOUR_S - 1) as usize;
-        if missing > 0 {
-            report.missing_hours += missing;
-            report.gaps.push((w[0].time_utc + HOUR_S, missing));
-        }
-    }
-    Ok(GreenhouseLog {
-        path: path.to_path_buf(),
-        start_utc: first,
-        hours,
-        report,
-    })
+    on_grid(path, rows, report)
 }
 
-/// The text of a log with the five columns; missing values are empty fields
-/// and hours with every value missing are left out. Floats in Rust's
-/// shortest round-trip form.
+impl GreenhouseLog {
+    /// The log against the spec's heater: a pipe-heated greenhouse's log
+    /// must have `pipe_c` (its rail is fitted to it), an air-heated one's
+    /// must not (there is no water for it to measure).
+    pub fn check_heater(&self, pipe_heated: bool) -> Result<(), LogError> {
+        let path = self.path.clone();
+        match (pipe_heated, self.report.pipe_column) {
+            (true, None) => Err(LogError::MissingPipeColumn { path }),
+            (false, Some(column)) => Err(LogError::UnexpectedPipeColumn { path, column }),
+            _ => Ok(()),
+        }
+    }
+}
+
+/// The text of a log with the five columns, and `pipe_c` after them when
+/// any row has a pipe-water value; missing values are empty fields and
+/// hours with every value missing are left out. Floats in Rust's shortest
+/// round-trip form.
 pub fn log_csv_string(rows: &[LogRow]) -> String {
-    let mut out = String::with_capacity(48 * (rows.len() + 1));
+    let pipe = rows.iter().any(|r| r.pipe_c.is_some());
+    let mut out = String::with_capacity(56 * (rows.len() + 1));
     out.push_str(&LOG_COLUMNS.join(","));
+    if pipe {
+        let _ = write!(out, ",{PIPE_COLUMN}");
+    }
     out.push('\n');
     let f = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
     for r in rows {
-        if r.air_c.is_none() && r.heating_w.is_none() && r.temp_c.is_none() && r.ghi_w_m2.is_none() {
+        let values = [r.air_c, r.heating_w, r.temp_c, r.ghi_w_m2, r.pipe_c];
+        if values.iter().all(Option::is_none) {
             continue;
         }
-        let _ = writeln!(
+        let _ = write!(
             out,
             "{},{},{},{},{}",
             format_utc(r.time_utc),
@@ -300,6 +375,10 @@ pub fn log_csv_string(rows: &[LogRow]) -> String {
             f(r.temp_c),
             f(r.ghi_w_m2)
         );
+        if pipe {
+            let _ = write!(out, ",{}", f(r.pipe_c));
+        }
+        out.push('\n');
     }
     out
 }
@@ -317,6 +396,7 @@ mod tests {
             heating_w: Some(50_000.0 + i as f64),
             temp_c: Some(-3.25),
             ghi_w_m2: Some(if i % 24 > 12 { 120.5 } else { 0.0 }),
+            pipe_c: None,
         }
     }
 
@@ -348,6 +428,59 @@ mod tests {
         assert_eq!(log.hours[0].air_c, Some(17.5));
         assert_eq!(log.hours[0].heating_w, Some(1000.0));
         assert_eq!(log.report.ignored_columns, vec!["vent_pct".to_string()]);
+    }
+
+    #[test]
+    fn pipe_column_round_trips_and_must_match_the_heater() {
+        let mut rows: Vec<LogRow> = (0..6).map(row).collect();
+        for (i, r) in rows.iter_mut().enumerate() {
+            r.pipe_c = (i != 2).then_some(40.0 + 2.5 * i as f64);
+        }
+        let text = log_csv_string(&rows);
+        assert!(
+            text.starts_with("time_utc,air_c,heating_w,temp_c,ghi_w_m2,pipe_c\n"),
+            "{text}"
+        );
+        let log = parse_log(Path::new("p.csv"), &text).unwrap();
+        assert_eq!(log.hours, rows);
+        assert_eq!((log.report.pipe_column, log.report.empty_pipe_fields), (Some(6), 1));
+        assert!(log.report.ignored_columns.is_empty());
+        assert!(log.report.to_string().contains("1 empty pipe_c"));
+        log.check_heater(true).unwrap();
+        let e = log.check_heater(false).unwrap_err().to_string();
+        assert!(
+            e.starts_with("p.csv: line 1: column 6 `pipe_c`") && e.contains("heater.kind = \"air\""),
+            "{e}"
+        );
+        // Without pipe values the column is not written, and a pipe spec refuses the log.
+        let air = parse_log(
+            Path::new("a.csv"),
+            &log_csv_string(&rows.iter().map(|r| LogRow { pipe_c: None, ..*r }).collect::<Vec<_>>()),
+        )
+        .unwrap();
+        air.check_heater(false).unwrap();
+        let e = air.check_heater(true).unwrap_err().to_string();
+        assert!(
+            e.starts_with("a.csv: line 1: the header lacks column `pipe_c`") && e.contains("heater.kind = \"pipe\""),
+            "{e}"
+        );
+        // A bad water field names its line and column; the range is the online protocol's.
+        let head = "time_utc,pipe_c,air_c,heating_w,temp_c,ghi_w_m2\n";
+        for (field, want) in [
+            ("hot", "is not a number"),
+            ("120", "outside the plausible range 0 to 110"),
+        ] {
+            let e = parse_log(
+                Path::new("p.csv"),
+                &format!("{head}2017-02-01T00:00:00Z,{field},1,0,0,0\n"),
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(
+                e.starts_with("p.csv: line 2: field `pipe_c`") && e.contains(want),
+                "{e}"
+            );
+        }
     }
 
     #[test]

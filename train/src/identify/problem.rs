@@ -1,6 +1,8 @@
 //! The identification as argmin sees it: the parameters' coordinates →
-//! the stacked 1..H-step air-temperature errors of every planned window, their
-//! half sum of squares, its gradient and the Gauss–Newton Hessian.
+//! the stacked 1..H-step air-temperature errors of every planned window
+//! (then, on a pipe-heated greenhouse, its 1..H-step water errors times the
+//! pipe weight), their half sum of squares, its gradient and the
+//! Gauss–Newton Hessian.
 
 use super::*;
 
@@ -14,18 +16,25 @@ pub(super) struct FitProblem<'a> {
     pub(super) rules: WindowRules,
     pub(super) plan: &'a WindowPlan,
     pub(super) noise: NoiseAssumptions,
+    /// Weight of the water's errors (the crate docs: the ratio of the air's
+    /// and the water's innovation std at the start spec); unused without `pipe_c`.
+    pub(super) pipe_weight: f64,
     pub(super) cache: Mutex<Option<JacobianAt>>,
 }
 
 impl FitProblem<'_> {
-    /// Residuals, window by window, H per window (0 where a lead has no target).
+    /// Residuals, window by window: H of the air, then (with `pipe_c`) H of
+    /// the water times the pipe weight; 0 where a lead has no target.
     pub(super) fn residuals(&self, z: &[f64]) -> Result<Vec<f64>, IdentifyError> {
         let spec = spec_at(self.base, self.params, z);
         let windows = spec_windows(&spec, self.log, &self.rules, self.plan, &self.noise)?;
         debug_assert_eq!(windows.len(), self.plan.windows.len());
         Ok(windows
             .iter()
-            .flat_map(|w| w.errors.iter().map(|e| e.unwrap_or(0.0)))
+            .flat_map(|w| {
+                let air = w.errors.iter().map(|e| e.unwrap_or(0.0));
+                air.chain(w.pipe_errors.iter().map(|e| self.pipe_weight * e.unwrap_or(0.0)))
+            })
             .collect())
     }
 

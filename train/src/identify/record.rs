@@ -26,6 +26,11 @@
 //! …
 //! ```
 //!
+//! On a pipe-heated spec the table also holds `pipe_measurement_std_k`,
+//! `pipe_residual_weight` (the water errors' weight in the cost) and
+//! `[[identification.rmse]]` entries with `output = "pipe"` (the water's
+//! RMSE; entries without `output` are the air's).
+//!
 //! The table is optional in a spec. When present, serde refuses unknown keys
 //! and [`IdentificationRecord::check`] refuses non-finite numbers, unknown
 //! parameter names and a record whose fitted values are not the spec's own
@@ -36,7 +41,7 @@ use std::fmt::Write as _;
 use serde::Deserialize;
 
 use super::params::Param;
-use crate::spec::{CoverElement, GreenhouseSpec, Layer, SpecError};
+use crate::spec::{CoverElement, GreenhouseSpec, Heater, HeaterKind, Layer, Solar, SpecError};
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -53,6 +58,8 @@ pub struct ParameterRecord {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RmseRecord {
+    /// `pipe` for the pipe water's RMSE; absent for the air's.
+    pub output: Option<String>,
     /// `spec` or `identified`.
     pub model: String,
     /// `fit` or `holdout`.
@@ -88,6 +95,10 @@ pub struct IdentificationRecord {
     pub process_std_air_k: f64,
     pub process_std_other_k: f64,
     pub measurement_std_k: f64,
+    /// A pipe-heated greenhouse: the water sensor's assumed std [K] and the
+    /// weight of the water's errors in the cost.
+    pub pipe_measurement_std_k: Option<f64>,
+    pub pipe_residual_weight: Option<f64>,
     pub parameters: Vec<ParameterRecord>,
     pub rmse: Vec<RmseRecord>,
 }
@@ -117,6 +128,8 @@ impl IdentificationRecord {
             ("process_std_air_k", self.process_std_air_k),
             ("process_std_other_k", self.process_std_other_k),
             ("measurement_std_k", self.measurement_std_k),
+            ("pipe_measurement_std_k", self.pipe_measurement_std_k.unwrap_or(0.0)),
+            ("pipe_residual_weight", self.pipe_residual_weight.unwrap_or(0.0)),
         ] {
             finite(format!("identification.{key}"), v)?;
         }
@@ -134,6 +147,16 @@ impl IdentificationRecord {
                     super::params::ALL.map(|p| p.name()).join(", ")
                 ),
             })?;
+            if !param.applies(spec) {
+                return Err(SpecError::Parse {
+                    origin: origin.to_string(),
+                    message: format!(
+                        "{}: parameter {:?} describes a pipe rail, and the spec heats the air (heater.kind = \"air\")",
+                        key("name"),
+                        p.name
+                    ),
+                });
+            }
             finite(key("spec_value"), p.spec_value)?;
             finite(key("value"), p.value)?;
             if let Some(s) = p.std {
@@ -155,6 +178,24 @@ impl IdentificationRecord {
                 ));
             }
         }
+        self.check_rmse(origin)
+    }
+
+    /// The `[[identification.rmse]]` entries: known model, part and output, RMSE finite and not negative.
+    fn check_rmse(&self, origin: &str) -> Result<(), SpecError> {
+        let invalid = |key: String, value: f64, why: &str| SpecError::Invalid {
+            origin: origin.to_string(),
+            key,
+            value,
+            why: why.to_string(),
+        };
+        let finite = |key: String, v: f64| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(invalid(key, v, "must be a finite number"))
+            }
+        };
         for (i, r) in self.rmse.iter().enumerate() {
             let key = |f: &str| format!("identification.rmse[{i}].{f}");
             if !matches!(r.model.as_str(), "spec" | "identified") || !matches!(r.part.as_str(), "fit" | "holdout") {
@@ -166,6 +207,16 @@ impl IdentificationRecord {
                         key("part"),
                         r.model,
                         r.part
+                    ),
+                });
+            }
+            if r.output.as_deref().is_some_and(|o| o != "pipe") {
+                return Err(SpecError::Parse {
+                    origin: origin.to_string(),
+                    message: format!(
+                        "{}: must be `pipe` (the water's RMSE) or absent (the air's), got {:?}",
+                        key("output"),
+                        r.output
                     ),
                 });
             }
@@ -260,6 +311,53 @@ fn cover(out: &mut String, notes: &Notes, name: &str, e: &CoverElement) {
     layers(out, notes, name, &e.layers);
 }
 
+/// `[solar]`.
+fn solar(out: &mut String, notes: &Notes, s: &Solar) {
+    let _ = writeln!(out, "\n[solar]");
+    for (key, v) in [
+        ("transmittance", s.transmittance),
+        ("absorptance", s.absorptance),
+        ("to_floor_fraction", s.to_floor_fraction),
+        ("to_air_fraction", s.to_air_fraction),
+    ] {
+        line(out, notes, &format!("solar.{key}"), key, num(v));
+    }
+}
+
+/// `[heater]` and, with a pipe rail, `kind = "pipe"` and `[heater.pipe]`.
+fn heater(out: &mut String, notes: &Notes, h: &Heater) {
+    let _ = writeln!(out, "\n[heater]");
+    if h.kind == HeaterKind::Pipe {
+        line(out, notes, "heater.kind", "kind", string("pipe"));
+    }
+    line(out, notes, "heater.max_power_w", "max_power_w", num(h.max_power_w));
+    let Some(p) = &h.pipe else { return };
+    let _ = writeln!(out, "\n[heater.pipe]");
+    for (key, v) in [
+        ("outer_diameter_m", p.outer_diameter_m),
+        ("wall_thickness_m", p.wall_thickness_m),
+        ("length_per_floor_m2", p.length_per_floor_m2),
+        ("water_density_kg_per_m3", p.water_density_kg_per_m3),
+        ("water_specific_heat_j_per_kgk", p.water_specific_heat_j_per_kgk),
+        ("steel_density_kg_per_m3", p.steel_density_kg_per_m3),
+        ("steel_specific_heat_j_per_kgk", p.steel_specific_heat_j_per_kgk),
+        ("emissivity", p.emissivity),
+        ("receiver_emissivity", p.receiver_emissivity),
+        ("radiation_to_air_fraction", p.radiation_to_air_fraction),
+        ("radiation_to_floor_fraction", p.radiation_to_floor_fraction),
+        ("radiation_to_cover_fraction", p.radiation_to_cover_fraction),
+        ("operating_pipe_c", p.operating_pipe_c),
+        ("operating_air_c", p.operating_air_c),
+        ("max_water_c", p.max_water_c),
+        ("design_air_c", p.design_air_c),
+        ("design_outside_c", p.design_outside_c),
+        ("heat_transfer_factor", p.heat_transfer_factor),
+        ("capacity_factor", p.capacity_factor),
+    ] {
+        line(out, notes, &format!("heater.pipe.{key}"), key, num(v));
+    }
+}
+
 /// The complete spec as TOML (`header` as leading comment lines, `notes`
 /// before their keys), then `record` as the `[identification]` table.
 pub fn spec_toml(spec: &GreenhouseSpec, header: &str, notes: &Notes, record: Option<&IdentificationRecord>) -> String {
@@ -303,38 +401,8 @@ pub fn spec_toml(spec: &GreenhouseSpec, header: &str, notes: &Notes, record: Opt
         "air_changes_per_h",
         num(spec.infiltration.air_changes_per_h),
     );
-    let s = &spec.solar;
-    let _ = writeln!(out, "\n[solar]");
-    line(
-        &mut out,
-        notes,
-        "solar.transmittance",
-        "transmittance",
-        num(s.transmittance),
-    );
-    line(&mut out, notes, "solar.absorptance", "absorptance", num(s.absorptance));
-    line(
-        &mut out,
-        notes,
-        "solar.to_floor_fraction",
-        "to_floor_fraction",
-        num(s.to_floor_fraction),
-    );
-    line(
-        &mut out,
-        notes,
-        "solar.to_air_fraction",
-        "to_air_fraction",
-        num(s.to_air_fraction),
-    );
-    let _ = writeln!(out, "\n[heater]");
-    line(
-        &mut out,
-        notes,
-        "heater.max_power_w",
-        "max_power_w",
-        num(spec.heater.max_power_w),
-    );
+    solar(&mut out, notes, &spec.solar);
+    heater(&mut out, notes, &spec.heater);
     let _ = writeln!(out, "\n[ground]");
     line(&mut out, notes, "ground.temp_c", "temp_c", num(spec.ground.temp_c));
     line(
@@ -404,6 +472,14 @@ fn record_toml(out: &mut String, r: &IdentificationRecord) {
     let _ = writeln!(out, "process_std_air_k = {}", num(r.process_std_air_k));
     let _ = writeln!(out, "process_std_other_k = {}", num(r.process_std_other_k));
     let _ = writeln!(out, "measurement_std_k = {}", num(r.measurement_std_k));
+    for (k, v) in [
+        ("pipe_measurement_std_k", r.pipe_measurement_std_k),
+        ("pipe_residual_weight", r.pipe_residual_weight),
+    ] {
+        if let Some(v) = v {
+            let _ = writeln!(out, "{k} = {}", num(v));
+        }
+    }
     for p in &r.parameters {
         let _ = writeln!(out, "\n[[identification.parameters]]");
         let _ = writeln!(out, "name = {}", string(&p.name));
@@ -417,6 +493,9 @@ fn record_toml(out: &mut String, r: &IdentificationRecord) {
     }
     for m in &r.rmse {
         let _ = writeln!(out, "\n[[identification.rmse]]");
+        if let Some(o) = &m.output {
+            let _ = writeln!(out, "output = {}", string(o));
+        }
         let _ = writeln!(out, "model = {}", string(&m.model));
         let _ = writeln!(out, "part = {}", string(&m.part));
         let _ = writeln!(out, "lead_h = {}", m.lead_h);
@@ -427,6 +506,34 @@ fn record_toml(out: &mut String, r: &IdentificationRecord) {
             if let Some(v) = v {
                 let _ = writeln!(out, "{k} = {}", num(v));
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spec::default_spec_path;
+
+    #[test]
+    fn the_written_spec_reads_back_as_the_spec_air_and_pipe_heated() {
+        let air = default_spec_path();
+        for path in [air.clone(), air.with_file_name("greenhouse-pipes.toml")] {
+            let mut spec = GreenhouseSpec::load(&path).unwrap();
+            if let Some(p) = spec.heater.pipe.as_mut() {
+                p.heat_transfer_factor = 0.85;
+                p.capacity_factor = 1.2;
+            }
+            let mut notes = Notes::new();
+            notes.insert("heater.pipe.capacity_factor".into(), "identified: pipe_capacity".into());
+            let text = spec_toml(&spec, "a spec", &notes, None);
+            let back = GreenhouseSpec::parse(&text, "written").unwrap();
+            assert_eq!(back, spec, "{}", path.display());
+            assert_eq!(
+                text.contains("# identified: pipe_capacity\ncapacity_factor = 1.2\n"),
+                spec.heater.pipe.is_some(),
+                "{text}"
+            );
         }
     }
 }

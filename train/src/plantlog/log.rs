@@ -43,6 +43,8 @@ pub struct LogOptions {
     pub seed: u64,
     pub measurement_std_k: f64,
     pub process_std_air_k: f64,
+    /// Pipe-water sensor noise std [K] (a pipe-heated plant's `pipe_c`).
+    pub pipe_measurement_std_k: f64,
     pub thermostat: Thermostat,
 }
 
@@ -55,6 +57,7 @@ impl LogOptions {
             seed,
             measurement_std_k: 0.1,
             process_std_air_k: 0.05,
+            pipe_measurement_std_k: 0.3,
             thermostat: Thermostat::default(),
         }
     }
@@ -81,6 +84,8 @@ pub struct GeneratedLog {
     pub rows: Vec<LogRow>,
     /// True air temperature at the start of each logged hour [°C].
     pub true_air_c: Vec<f64>,
+    /// Hours the boiler's high limit held the heating below the thermostat's.
+    pub water_limited_hours: usize,
     pub vented_hours: usize,
 }
 
@@ -120,6 +125,7 @@ pub fn generate_log(
     let mut out = GeneratedLog {
         rows: Vec::with_capacity(options.hours),
         true_air_c: Vec::with_capacity(options.hours),
+        water_limited_hours: 0,
         vented_hours: 0,
     };
     for i in 0..total {
@@ -133,7 +139,12 @@ pub fn generate_log(
         let dither = t.dither_w * (2.0 * rng.random::<f64>() - 1.0);
         let error_k = setpoint - measured;
         integral_w = (integral_w + t.integral_w_per_kh * error_k).clamp(0.0, plant.max_power_w);
-        let u = (t.gain_w_per_k * error_k + integral_w + dither).clamp(0.0, plant.max_power_w);
+        let wanted = (t.gain_w_per_k * error_k + integral_w + dither).clamp(0.0, plant.max_power_w);
+        let u = wanted.min(plant.max_heating_w(&x, w));
+        // Drawn on pipe plants only: an air plant's log keeps its random stream.
+        let pipe_c = plant
+            .pipe
+            .map(|(node, _)| x[node] + options.pipe_measurement_std_k * gaussian(&mut rng));
         if i >= options.warmup_h {
             out.rows.push(LogRow {
                 time_utc: w.time_utc,
@@ -141,8 +152,12 @@ pub fn generate_log(
                 heating_w: Some(u),
                 temp_c: Some(w.temp_c),
                 ghi_w_m2: Some(w.ghi_w_m2),
+                pipe_c,
             });
             out.true_air_c.push(x[AIR]);
+            if u < wanted {
+                out.water_limited_hours += 1;
+            }
         }
         let vented = plant.step(&mut x, u, w);
         x[AIR] += options.process_std_air_k * gaussian(&mut rng);

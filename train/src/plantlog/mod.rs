@@ -28,7 +28,11 @@
 //! uniformly in [`Thermostat::setpoint_c`] every 3–12 h (drawn too), the
 //! hour's heating is a PI law on the measured air plus a uniform dither,
 //! clipped to [0, u_max]; the air is measured with Gaussian noise and
-//! the air node takes Gaussian process noise each hour. Weather: the
+//! the air node takes Gaussian process noise each hour. A pipe-heated plant
+//! (its spec's `[heater.pipe]`, the rail a node of the network) logs its
+//! water too (`pipe_c`, with its own sensor noise), and its boiler holds the
+//! high limit: the hour's power is at most what ends the hour with the
+//! water at `max_water_c`. Weather: the
 //! observed hours of a real site (`import::import_site`). Everything random
 //! comes from one ChaCha8 seed.
 //!
@@ -111,19 +115,30 @@ impl PlantDesign {
     }
 }
 
+/// The `params` plant's rail against the spec's: heat transfer and capacity factors.
+pub const PARAMS_PIPE_HEAT_TRANSFER: f64 = 0.85;
+pub const PARAMS_PIPE_CAPACITY: f64 = 1.2;
+
 /// Names of [`design`].
 pub const DESIGNS: [&str; 6] = ["spec", "params", "finer", "sky", "crop", "mixed"];
 
 /// The values of the `params` plant: what a greenhouse unlike its spec might
 /// have (UA 20 % lower, 50 % more internal mass, a dirtier cover, the sun on
-/// the floor rather than in the air, a heavier floor).
+/// the floor rather than in the air, a heavier floor; on a pipe rail 15 %
+/// less heat transfer and 20 % more water, e.g. a dirty rail in a dense crop
+/// and the mains' water).
 pub fn other_values(base: &GreenhouseSpec) -> GreenhouseSpec {
     let mut s = base.clone();
     for (p, factor) in [
         (Param::EnvelopeUa, 0.8),
         (Param::AirCapacity, 1.5),
         (Param::FloorCapacity, 1.3),
+        (Param::PipeHeatTransfer, PARAMS_PIPE_HEAT_TRANSFER),
+        (Param::PipeCapacity, PARAMS_PIPE_CAPACITY),
     ] {
+        if !p.applies(&s) {
+            continue;
+        }
         let v = p.value(&s);
         p.set(&mut s, v * factor);
     }
@@ -163,7 +178,11 @@ pub fn design(name: &str, base: &GreenhouseSpec) -> Option<PlantDesign> {
     Some(match name {
         "spec" => d("the spec itself", base.clone(), None, None, None),
         "params" => d(
-            "the spec's structure with other values (UA x0.8, air capacity x1.5, floor capacity x1.3, transmittance 0.70, solar to air 0.25)",
+            if base.heater.pipe.is_some() {
+                "the spec's structure with other values (UA x0.8, air capacity x1.5, floor capacity x1.3, transmittance 0.70, solar to air 0.25, pipe heat transfer x0.85, pipe capacity x1.2)"
+            } else {
+                "the spec's structure with other values (UA x0.8, air capacity x1.5, floor capacity x1.3, transmittance 0.70, solar to air 0.25)"
+            },
             other_values(base),
             None,
             None,
@@ -212,6 +231,8 @@ pub struct LinearPlant {
     pub ventilation: Ventilation,
     pub ground_c: f64,
     pub max_power_w: f64,
+    /// A pipe rail: its node and the boiler's high limit `max_water_c` [°C].
+    pub pipe: Option<(usize, f64)>,
 }
 
 fn last_node(states: &[String], element: &str) -> Option<usize> {
@@ -287,6 +308,7 @@ impl LinearPlant {
             b: to_rows(b.as_ref()),
             ground_c: spec.ground.temp_c,
             max_power_w: spec.heater.max_power_w,
+            pipe: net.pipe_node().zip(spec.heater.pipe.as_ref().map(|p| p.max_water_c)),
         }
     }
 
@@ -329,8 +351,8 @@ impl LinearPlant {
         Ok(plant)
     }
 
-    /// One hour: the linear update, then the vents. Returns the heat vented [J].
-    pub fn step(&self, x: &mut [f64], heating_w: f64, weather: &ObservationRow) -> f64 {
+    /// The linear update of one hour (before the vents).
+    fn next_state(&self, x: &[f64], heating_w: f64, weather: &ObservationRow) -> Vec<f64> {
         let w = [
             heating_w,
             weather.ghi_w_m2,
@@ -338,15 +360,31 @@ impl LinearPlant {
             self.ground_c,
             sky_temp_c(weather.temp_c, weather.cloud_okta),
         ];
-        let next: Vec<f64> = self
-            .a
+        self.a
             .iter()
             .zip(&self.b)
             .map(|(ar, br)| {
                 ar.iter().zip(x.iter()).map(|(a, x)| a * x).sum::<f64>()
                     + br.iter().zip(&w).map(|(b, w)| b * w).sum::<f64>()
             })
-            .collect();
+            .collect()
+    }
+
+    /// The most the boiler delivers over the hour from `x`: `max_power_w`,
+    /// and on a pipe rail no more than ends the hour with the water at
+    /// `max_water_c` (never below zero).
+    pub fn max_heating_w(&self, x: &[f64], weather: &ObservationRow) -> f64 {
+        let Some((node, max_c)) = self.pipe else {
+            return self.max_power_w;
+        };
+        let free = self.next_state(x, 0.0, weather)[node];
+        let per_w = self.b[node][IN_HEATING];
+        ((max_c - free) / per_w).clamp(0.0, self.max_power_w)
+    }
+
+    /// One hour: the linear update, then the vents. Returns the heat vented [J].
+    pub fn step(&self, x: &mut [f64], heating_w: f64, weather: &ObservationRow) -> f64 {
+        let next = self.next_state(x, heating_w, weather);
         x.copy_from_slice(&next);
         let v = self.ventilation.apply(x[AIR], weather.temp_c, DT_S);
         x[AIR] = v.air_c;

@@ -194,6 +194,20 @@ pub struct PipeRail {
     /// this air temperature at this outside temperature, no sun [°C].
     pub design_air_c: f64,
     pub design_outside_c: f64,
+    /// Every conductance of the rail (convection and radiation) is the
+    /// laws' value at the operating point times this [1]; 1 unless
+    /// identified from a log (`ddrmpc-train identify`, `pipe_heat_transfer`).
+    #[serde(default = "unit_factor")]
+    pub heat_transfer_factor: f64,
+    /// The rail's heat capacity is the tube's water and steel times this
+    /// [1] (more: the circuit's water outside the rail, headers, boiler);
+    /// 1 unless identified from a log (`pipe_capacity`).
+    #[serde(default = "unit_factor")]
+    pub capacity_factor: f64,
+}
+
+fn unit_factor() -> f64 {
+    1.0
 }
 
 /// Natural convection of a horizontal heating pipe to air, De Zwart (1996)
@@ -209,7 +223,8 @@ impl PipeRail {
         std::f64::consts::PI * self.outer_diameter_m * self.length_per_floor_m2
     }
 
-    /// Heat capacity of water and steel per m² of floor [J/K per m²].
+    /// Heat capacity of the tube's water and steel per m² of floor [J/K per
+    /// m²] (the model's is this times [`PipeRail::capacity_factor`]).
     pub fn capacity_per_floor_m2(&self) -> f64 {
         let outer = self.outer_diameter_m;
         let inner = outer - 2.0 * self.wall_thickness_m;

@@ -179,6 +179,8 @@ impl Checker<'_> {
                 ),
             ));
         }
+        self.positive(&key("heat_transfer_factor"), p.heat_transfer_factor)?;
+        self.positive(&key("capacity_factor"), p.capacity_factor)?;
         self.finite(&key("design_air_c"), p.design_air_c)?;
         self.finite(&key("design_outside_c"), p.design_outside_c)?;
         if p.design_outside_c >= p.design_air_c || p.design_air_c >= p.max_water_c {
