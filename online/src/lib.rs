@@ -18,6 +18,7 @@ mod policy; // its `Policy` is re-exported by `step`
 pub mod protocol;
 pub mod reload;
 pub mod schedule;
+pub mod setpoint;
 pub mod sets;
 pub mod solar;
 pub mod step;

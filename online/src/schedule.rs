@@ -42,6 +42,14 @@ impl Schedule {
         }
     }
 
+    /// The floor a decision step ending at `end_utc` must hold at every
+    /// minute: the higher of the floor in force just before its end and the
+    /// one from its end on (the floors change on the hour, so a step that
+    /// ends on a fall still holds the day floor to its end).
+    pub fn floor_over_step_c(&self, end_utc: i64) -> f64 {
+        self.floor_c(end_utc).max(self.floor_c(end_utc - 1))
+    }
+
     pub fn check(&self) -> Result<(), String> {
         if !(-14..=14).contains(&self.utc_offset_h) {
             return Err(format!(

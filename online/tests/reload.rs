@@ -447,3 +447,39 @@ fn no_reload_pins_the_startup_artifact() {
     assert_eq!(lines_with(&log, "reloading is off").len(), 1, "{log}");
     assert!(said(&log, "reloaded ").is_empty(), "{log}");
 }
+
+#[test]
+fn a_supervising_client_gets_the_pipe_setpoint_from_a_pipe_artifact_swapped_in() {
+    let f = files();
+    let air = variant("2018-04-01T00:00:00Z", 18.0);
+    write_atomic(&f.path, &encode(&air)).unwrap();
+    let mut ctl = Controller::start(&f.path, &[]);
+    let supervised = |i| {
+        let mut r = request(i);
+        r["supervise"] = json!(true);
+        r
+    };
+    let first = ctl.ask(&supervised(0));
+    assert_plan(&first, &id_of(&encode(&air)), "2018-04-01T00:00:00Z", "air");
+    assert!(
+        first.get("pipe_setpoint_c").is_none() && first["air_margin_k"].is_number(),
+        "{first}"
+    );
+    // The same house re-fitted as pipe-heated (its last state the rail's water).
+    let mut pipe = variant("2018-05-01T00:00:00Z", 18.0);
+    let n = pipe.model.states.len();
+    pipe.model.states[n - 1] = "pipe".into();
+    let pipe_bytes = encode(&pipe);
+    write_atomic(&f.path, &pipe_bytes).unwrap();
+    let req = supervised(1);
+    let ans = ctl.ask(&req);
+    assert_plan(&ans, &id_of(&pipe_bytes), "2018-05-01T00:00:00Z", "pipe");
+    let fresh = fresh_answer(pipe, &req);
+    assert!(ans["pipe_setpoint_c"].is_number(), "{ans}");
+    assert_eq!(ans["pipe_setpoint_c"], fresh["pipe_setpoint_c"], "{ans} vs {fresh}");
+    assert_eq!(ans["air_margin_k"], fresh["air_margin_k"]);
+    let asked = ctl.asked;
+    let (status, log) = ctl.finish();
+    assert!(status.success(), "{status:?}\n{log}");
+    assert_all_answered(&log, asked, 0);
+}

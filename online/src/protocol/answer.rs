@@ -16,6 +16,15 @@ pub(super) struct Answer<'a> {
     pub(super) status: &'static str,
     pub(super) predicted_air_c: &'a [f64],
     pub(super) worst_case_air_c: &'a [f64],
+    /// Pipe-heated models: the plan's water temperature at the end of the
+    /// coming step, the setpoint of the climate computer's boiler loop
+    /// ([`crate::setpoint`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) pipe_setpoint_c: Option<f64>,
+    /// `"supervise": true`: the margin the climate computer's loop adds to
+    /// its own for the coming step ([`crate::setpoint::risk_margin_k`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(super) air_margin_k: Option<f64>,
     pub(super) solve_ms: f64,
     pub(super) iterations: u32,
     /// Which artifact decided.

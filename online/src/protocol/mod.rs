@@ -11,6 +11,8 @@
 //!  "mode": "ddrmpc" | "ddrmpc-lead" | "ddrmpc-lead-cs" | "ddrmpc-regime"
 //!        | "cempc" | "rmpc",                      optional, default "ddrmpc"
 //!  "omega": 6,                                    with "rmpc" only, in [0, 100]
+//!  "supervise": true,                             optional: the answer supervises
+//!                                                 the climate computer's loop
 //!  "id": anything}                                optional, echoed back
 //! ```
 //! The six mode names are those of [`crate::mode`]'s table
@@ -30,7 +32,14 @@
 //! Response: `{"id"?, "heating_w", "status": "optimal"|"soft"|"fallback",
 //! "predicted_air_c": [H], "worst_case_air_c": [H], "solve_ms", "iterations",
 //! "artifact": {"sha256", "created_at_utc"}}`,
-//! plus `"estimator": "initialised"|"predicted"|"repeated"` for `air_c`
+//! plus `"pipe_setpoint_c"` for a pipe-heated model (the plan's water
+//! temperature at the end of the coming step, the setpoint of the climate
+//! computer's boiler loop when the controller supervises it:
+//! [`crate::setpoint`]), plus with `"supervise": true` `"air_margin_k"`
+//! (the margin the loop adds to its own for the coming step,
+//! [`crate::setpoint::risk_margin_k`]; the plan then holds each step's floor
+//! to its end, [`crate::schedule::Schedule::floor_over_step_c`]), plus
+//! `"estimator": "initialised"|"predicted"|"repeated"` for `air_c`
 //! requests, plus `"forecast"` with a post-processing (above), plus in mode
 //! `ddrmpc-regime` `"regime"` (the decision hour's solar regime) and
 //! `"regime_set": "own"|"pooled"` (whether that regime's own set decided),

@@ -20,7 +20,7 @@ pub const PIPE_RANGE_C: (f64, f64) = (0.0, 110.0);
 /// Name of the pipe-water state of a pipe-heated greenhouse's model.
 pub const PIPE_STATE: &str = "pipe";
 
-const REQUEST_KEYS: [&str; 10] = [
+const REQUEST_KEYS: [&str; 11] = [
     "time_utc",
     "state_c",
     "air_c",
@@ -30,6 +30,7 @@ const REQUEST_KEYS: [&str; 10] = [
     "measured_temp_c",
     "mode",
     "omega",
+    "supervise",
     "id",
 ];
 const FORECAST_KEYS: [&str; 3] = ["temp_c", "cloud_okta", "ghi_w_m2"];
@@ -46,6 +47,9 @@ pub(super) struct Request {
     pub(super) forecast_solar_w_m2: Vec<f64>,
     pub(super) measured: Measured,
     pub(super) mode: Mode,
+    /// The answer supervises the climate computer's loop (ARCHITECTURE §7):
+    /// floors held over each whole step, `air_margin_k` in the answer.
+    pub(super) supervise: bool,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -130,7 +134,13 @@ pub(super) fn parse_request(value: &Value, artifact: &Artifact) -> Result<Reques
             .map(|v| number("measured_ghi_w_m2", v, GHI_RANGE_W_M2, "W/m²"))
             .transpose()?,
     };
+    let supervise = match obj.get("supervise") {
+        None => false,
+        Some(Value::Bool(b)) => *b,
+        Some(other) => return Err(format!("supervise must be true or false, got {}", type_name(other))),
+    };
     Ok(Request {
+        supervise,
         time_utc,
         state,
         pipe_c,

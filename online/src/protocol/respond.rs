@@ -6,10 +6,11 @@ use serde_json::Value;
 
 use super::answer::{forecast_note, Answer, ErrorAnswer, PolicyAnswer};
 use super::json::parse_json;
-use super::request::{parse_request, StateGiven};
+use super::request::{parse_request, StateGiven, PIPE_STATE};
 use super::server::{ModeKey, Server};
 use crate::estimator::EstimateKind;
 use crate::model::{AIR, V_AMBIENT, V_GROUND, V_SOLAR};
+use crate::setpoint::{planned_node_c, risk_margin_k, RISK_GAIN};
 use crate::step::StepInput;
 use crate::time::format_utc;
 
@@ -73,8 +74,16 @@ impl Server {
             }
         };
         let h = self.artifact.horizon;
+        let schedule = &self.artifact.schedule;
         let floors_c: Vec<f64> = (1..=h as i64)
-            .map(|k| self.artifact.schedule.floor_c(req.time_utc + k * self.step_s))
+            .map(|k| {
+                let end = req.time_utc + k * self.step_s;
+                if req.supervise {
+                    schedule.floor_over_step_c(end)
+                } else {
+                    schedule.floor_c(end)
+                }
+            })
             .collect();
         let input = StepInput {
             time_utc: req.time_utc,
@@ -101,6 +110,16 @@ impl Server {
             None => self.estimator.record(req.time_utc, &x0_c, x0_c[AIR], out.heating_w, v),
         }
         self.latest_utc = Some(req.time_utc);
+        let pipe_setpoint_c = self
+            .artifact
+            .model
+            .states
+            .iter()
+            .position(|s| s == PIPE_STATE)
+            .map(|pipe| {
+                let weather = (v[V_AMBIENT], v[V_SOLAR], v[V_GROUND]);
+                planned_node_c(&self.artifact.model, &x0_c, out.heating_w, weather, pipe)
+            });
         let explain = self.options.explain;
         let answer = Answer {
             id,
@@ -108,6 +127,8 @@ impl Server {
             status: out.status.as_str(),
             predicted_air_c: &out.predicted_air_c,
             worst_case_air_c: &out.worst_case_air_c,
+            pipe_setpoint_c,
+            air_margin_k: req.supervise.then(|| risk_margin_k(&out, RISK_GAIN)),
             solve_ms: out.solve_ms,
             iterations: out.iterations,
             artifact: &self.id,

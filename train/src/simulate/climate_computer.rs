@@ -91,6 +91,35 @@ impl HeatingCurve {
     }
 }
 
+/// The supervisor's water setpoint for one step (ARCHITECTURE §8.5): from
+/// the water measured when the plan was made to the plan's water at the
+/// step's end, a linear ramp (climate computers take setpoint ramps).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanSetpoint {
+    pub start_utc: i64,
+    pub end_utc: i64,
+    pub from_c: f64,
+    pub to_c: f64,
+}
+
+impl PlanSetpoint {
+    /// The ramp's value at `t_utc`, held at its ends.
+    pub fn at(&self, t_utc: i64) -> f64 {
+        let span = (self.end_utc - self.start_utc).max(1) as f64;
+        let f = ((t_utc - self.start_utc) as f64 / span).clamp(0.0, 1.0);
+        self.from_c + (self.to_c - self.from_c) * f
+    }
+}
+
+/// What a supervising MPC gives the loop for its decision step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Supervision {
+    /// Pipes: the plan's water, the outer loop's base.
+    Water(PlanSetpoint),
+    /// Air heater: the plan's heating power [W], the PI's base.
+    Power(f64),
+}
+
 /// One PI loop with conditional integration.
 #[derive(Debug, Clone, Copy)]
 struct Pi {
@@ -158,6 +187,11 @@ impl ClimateComputer {
         }
     }
 
+    /// A supervisor's margin for the coming decision step [K].
+    pub fn set_margin_k(&mut self, margin_k: f64) {
+        self.settings.margin_k = margin_k;
+    }
+
     /// The setpoint at `t_utc` [°C] (module docs).
     pub fn setpoint_c(&self, t_utc: i64) -> f64 {
         let s = &self.schedule;
@@ -190,22 +224,43 @@ impl ClimateComputer {
     /// from the true air (and water) temperature, which the sensors read
     /// with noise, and the measured outside temperature.
     pub fn control(&mut self, t_utc: i64, dt_s: f64, air_c: f64, water_c: Option<f64>, outside_c: f64) -> f64 {
+        self.control_supervised(t_utc, dt_s, (air_c, water_c, outside_c), None)
+    }
+
+    /// [`ClimateComputer::control`] under a supervisor's plan (ARCHITECTURE
+    /// §8.5), the plan the feed-forward and the loop's PI the feedback
+    /// around it: with pipes the plan's water ramp is the outer loop's base
+    /// (in place of the heating curve), with an air heater the plan's power
+    /// is the PI's base.
+    pub fn control_supervised(
+        &mut self,
+        t_utc: i64,
+        dt_s: f64,
+        (air_c, water_c, outside_c): (f64, Option<f64>, f64),
+        plan: Option<&Supervision>,
+    ) -> f64 {
         let sp = self.setpoint_c(t_utc);
         let y = air_c + self.noise.sample(&mut self.rng);
         let e = sp - y;
         match (self.pipe, self.water_pi.as_mut()) {
             (Some(pipe), Some(water_pi)) => {
-                let base = if self.settings.heating_curve {
-                    pipe.curve.water_c(sp, outside_c).max(sp)
-                } else {
-                    sp
+                let base = match plan {
+                    Some(Supervision::Water(p)) => p.at(t_utc + dt_s.round() as i64),
+                    _ if self.settings.heating_curve => pipe.curve.water_c(sp, outside_c).max(sp),
+                    _ => sp,
                 };
                 let ws = self.air_pi.update(e, base, 0.0, pipe.max_water_c, dt_s);
                 let yw =
                     water_c.expect("a pipe plant reports its water temperature") + self.noise.sample(&mut self.rng);
                 water_pi.update(ws - yw, 0.0, 0.0, self.u_max_w, dt_s)
             }
-            _ => self.air_pi.update(e, 0.0, 0.0, self.u_max_w, dt_s),
+            _ => {
+                let base = match plan {
+                    Some(Supervision::Power(w)) => *w,
+                    _ => 0.0,
+                };
+                self.air_pi.update(e, base, 0.0, self.u_max_w, dt_s)
+            }
         }
     }
 }
@@ -417,6 +472,19 @@ mod tests {
         // Unsaturated negative error winds it back: 0.2 + 2·(−0.05)·10/100 = 0.19.
         let out = pi.update(-0.05, 0.0, 0.0, 10.0, 10.0);
         assert!((out - (-0.1 + 0.2)).abs() < 1e-12 && (pi.integral - 0.19).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_plan_ramp_by_hand() {
+        let ramp = PlanSetpoint {
+            start_utc: 0,
+            end_utc: 3600,
+            from_c: 40.0,
+            to_c: 52.0,
+        };
+        assert_eq!(ramp.at(-60), 40.0);
+        assert!((ramp.at(900) - 43.0).abs() < 1e-12);
+        assert_eq!(ramp.at(7200), 52.0);
     }
 
     #[test]

@@ -4,12 +4,14 @@
 //! season starts from.
 
 use ddrmpc_online::artifact::Artifact;
+use ddrmpc_online::model::DiscreteModel;
 use ddrmpc_online::schedule::Schedule;
+use ddrmpc_online::setpoint::planned_node_c;
 use ddrmpc_online::step::{Controller, StepInput};
 use ddrmpc_online::time::HOUR_S;
 use std::time::Instant;
 
-use super::climate_computer::{ClimateComputer, HeatingCurve, LoopSettings, PipeLoop};
+use super::climate_computer::{ClimateComputer, HeatingCurve, LoopSettings, PipeLoop, PlanSetpoint, Supervision};
 use super::data::EvalWeather;
 use super::plant::Plant;
 use super::strategies::INITIAL_TEMP_C;
@@ -57,7 +59,7 @@ pub fn initial_state(plant: &Plant, ground_c: f64, first_ambient_c: Option<f64>)
 /// the floor in force just before its end and the one from its end on, so
 /// that every sub-step inside it is covered (the floors change on the hour).
 pub fn step_floor_c(schedule: &Schedule, end_utc: i64) -> f64 {
-    schedule.floor_c(end_utc).max(schedule.floor_c(end_utc - 1))
+    schedule.floor_over_step_c(end_utc)
 }
 
 /// The climate computer for `plant` with the artifact's schedule and heater.
@@ -90,6 +92,40 @@ pub(super) fn climate_computer(
     ))
 }
 
+/// What the supervisor gives the loop for the decision step from
+/// `start_utc` to `end_utc` (ARCHITECTURE §8.5): on a pipe plant the plan's
+/// nominal water at its end ([`planned_node_c`], the deployed controller's
+/// `pipe_setpoint_c`) ramped from the water now; with an air heater the
+/// plan's power.
+pub(super) fn supervision(
+    model: &DiscreteModel,
+    (xc, heating_w): (&[f64], f64),
+    (weather, i, ground_c): (&EvalWeather, usize, f64),
+    (plant, x): (&Plant, &[f64]),
+    (start_utc, end_utc): (i64, i64),
+) -> Supervision {
+    let Some(w) = plant.water_limit else {
+        return Supervision::Power(heating_w);
+    };
+    let pipe = model
+        .states
+        .iter()
+        .position(|s| s == crate::rc::PIPE_NODE)
+        .expect("a pipe plant's controllers model the pipe");
+    let lead0 = weather.lead_range(i).start;
+    let v = (
+        weather.forecast_ambient_c[lead0],
+        weather.forecast_solar_w_m2[lead0],
+        ground_c,
+    );
+    Supervision::Water(PlanSetpoint {
+        start_utc,
+        end_utc,
+        from_c: x[w.node],
+        to_c: planned_node_c(model, xc, heating_w, v, pipe),
+    })
+}
+
 /// PB_sub's plan inside the hour: a decision every `every` sub-steps.
 pub(super) struct SubPlan {
     every: usize,
@@ -115,6 +151,11 @@ impl SubPlan {
             floors: vec![0.0; h],
             decision_s,
         }
+    }
+
+    /// Whether sub-step `k` of the hour makes a new decision.
+    pub(super) fn decides_at(&self, k: usize) -> bool {
+        k % self.every == 0
     }
 
     /// At sub-step `k` of hour `i`: a new decision every `every` sub-steps on

@@ -297,11 +297,16 @@ pub fn simulate_strategies(
     }
     let mut list = list;
     for s in &mut list {
-        if let Kind::Loop { margin_k, settings } = &mut s.kind {
-            *settings = config.loop_settings.map(|tuned| LoopSettings {
-                margin_k: margin_k.unwrap_or(tuned.margin_k),
-                ..tuned
-            });
+        match &mut s.kind {
+            Kind::Loop { margin_k, settings } => {
+                *settings = config.loop_settings.map(|tuned| LoopSettings {
+                    margin_k: margin_k.unwrap_or(tuned.margin_k),
+                    ..tuned
+                });
+            }
+            // The supervised loop's own margin is set when run (its name's).
+            Kind::Supervised { settings, .. } => *settings = config.loop_settings,
+            _ => {}
         }
     }
     let plant = build_plant(artifact, config)?;

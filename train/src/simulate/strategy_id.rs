@@ -91,6 +91,54 @@ pub enum StrategyId {
     PbSub,
     /// CEMPC deciding every 15 minutes on the hour's forecast (`CEMPC_15m`).
     CempcSub,
+    /// An MPC supervising the climate computer's loop (`SUP_<plan>`, ARCHITECTURE
+    /// §8.5): the plan's setpoint each decision, the loop at
+    /// [`SUP_MARGIN_K`] or `SUP_<plan>_m<margin>`'s margin.
+    Supervised {
+        plan: SupervisorPlan,
+        margin_ck: Option<u32>,
+    },
+}
+
+/// The supervised loop's margin above the floor when the name gives none
+/// [K]: chosen on the validation seasons (ARCHITECTURE §8.5).
+pub const SUP_MARGIN_K: f64 = 0.3;
+
+/// Which MPC supervises the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SupervisorPlan {
+    Cempc,
+    /// CEMPC deciding every 15 minutes.
+    Cempc15m,
+    Rmpc {
+        omega: u32,
+    },
+    Ddrmpc {
+        family: SetFamily,
+        point: FrontierPoint,
+    },
+}
+
+impl SupervisorPlan {
+    /// The plan as a strategy of its own (its name is the plan's part of `SUP_<plan>`).
+    pub fn alone(self) -> StrategyId {
+        match self {
+            SupervisorPlan::Cempc => StrategyId::Cempc,
+            SupervisorPlan::Cempc15m => StrategyId::CempcSub,
+            SupervisorPlan::Rmpc { omega } => StrategyId::Rmpc { omega },
+            SupervisorPlan::Ddrmpc { family, point } => StrategyId::Ddrmpc { family, point },
+        }
+    }
+
+    fn of(id: StrategyId) -> Option<SupervisorPlan> {
+        match id {
+            StrategyId::Cempc => Some(SupervisorPlan::Cempc),
+            StrategyId::CempcSub => Some(SupervisorPlan::Cempc15m),
+            StrategyId::Rmpc { omega } => Some(SupervisorPlan::Rmpc { omega }),
+            StrategyId::Ddrmpc { family, point } => Some(SupervisorPlan::Ddrmpc { family, point }),
+            _ => None,
+        }
+    }
 }
 
 impl StrategyId {
@@ -118,6 +166,20 @@ impl StrategyId {
             margin_ck: Some((m * 100.0).round() as u32),
         }));
         v.push(StrategyId::CempcSub);
+        let sup = |plan| StrategyId::Supervised { plan, margin_ck: None };
+        v.push(sup(SupervisorPlan::Cempc));
+        v.push(sup(SupervisorPlan::Cempc15m));
+        v.extend((1..=4).map(|omega| sup(SupervisorPlan::Rmpc { omega })));
+        v.push(sup(SupervisorPlan::Ddrmpc {
+            family: SetFamily::ClearSky,
+            point: FrontierPoint::Fitted,
+        }));
+        v.extend(FRONTIER_EPSILONS.iter().map(|&(eps, _)| {
+            sup(SupervisorPlan::Ddrmpc {
+                family: SetFamily::ClearSky,
+                point: FrontierPoint::Epsilon(eps),
+            })
+        }));
         v
     }
 
@@ -125,7 +187,7 @@ impl StrategyId {
     /// paper's DDRMPC, and the clear-sky and regime families whole.
     pub fn is_default(self) -> bool {
         match self {
-            StrategyId::CempcSub => false,
+            StrategyId::CempcSub | StrategyId::Supervised { .. } => false,
             StrategyId::Ddrmpc { family, point } => {
                 matches!(family, SetFamily::ClearSky | SetFamily::Regime)
                     || (family == SetFamily::Joint && point == FrontierPoint::Fitted)
@@ -171,6 +233,23 @@ impl StrategyId {
             }
             return None;
         }
+        if let Some(rest) = name.strip_prefix("SUP_") {
+            let (plan, margin_ck) = match rest
+                .rsplit_once("_m")
+                .and_then(|(p, m)| Some((p, m.parse::<f64>().ok()?)))
+            {
+                Some((p, m)) => {
+                    let ck = (m * 100.0).round();
+                    if !(m.is_finite() && (0.0..=1000.0).contains(&ck) && format!("{p}_m{:.2}", ck / 100.0) == rest) {
+                        return None;
+                    }
+                    (p, Some(ck as u32))
+                }
+                None => (rest, None),
+            };
+            let plan = SupervisorPlan::of(StrategyId::parse(plan)?)?;
+            return Some(StrategyId::Supervised { plan, margin_ck });
+        }
         StrategyId::all().into_iter().find(|s| s.to_string() == name)
     }
 }
@@ -186,6 +265,13 @@ impl fmt::Display for StrategyId {
             StrategyId::CempcSub => f.write_str("CEMPC_15m"),
             StrategyId::Loop { margin_ck: None } => f.write_str("LOOP"),
             StrategyId::Loop { margin_ck: Some(ck) } => f.write_str(&margin_name(f64::from(*ck) / 100.0)),
+            StrategyId::Supervised { plan, margin_ck } => {
+                write!(f, "SUP_{}", plan.alone())?;
+                match margin_ck {
+                    Some(ck) => write!(f, "_m{:.2}", f64::from(*ck) / 100.0),
+                    None => Ok(()),
+                }
+            }
             StrategyId::Ddrmpc { family, point } => {
                 f.write_str(family.prefix())?;
                 match point {
@@ -211,7 +297,7 @@ mod tests {
     #[test]
     fn names_round_trip_and_keep_the_report_order() {
         let names: Vec<String> = StrategyId::all().iter().map(ToString::to_string).collect();
-        assert_eq!(names.len(), 41);
+        assert_eq!(names.len(), 50);
         assert_eq!(names[40], "CEMPC_15m");
         assert_eq!(&names[30..33], ["PB_sub", "LOOP", "LOOP_m0.00"]);
         assert_eq!(names[39], "LOOP_m1.50");
@@ -245,5 +331,36 @@ mod tests {
         assert!(StrategyId::parse("DDRMPC_lead_wide").unwrap().needs_wide());
         assert!(StrategyId::parse("DDRMPC_reg_e20").unwrap().needs_regimes());
         assert!(!StrategyId::parse("DDRMPC_lcs").unwrap().needs_regimes());
+    }
+
+    #[test]
+    fn supervised_names_round_trip() {
+        for name in [
+            "SUP_CEMPC",
+            "SUP_CEMPC_15m",
+            "SUP_RMPC_3",
+            "SUP_DDRMPC_lcs_e10",
+            "SUP_CEMPC_15m_m0.30",
+        ] {
+            let id = StrategyId::parse(name).unwrap_or_else(|| panic!("{name} parses"));
+            assert_eq!(id.to_string(), name);
+        }
+        assert_eq!(
+            StrategyId::parse("SUP_RMPC_2_m0.10"),
+            Some(StrategyId::Supervised {
+                plan: SupervisorPlan::Rmpc { omega: 2 },
+                margin_ck: Some(10)
+            })
+        );
+        for bad in [
+            "SUP_PB",
+            "SUP_LOOP",
+            "SUP_RMPC_2_m0.1",
+            "SUP_",
+            "SUP_SUP_CEMPC",
+            "SUP_CEMPC_m-1.00",
+        ] {
+            assert_eq!(StrategyId::parse(bad), None, "{bad}");
+        }
     }
 }

@@ -24,7 +24,7 @@ use ddrmpc_online::time::HOUR_S;
 
 use super::climate_computer::LoopSettings;
 use super::data::EvalWeather;
-use super::inside_hour::{climate_computer, SubPlan};
+use super::inside_hour::{climate_computer, supervision, SubPlan};
 pub use super::inside_hour::{initial_state, step_floor_c, substep_artifact};
 use super::metrics::VIOLATION_TOL_K;
 use super::plant::Plant;
@@ -36,7 +36,9 @@ pub const RBC_HEATING_W: f64 = 60_000.0;
 pub const RBC_DELTA_K: f64 = 7.0;
 /// Initial temperature of every node on Jan 1 00:00 local [°C] (ARCHITECTURE §8).
 pub const INITIAL_TEMP_C: f64 = 20.0;
-pub use super::strategy_id::{FrontierPoint, SetFamily, StrategyId, FRONTIER_EPSILONS, RMPC_OMEGAS};
+pub use super::strategy_id::{
+    FrontierPoint, SetFamily, StrategyId, SupervisorPlan, FRONTIER_EPSILONS, RMPC_OMEGAS, SUP_MARGIN_K,
+};
 
 /// Every strategy name, in report order.
 pub fn all_names() -> Vec<String> {
@@ -65,13 +67,17 @@ pub fn needs_regimes(name: &str) -> bool {
 pub fn decides_inside_the_hour(name: &str) -> bool {
     matches!(
         StrategyId::parse(name),
-        Some(StrategyId::Loop { .. } | StrategyId::PbSub | StrategyId::CempcSub)
+        Some(StrategyId::Loop { .. } | StrategyId::PbSub | StrategyId::CempcSub | StrategyId::Supervised { .. })
     )
 }
 
-/// The climate computer's loops, which need the training season's tuning.
+/// The climate computer's loops (alone or supervised), which need the
+/// training season's tuning.
 pub fn needs_loop_tuning(name: &str) -> bool {
-    matches!(StrategyId::parse(name), Some(StrategyId::Loop { .. }))
+    matches!(
+        StrategyId::parse(name),
+        Some(StrategyId::Loop { .. } | StrategyId::Supervised { .. })
+    )
 }
 
 /// Strategies that need the daily-calibration artifact.
@@ -102,6 +108,17 @@ pub enum Kind {
     /// CEMPC deciding every `decision_s` on the forecast issued at the hour,
     /// held per hour, the floor at every decision step (`CEMPC_15m`).
     CertaintySub { decision_s: f64 },
+    /// An MPC in `mode` supervising the climate computer's loop (`SUP_*`,
+    /// ARCHITECTURE §8.5): deciding every `decision_s`, its plan's water
+    /// (pipes) or air (air heater) at the decision step's end the loop's
+    /// setpoint floor; the loop at `margin_k` with the training season's
+    /// gains (`settings`, filled in like LOOP's).
+    Supervised {
+        mode: Mode,
+        decision_s: f64,
+        margin_k: f64,
+        settings: Option<LoopSettings>,
+    },
 }
 
 /// CEMPC_15m's decision step [s].
@@ -240,6 +257,23 @@ pub fn strategies(
                     FrontierPoint::Epsilon(eps) => mk(kind, &Arc::new(with_epsilon(artifact, eps)?)),
                 }
             }
+            StrategyId::Supervised { plan, margin_ck } => {
+                let alone = strategies(&[plan.alone().to_string()], artifact, wide)?.remove(0);
+                let (mode, decision_s) = match alone.kind {
+                    Kind::Mpc(mode) => (mode, HOUR_S as f64),
+                    Kind::CertaintySub { decision_s } => (Mode::Cempc, decision_s),
+                    _ => unreachable!("a supervisor plan is an MPC"),
+                };
+                Strategy {
+                    kind: Kind::Supervised {
+                        mode,
+                        decision_s,
+                        margin_k: margin_ck.map_or(SUP_MARGIN_K, |c| f64::from(c) / 100.0),
+                        settings: None,
+                    },
+                    ..mk(Kind::PerfectForecast, &alone.artifact)
+                }
+            }
         };
         out.push(s);
     }
@@ -304,6 +338,9 @@ pub fn run_strategy(
         Kind::PerfectSub { decision_s } | Kind::CertaintySub { decision_s } => {
             Some(substep_artifact(artifact, plant, *decision_s).map_err(sub_err)?)
         }
+        Kind::Supervised { decision_s, .. } if *decision_s < HOUR_S as f64 => {
+            Some(substep_artifact(artifact, plant, *decision_s).map_err(sub_err)?)
+        }
         _ => None,
     };
     let build = |artifact: &Artifact| {
@@ -313,6 +350,15 @@ pub fn run_strategy(
                 sub_artifact.as_ref().map(|a| Controller::new(a, Mode::Cempc, options))
             }
             Kind::Mpc(mode) => Some(Controller::new(artifact, *mode, options)),
+            // The supervisor's margin reads the plan's worst case (ARCHITECTURE §8.5).
+            Kind::Supervised { mode, .. } => Some(Controller::new(
+                sub_artifact.as_ref().unwrap_or(artifact),
+                *mode,
+                ControllerOptions {
+                    worst_case_report: true,
+                    ..options
+                },
+            )),
             Kind::RuleBased { .. } | Kind::Loop { .. } => None,
         }
         .transpose()
@@ -327,8 +373,18 @@ pub fn run_strategy(
             let settings = settings.ok_or_else(|| StrategyError::LoopUntuned(strategy.name.clone()))?;
             Some(climate_computer(settings, artifact, plant).map_err(sub_err)?)
         }
+        Kind::Supervised { settings, margin_k, .. } => {
+            let settings = settings.ok_or_else(|| StrategyError::LoopUntuned(strategy.name.clone()))?;
+            let settings = LoopSettings {
+                margin_k: *margin_k,
+                ..settings
+            };
+            Some(climate_computer(settings, artifact, plant).map_err(sub_err)?)
+        }
         _ => None,
     };
+    let plan_model = sub_artifact.as_ref().map_or(&artifact.model, |a| &a.model);
+    let mut plan_sp = None;
     let mut estimator = StateEstimator::new(artifact);
     let mut estimator_artifact = strategy.artifact.clone();
     let mut next_switch = 0;
@@ -386,8 +442,17 @@ pub fn run_strategy(
             plant.controller_state(&x, &mut xc);
             None
         };
+        // A supervisor plans for the floor at every minute of each hour (the
+        // higher floor where an hour ends on a change, as PB_sub's steps):
+        // the loop it feeds holds the floor all the time.
+        let supervised = matches!(strategy.kind, Kind::Supervised { .. });
         for (k, f) in floors.iter_mut().enumerate() {
-            *f = schedule.floor_c(t + (k as i64 + 1) * HOUR_S);
+            let end = t + (k as i64 + 1) * HOUR_S;
+            *f = if supervised {
+                step_floor_c(schedule, end)
+            } else {
+                schedule.floor_c(end)
+            };
         }
         let leads = weather.lead_range(i);
         let start = Instant::now();
@@ -398,6 +463,7 @@ pub fn run_strategy(
             }
             (Kind::Loop { .. }, _) => (0.0, "loop"),
             (Kind::PerfectSub { .. } | Kind::CertaintySub { .. }, _) => (0.0, "optimal"),
+            (Kind::Supervised { decision_s, .. }, _) if *decision_s < HOUR_S as f64 => (0.0, "optimal"),
             (kind, Some(c)) => {
                 let (amb, sol) = if matches!(kind, Kind::PerfectForecast) {
                     (&weather.true_ambient_c[leads.clone()], &weather.true_solar_w_m2[leads])
@@ -414,6 +480,16 @@ pub fn run_strategy(
                     forecast_solar_w_m2: sol,
                     floors_c: &floors,
                 });
+                if let (Kind::Supervised { margin_k, .. }, Some(cc)) = (kind, climate.as_mut()) {
+                    cc.set_margin_k(supervised_margin_k(*margin_k, &out));
+                    plan_sp = Some(supervision(
+                        plan_model,
+                        (&xc, out.heating_w),
+                        (weather, i, artifact.site.ground_c),
+                        (plant, &x),
+                        (t, t + HOUR_S),
+                    ));
+                }
                 (out.heating_w, out.status.as_str())
             }
             (_, None) => unreachable!("every MPC strategy has a controller"),
@@ -436,6 +512,32 @@ pub fn run_strategy(
                 (Kind::Loop { .. }, Some(cc), _) => {
                     let water = plant.water_limit.map(|w| x[w.node]);
                     cc.control(tau, sub_s, x[AIR], water, weather.ambient_c[i])
+                }
+                (Kind::Supervised { decision_s, .. }, Some(cc), Some(c)) => {
+                    if *decision_s < HOUR_S as f64 && sub_plan.decides_at(k) {
+                        let (u, st) = sub_plan.decide(
+                            c,
+                            k,
+                            tau,
+                            (plant, &x, &mut xc),
+                            (weather, i, true),
+                            schedule,
+                            &mut traj.step_ms,
+                        );
+                        if st != "optimal" {
+                            status = st;
+                        }
+                        let end = tau + decision_s.round() as i64;
+                        plan_sp = Some(supervision(
+                            plan_model,
+                            (&xc, u),
+                            (weather, i, artifact.site.ground_c),
+                            (plant, &x),
+                            (tau, end),
+                        ));
+                    }
+                    let water = plant.water_limit.map(|w| x[w.node]);
+                    cc.control_supervised(tau, sub_s, (x[AIR], water, weather.ambient_c[i]), plan_sp.as_ref())
                 }
                 (Kind::PerfectSub { .. } | Kind::CertaintySub { .. }, _, Some(c)) => {
                     let forecast = matches!(strategy.kind, Kind::CertaintySub { .. });
@@ -501,6 +603,18 @@ pub fn run_strategy(
     }
     traj.final_state_c = x;
     Ok(traj)
+}
+
+/// The supervised loop's margin for the coming decision step [K]
+/// (ARCHITECTURE §8.5): its base margin plus the plan's
+/// [`risk_margin_k`](ddrmpc_online::setpoint::risk_margin_k), the deployed
+/// controller's `air_margin_k`.
+pub fn supervised_margin_k(base_k: f64, out: &ddrmpc_online::step::StepOutput) -> f64 {
+    let gain = std::env::var("SUP_GAIN")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(ddrmpc_online::setpoint::RISK_GAIN);
+    base_k + ddrmpc_online::setpoint::risk_margin_k(out, gain)
 }
 
 /// Run all strategies on up to `threads` worker threads; results in input order.
