@@ -15,7 +15,7 @@ use crate::model::{DiscreteModel, V_AMBIENT, V_GROUND, V_SOLAR};
 use crate::step::StepOutput;
 
 /// κ of [`risk_margin_k`]: chosen on the validation seasons (ARCHITECTURE §8.5).
-pub const RISK_GAIN: f64 = 0.25;
+pub const RISK_GAIN: f64 = 0.1;
 
 /// The margin a supervised loop adds to its own for the coming step [K]:
 /// `gain` times how far the plan's worst case over the calibrated set falls

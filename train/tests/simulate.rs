@@ -222,9 +222,14 @@ fn check_reports(dir: &Path, hours: usize, strategies: &[&str]) -> Value {
     if strategies.contains(&"PB") {
         let pb = &summary["strategies"]["PB"];
         assert!(close(f(pb, "extra_energy_pct"), 0.0, 1e-12));
-        // PB knows the weather: no MPC that is at least as safe can use less energy
-        // (1 % slack for the receding horizon, which is not a full-season optimum).
-        for name in strategies.iter().filter(|n| n.contains("MPC")) {
+        // PB knows the weather: no hourly MPC that is at least as safe can use less
+        // energy (1 % slack for the receding horizon, which is not a full-season
+        // optimum). A supervised loop acts every minute: PB, holding the hour, is
+        // not its bound.
+        for name in strategies
+            .iter()
+            .filter(|n| n.contains("MPC") && !n.starts_with("SUP_"))
+        {
             let s = &summary["strategies"][*name];
             if f(s, "violation_kh") <= f(pb, "violation_kh") + 1e-9 {
                 assert!(
@@ -366,7 +371,18 @@ fn pipeline(site: &str, name: &str, regimes: bool) {
 fn nyc_pipes_short_window() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let names = ["PB", "PB_sub", "CEMPC", "RMPC_3", "DDRMPC_lcs", "LOOP", "LOOP_m1.00"];
+    let names = [
+        "PB",
+        "PB_sub",
+        "CEMPC",
+        "RMPC_3",
+        "DDRMPC_lcs",
+        "LOOP",
+        "LOOP_m1.00",
+        "SUP_CEMPC",
+        "SUP_RMPC_3_m0.00",
+        "SUP_RMPC_3_m1.00",
+    ];
     let mut c = train_bin();
     c.args([
         "run",
@@ -386,9 +402,17 @@ fn nyc_pipes_short_window() {
         TUNING_DAYS,
     ]);
     run_ok(c);
-    check_reports(&out, 4, &names);
+    let summary = check_reports(&out, 4, &names);
     let tuning = std::fs::read_to_string(out.join("loop_tuning.md")).expect("loop_tuning.md");
     assert!(tuning.contains("water loop"), "the pipe loop is a cascade: {tuning}");
+    // The supervised loop under the same plan: a higher margin holds the air higher.
+    let energy = |name: &str| f(&summary["strategies"][name], "energy_mwh");
+    assert!(
+        energy("SUP_RMPC_3_m1.00") > energy("SUP_RMPC_3_m0.00"),
+        "{} vs {}",
+        energy("SUP_RMPC_3_m1.00"),
+        energy("SUP_RMPC_3_m0.00")
+    );
 }
 
 #[test]

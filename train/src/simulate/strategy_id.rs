@@ -93,7 +93,8 @@ pub enum StrategyId {
     CempcSub,
     /// An MPC supervising the climate computer's loop (`SUP_<plan>`, ARCHITECTURE
     /// §8.5): the plan's setpoint each decision, the loop at
-    /// [`SUP_MARGIN_K`] or `SUP_<plan>_m<margin>`'s margin.
+    /// [`SUP_MARGIN_K`] or `SUP_<plan>_m<margin>`'s margin. A family over
+    /// every MPC plan (like `RMPC_<Ω>`), named, not in [`StrategyId::all`].
     Supervised {
         plan: SupervisorPlan,
         margin_ck: Option<u32>,
@@ -166,20 +167,6 @@ impl StrategyId {
             margin_ck: Some((m * 100.0).round() as u32),
         }));
         v.push(StrategyId::CempcSub);
-        let sup = |plan| StrategyId::Supervised { plan, margin_ck: None };
-        v.push(sup(SupervisorPlan::Cempc));
-        v.push(sup(SupervisorPlan::Cempc15m));
-        v.extend((1..=4).map(|omega| sup(SupervisorPlan::Rmpc { omega })));
-        v.push(sup(SupervisorPlan::Ddrmpc {
-            family: SetFamily::ClearSky,
-            point: FrontierPoint::Fitted,
-        }));
-        v.extend(FRONTIER_EPSILONS.iter().map(|&(eps, _)| {
-            sup(SupervisorPlan::Ddrmpc {
-                family: SetFamily::ClearSky,
-                point: FrontierPoint::Epsilon(eps),
-            })
-        }));
         v
     }
 
@@ -297,7 +284,7 @@ mod tests {
     #[test]
     fn names_round_trip_and_keep_the_report_order() {
         let names: Vec<String> = StrategyId::all().iter().map(ToString::to_string).collect();
-        assert_eq!(names.len(), 50);
+        assert_eq!(names.len(), 41);
         assert_eq!(names[40], "CEMPC_15m");
         assert_eq!(&names[30..33], ["PB_sub", "LOOP", "LOOP_m0.00"]);
         assert_eq!(names[39], "LOOP_m1.50");

@@ -610,11 +610,7 @@ pub fn run_strategy(
 /// [`risk_margin_k`](ddrmpc_online::setpoint::risk_margin_k), the deployed
 /// controller's `air_margin_k`.
 pub fn supervised_margin_k(base_k: f64, out: &ddrmpc_online::step::StepOutput) -> f64 {
-    let gain = std::env::var("SUP_GAIN")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(ddrmpc_online::setpoint::RISK_GAIN);
-    base_k + ddrmpc_online::setpoint::risk_margin_k(out, gain)
+    base_k + ddrmpc_online::setpoint::risk_margin_k(out, ddrmpc_online::setpoint::RISK_GAIN)
 }
 
 /// Run all strategies on up to `threads` worker threads; results in input order.
