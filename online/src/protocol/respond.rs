@@ -74,17 +74,7 @@ impl Server {
             }
         };
         let h = self.artifact.horizon;
-        let schedule = &self.artifact.schedule;
-        let floors_c: Vec<f64> = (1..=h as i64)
-            .map(|k| {
-                let end = req.time_utc + k * self.step_s;
-                if req.supervise {
-                    schedule.floor_over_step_c(end)
-                } else {
-                    schedule.floor_c(end)
-                }
-            })
-            .collect();
+        let floors_c = self.floors_c(req.time_utc, h, req.supervise);
         let input = StepInput {
             time_utc: req.time_utc,
             x0_c: &x0_c,
@@ -110,16 +100,7 @@ impl Server {
             None => self.estimator.record(req.time_utc, &x0_c, x0_c[AIR], out.heating_w, v),
         }
         self.latest_utc = Some(req.time_utc);
-        let pipe_setpoint_c = self
-            .artifact
-            .model
-            .states
-            .iter()
-            .position(|s| s == PIPE_STATE)
-            .map(|pipe| {
-                let weather = (v[V_AMBIENT], v[V_SOLAR], v[V_GROUND]);
-                planned_node_c(&self.artifact.model, &x0_c, out.heating_w, weather, pipe)
-            });
+        let pipe_setpoint_c = self.pipe_setpoint_c(&x0_c, out.heating_w, v);
         let explain = self.options.explain;
         let answer = Answer {
             id,
@@ -155,6 +136,37 @@ impl Server {
             artifact: &self.id,
         })
         .expect("an error answer serialises")
+    }
+}
+
+impl Server {
+    /// The floors of leads 1..=h from `t`: at each step's end, or with
+    /// `supervise` held over each whole step.
+    fn floors_c(&self, t: i64, h: usize, supervise: bool) -> Vec<f64> {
+        let schedule = &self.artifact.schedule;
+        (1..=h as i64)
+            .map(|k| {
+                let end = t + k * self.step_s;
+                if supervise {
+                    schedule.floor_over_step_c(end)
+                } else {
+                    schedule.floor_c(end)
+                }
+            })
+            .collect()
+    }
+
+    /// A pipe-heated model's water at the end of the step under the decision.
+    fn pipe_setpoint_c(&self, x0_c: &[f64], heating_w: f64, v: [f64; 3]) -> Option<f64> {
+        let model = &self.artifact.model;
+        let pipe = model.states.iter().position(|s| s == PIPE_STATE)?;
+        Some(planned_node_c(
+            model,
+            x0_c,
+            heating_w,
+            (v[V_AMBIENT], v[V_SOLAR], v[V_GROUND]),
+            pipe,
+        ))
     }
 }
 
