@@ -13,20 +13,14 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
-use std::time::Instant;
 
 use ddrmpc_online::artifact::{Artifact, SvcSet};
-use ddrmpc_online::estimator::StateEstimator;
-use ddrmpc_online::model::{AIR, V_AMBIENT, V_GROUND, V_SOLAR};
-use ddrmpc_online::schedule::Schedule;
-use ddrmpc_online::step::{Controller, ControllerOptions, Mode, StepError, StepInput};
+use ddrmpc_online::step::{ControllerOptions, Mode, StepError};
 use ddrmpc_online::time::HOUR_S;
 
 use super::climate_computer::LoopSettings;
 use super::data::EvalWeather;
-use super::inside_hour::{climate_computer, supervision, SubPlan};
 pub use super::inside_hour::{initial_state, step_floor_c, substep_artifact};
-use super::metrics::VIOLATION_TOL_K;
 use super::plant::Plant;
 use crate::calibrate::theta_for;
 
@@ -304,15 +298,6 @@ pub struct Trajectory {
     pub final_state_c: Vec<f64>,
 }
 
-/// Per hour: what the plant did over its sub-steps.
-#[derive(Debug, Clone, Copy, Default)]
-struct HourTally {
-    delivered_j: f64,
-    vented_j: f64,
-    degree_min: f64,
-    min_margin_k: f64,
-}
-
 /// Run `strategy` over every hour of `weather`; `done` counts finished hours.
 ///
 /// Hourly strategies decide at the start of each hour and hold the heating
@@ -327,282 +312,12 @@ pub fn run_strategy(
     options: ControllerOptions,
     done: &AtomicUsize,
 ) -> Result<Trajectory, StrategyError> {
-    let artifact = &*strategy.artifact;
-    let schedule: &Schedule = &artifact.schedule;
-    let h = weather.horizon;
-    let sub_err = |why: String| StrategyError::Substep {
-        name: strategy.name.clone(),
-        why,
-    };
-    let sub_artifact = match &strategy.kind {
-        Kind::PerfectSub { decision_s } | Kind::CertaintySub { decision_s } => {
-            Some(substep_artifact(artifact, plant, *decision_s).map_err(sub_err)?)
-        }
-        Kind::Supervised { decision_s, .. } if *decision_s < HOUR_S as f64 => {
-            Some(substep_artifact(artifact, plant, *decision_s).map_err(sub_err)?)
-        }
-        _ => None,
-    };
-    let build = |artifact: &Artifact| {
-        match &strategy.kind {
-            Kind::PerfectForecast => Some(Controller::new(artifact, Mode::Cempc, options)),
-            Kind::PerfectSub { .. } | Kind::CertaintySub { .. } => {
-                sub_artifact.as_ref().map(|a| Controller::new(a, Mode::Cempc, options))
-            }
-            Kind::Mpc(mode) => Some(Controller::new(artifact, *mode, options)),
-            // The supervisor's margin reads the plan's worst case (ARCHITECTURE §8.5).
-            Kind::Supervised { mode, .. } => Some(Controller::new(
-                sub_artifact.as_ref().unwrap_or(artifact),
-                *mode,
-                ControllerOptions {
-                    worst_case_report: true,
-                    ..options
-                },
-            )),
-            Kind::RuleBased { .. } | Kind::Loop { .. } => None,
-        }
-        .transpose()
-        .map_err(|source| StrategyError::Controller {
-            name: strategy.name.clone(),
-            source,
-        })
-    };
-    let mut controller = build(artifact)?;
-    let mut climate = match &strategy.kind {
-        Kind::Loop { settings, .. } => {
-            let settings = settings.ok_or_else(|| StrategyError::LoopUntuned(strategy.name.clone()))?;
-            Some(climate_computer(settings, artifact, plant).map_err(sub_err)?)
-        }
-        Kind::Supervised { settings, margin_k, .. } => {
-            let settings = settings.ok_or_else(|| StrategyError::LoopUntuned(strategy.name.clone()))?;
-            let settings = LoopSettings {
-                margin_k: *margin_k,
-                ..settings
-            };
-            Some(climate_computer(settings, artifact, plant).map_err(sub_err)?)
-        }
-        _ => None,
-    };
-    let plan_model = sub_artifact.as_ref().map_or(&artifact.model, |a| &a.model);
-    let mut plan_sp = None;
-    let mut estimator = StateEstimator::new(artifact);
-    let mut estimator_artifact = strategy.artifact.clone();
-    let mut next_switch = 0;
-    if let (Some(c), false) = (&controller, sub_artifact.is_some()) {
-        if c.horizon() != h {
-            return Err(StrategyError::Controller {
-                name: strategy.name.clone(),
-                source: StepError::InputLength {
-                    field: "forecast horizon",
-                    got: h,
-                    expected: c.horizon(),
-                },
-            });
-        }
-    }
-    let n = weather.len();
-    let mut traj = Trajectory {
-        name: strategy.name.clone(),
-        heating_w: Vec::with_capacity(n),
-        air_c: Vec::with_capacity(n),
-        degree_min_below: Vec::with_capacity(n),
-        min_margin_k: Vec::with_capacity(n),
-        vented_j: Vec::with_capacity(n),
-        status: Vec::with_capacity(n),
-        step_ms: Vec::with_capacity(n),
-        final_state_c: Vec::new(),
-    };
-    let mut x = initial_state(plant, artifact.site.ground_c, weather.ambient_c.first().copied());
-    let mut xc = vec![0.0; plant.map.n_controller()];
-    let mut floors = vec![0.0; h];
-    let mut scratch = Vec::with_capacity(x.len());
-    let substeps = plant.substeps_per_hour;
-    let sub_s = plant.substep_s();
-    let mut sub_plan = SubPlan::new(sub_artifact.as_ref(), sub_s);
-    for i in 0..n {
-        let t = weather.hours_utc[i];
-        let mut switched = None;
-        while let Some((from, a)) = strategy.switches.get(next_switch) {
-            if *from > t {
-                break;
-            }
-            switched = Some(a);
-            next_switch += 1;
-        }
-        if let Some(a) = switched {
-            controller = build(a)?;
-            estimator = StateEstimator::new(a);
-            estimator_artifact = a.clone();
-        }
-        let prior_c = if plant.observe_air_only {
-            let e = estimator.estimate(t, x[AIR]);
-            xc.copy_from_slice(&e.state_c);
-            Some(e.prior_c)
-        } else {
-            plant.controller_state(&x, &mut xc);
-            None
-        };
-        // A supervisor plans for the floor at every minute of each hour (the
-        // higher floor where an hour ends on a change, as PB_sub's steps):
-        // the loop it feeds holds the floor all the time.
-        let supervised = matches!(strategy.kind, Kind::Supervised { .. });
-        for (k, f) in floors.iter_mut().enumerate() {
-            let end = t + (k as i64 + 1) * HOUR_S;
-            *f = if supervised {
-                step_floor_c(schedule, end)
-            } else {
-                schedule.floor_c(end)
-            };
-        }
-        let leads = weather.lead_range(i);
-        let start = Instant::now();
-        let (hour_heating_w, status) = match (&strategy.kind, controller.as_mut()) {
-            (Kind::RuleBased { heating_w, delta_k }, _) => {
-                let on = xc[AIR] <= schedule.floor_c(t) + delta_k;
-                (if on { *heating_w } else { 0.0 }, "rule")
-            }
-            (Kind::Loop { .. }, _) => (0.0, "loop"),
-            (Kind::PerfectSub { .. } | Kind::CertaintySub { .. }, _) => (0.0, "optimal"),
-            (Kind::Supervised { decision_s, .. }, _) if *decision_s < HOUR_S as f64 => (0.0, "optimal"),
-            (kind, Some(c)) => {
-                let (amb, sol) = if matches!(kind, Kind::PerfectForecast) {
-                    (&weather.true_ambient_c[leads.clone()], &weather.true_solar_w_m2[leads])
-                } else {
-                    (
-                        &weather.forecast_ambient_c[leads.clone()],
-                        &weather.forecast_solar_w_m2[leads],
-                    )
-                };
-                let out = c.step(&StepInput {
-                    time_utc: t,
-                    x0_c: &xc,
-                    forecast_ambient_c: amb,
-                    forecast_solar_w_m2: sol,
-                    floors_c: &floors,
-                });
-                if let (Kind::Supervised { margin_k, .. }, Some(cc)) = (kind, climate.as_mut()) {
-                    cc.set_margin_k(supervised_margin_k(*margin_k, &out));
-                    plan_sp = Some(supervision(
-                        plan_model,
-                        (&xc, out.heating_w),
-                        (weather, i, artifact.site.ground_c),
-                        (plant, &x),
-                        (t, t + HOUR_S),
-                    ));
-                }
-                (out.heating_w, out.status.as_str())
-            }
-            (_, None) => unreachable!("every MPC strategy has a controller"),
-        };
-        let mut status = status;
-        if !matches!(
-            strategy.kind,
-            Kind::PerfectSub { .. } | Kind::CertaintySub { .. } | Kind::Loop { .. }
-        ) {
-            traj.step_ms.push(start.elapsed().as_secs_f64() * 1e3);
-        }
-        let mut tally = HourTally {
-            min_margin_k: f64::INFINITY,
-            ..HourTally::default()
-        };
-        let loop_started = Instant::now();
-        for k in 0..substeps {
-            let tau = t + (k as f64 * sub_s).round() as i64;
-            let heating_w = match (&strategy.kind, climate.as_mut(), controller.as_mut()) {
-                (Kind::Loop { .. }, Some(cc), _) => {
-                    let water = plant.water_limit.map(|w| x[w.node]);
-                    cc.control(tau, sub_s, x[AIR], water, weather.ambient_c[i])
-                }
-                (Kind::Supervised { decision_s, .. }, Some(cc), Some(c)) => {
-                    if *decision_s < HOUR_S as f64 && sub_plan.decides_at(k) {
-                        let (u, st) = sub_plan.decide(
-                            c,
-                            k,
-                            tau,
-                            (plant, &x, &mut xc),
-                            (weather, i, true),
-                            schedule,
-                            &mut traj.step_ms,
-                        );
-                        if st != "optimal" {
-                            status = st;
-                        }
-                        let end = tau + decision_s.round() as i64;
-                        plan_sp = Some(supervision(
-                            plan_model,
-                            (&xc, u),
-                            (weather, i, artifact.site.ground_c),
-                            (plant, &x),
-                            (tau, end),
-                        ));
-                    }
-                    let water = plant.water_limit.map(|w| x[w.node]);
-                    cc.control_supervised(tau, sub_s, (x[AIR], water, weather.ambient_c[i]), plan_sp.as_ref())
-                }
-                (Kind::PerfectSub { .. } | Kind::CertaintySub { .. }, _, Some(c)) => {
-                    let forecast = matches!(strategy.kind, Kind::CertaintySub { .. });
-                    let (u, st) = sub_plan.decide(
-                        c,
-                        k,
-                        tau,
-                        (plant, &x, &mut xc),
-                        (weather, i, forecast),
-                        schedule,
-                        &mut traj.step_ms,
-                    );
-                    if st != "optimal" {
-                        status = st;
-                    }
-                    u
-                }
-                _ => hour_heating_w,
-            };
-            let s = plant.substep(
-                &mut x,
-                &mut scratch,
-                heating_w,
-                weather.ghi_w_m2[i],
-                weather.ambient_c[i],
-                weather.cloud_okta[i],
-            );
-            tally.delivered_j += s.delivered_w * sub_s;
-            tally.vented_j += s.vented_j;
-            let end = t + ((k + 1) as f64 * sub_s).round() as i64;
-            let margin = x[AIR] - schedule.floor_c(end);
-            tally.min_margin_k = tally.min_margin_k.min(margin);
-            if -margin > VIOLATION_TOL_K {
-                tally.degree_min -= margin * sub_s / 60.0;
-            }
-        }
-        if matches!(strategy.kind, Kind::Loop { .. }) {
-            traj.step_ms
-                .push(loop_started.elapsed().as_secs_f64() * 1e3 / substeps as f64);
-        }
-        let heating_w = tally.delivered_j / HOUR_S as f64;
-        if let Some(prior_c) = &prior_c {
-            // What the deployed controller records: the lead-0 weather it planned with.
-            let lead0 = weather.lead_range(i).start;
-            let (amb, sol) = if matches!(strategy.kind, Kind::PerfectForecast) {
-                (weather.true_ambient_c[lead0], weather.true_solar_w_m2[lead0])
-            } else {
-                (weather.forecast_ambient_c[lead0], weather.forecast_solar_w_m2[lead0])
-            };
-            let mut v = [0.0; 3];
-            v[V_SOLAR] = sol;
-            v[V_AMBIENT] = amb;
-            v[V_GROUND] = estimator_artifact.site.ground_c;
-            estimator.record(t, prior_c, xc[AIR], heating_w, v);
-        }
-        traj.heating_w.push(heating_w);
-        traj.air_c.push(x[AIR]);
-        traj.degree_min_below.push(tally.degree_min);
-        traj.min_margin_k.push(tally.min_margin_k);
-        traj.vented_j.push(tally.vented_j);
-        traj.status.push(status);
+    let mut run = run::Run::new(strategy, plant, weather, options)?;
+    for i in 0..weather.len() {
+        run.hour(i)?;
         done.fetch_add(1, Ordering::Relaxed);
     }
-    traj.final_state_c = x;
-    Ok(traj)
+    Ok(run.finish())
 }
 
 /// The supervised loop's margin for the coming decision step [K]
@@ -668,6 +383,8 @@ pub fn run_all(
         .map(|r| r.expect("every strategy index was taken by a worker"))
         .collect()
 }
+
+mod run;
 
 #[cfg(test)]
 mod tests;
