@@ -123,10 +123,10 @@ fn damaged_artifacts_exit_with_their_documented_codes() {
         18,
         "trailing",
     );
-    let mut inconsistent = f.artifact.clone();
+    let mut inconsistent = f.artifact.artifact().clone();
     inconsistent.rmpc_sigma.pop();
     file("inconsistent.ddrmpc", encoding::encode(&inconsistent), 19, "rmpc_sigma");
-    let mut non_finite = f.artifact.clone();
+    let mut non_finite = f.artifact.artifact().clone();
     non_finite.u_max_w = f64::NAN;
     file("non-finite.ddrmpc", encoding::encode(&non_finite), 20, "u_max_w");
     faults.push(Fault {

@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use crate::soak::plant_step;
 use crate::{binary, run_with_timeout, wait_or_kill, workspace_root};
-use ddrmpc_online::artifact::Artifact;
+use ddrmpc_online::artifact::{Artifact, ValidArtifact};
 use ddrmpc_online::encoding;
 use ddrmpc_online::solar::ghi_from_cloud_w_m2;
 use ddrmpc_online::time::{format_utc, parse_utc};
@@ -51,7 +51,7 @@ pub struct Fitted {
     pub _dir: tempfile::TempDir,
     pub path: PathBuf,
     pub work: PathBuf,
-    pub artifact: Artifact,
+    pub artifact: ValidArtifact,
 }
 
 pub fn fitted() -> Fitted {

@@ -186,7 +186,7 @@ fn fit_audit_refit_and_tamper_on_chicago() {
 
     // A consistent file with a widened set (θ and the stored scores scaled):
     // it loads, but the recomputed scores expose it.
-    let mut tampered = art.clone();
+    let mut tampered = art.artifact().clone();
     for s in tampered.sets.ambient.calibration_scores.iter_mut() {
         *s *= 1.5;
     }
@@ -208,7 +208,7 @@ fn fit_audit_refit_and_tamper_on_chicago() {
 
     // Self-consistent stored numbers but the wrong order statistic (k* = 44,
     // θ the 44th score, a narrower set): the rule check contradicts it.
-    let mut narrowed = art.clone();
+    let mut narrowed = art.artifact().clone();
     narrowed.sets.solar.order_statistic_k = 44;
     narrowed.sets.solar.theta = narrowed.sets.solar.calibration_scores[43];
     let narrowed_path = dir.path().join("narrowed.ddrmpc");

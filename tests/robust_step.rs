@@ -12,7 +12,8 @@
 use std::path::{Path, PathBuf};
 
 use ddrmpc_e2e::{fit_quick, fit_with, workspace_root};
-use ddrmpc_online::artifact::Artifact;
+use ddrmpc_online::artifact::{Artifact, ValidArtifact};
+use ddrmpc_online::encoding::validate;
 use ddrmpc_online::lp::Formulation;
 use ddrmpc_online::step::{oracle_set, Controller, ControllerOptions, Mode, Status, StepInput};
 use ddrmpc_online::worst_case::{WorstCase, WorstCaseReport};
@@ -24,12 +25,12 @@ fn site_file(name: &str) -> PathBuf {
 }
 
 /// Fit an artifact into `dir` (`fit_quick`); returns it with the evaluation-season samples.
-fn fitted(dir: &Path, site_path: PathBuf) -> (Artifact, ErrorSamples, Site) {
+fn fitted(dir: &Path, site_path: PathBuf) -> (ValidArtifact, ErrorSamples, Site) {
     let (out, work) = fit_quick(&site_path, dir);
     loaded(out, work, site_path)
 }
 
-fn loaded(out: PathBuf, work: PathBuf, site_path: PathBuf) -> (Artifact, ErrorSamples, Site) {
+fn loaded(out: PathBuf, work: PathBuf, site_path: PathBuf) -> (ValidArtifact, ErrorSamples, Site) {
     let artifact = ddrmpc_online::encoding::load(&out).expect("load the fitted artifact");
     let site = Site::load(&site_path).expect("site file");
     let samples = error_samples(
@@ -191,6 +192,7 @@ fn piece_generation_stays_exact_with_small_sets_over_consecutive_hours() {
     let (out, work) = fit_with(&site, dir.path(), &[]);
     let (art, samples, _site) = loaded(out, work, site);
     let art = ddrmpc_train::simulate::strategies::with_epsilon(&art, 0.2).expect("ε = 0.2");
+    let art = validate(art).expect("the re-calibrated artifact validates");
     let opts = ControllerOptions {
         worst_case_report: false,
         ..ControllerOptions::default()
@@ -292,6 +294,7 @@ fn clear_sky_sets_equal_static_sets_mapped_to_the_hour() {
         let out = cs.step(&input);
         assert!(out.status != Status::Fallback, "fell back at {t}");
         let mapped = clear_sky_set_at_hour(&art, t);
+        let mapped = validate(mapped).expect("the mapped artifact validates");
         let reference = Controller::with_formulation(&mapped, Mode::DdrmpcLead, opts, Formulation::Knapsack)
             .expect("static controller")
             .step(&input);
@@ -366,19 +369,21 @@ fn regime_controller_uses_the_set_of_each_hours_regime() {
     );
     let opts = ControllerOptions::default();
     let with_set = |cs: Option<&ddrmpc_online::artifact::ClearSkySet>| {
-        let mut a = art.clone();
+        let mut a = art.artifact().clone();
         if let Some(cs) = cs {
             a.sets.solar_clear_sky = Some(cs.clone());
         }
         a.sets.solar_regimes = None;
+        let a = validate(a).expect("one regime's artifact validates");
         Controller::new(&a, Mode::DdrmpcLeadCs, opts).expect("lead-cs controller")
     };
-    let mut fell_back = art.clone();
+    let mut fell_back = art.artifact().clone();
     {
         let clear = &mut fell_back.sets.solar_regimes.as_mut().unwrap().regimes[1];
         clear.set = None;
         clear.fallback_reason = "made to fall back by the test".into();
     }
+    let fell_back = validate(fell_back).expect("the fallen-back artifact validates");
     for (artifact, clear_has_set) in [(&art, true), (&fell_back, false)] {
         let mut regime = Controller::new(artifact, Mode::DdrmpcRegime, opts).expect("regime controller");
         assert_eq!(regime.regime_lp_dims().len(), 3);

@@ -9,7 +9,7 @@
 use std::cell::RefCell;
 
 use ddrmpc_e2e::{fit_quick, workspace_root};
-use ddrmpc_online::artifact::Artifact;
+use ddrmpc_online::artifact::ValidArtifact;
 use ddrmpc_online::step::{oracle_set, Controller, ControllerOptions, Mode, Status, StepInput};
 use ddrmpc_online::worst_case::{WorstCase, WorstCaseReport};
 use proptest::prelude::*;
@@ -17,7 +17,7 @@ use proptest::test_runner::{Config, TestRunner};
 
 const FLOOR_TOL_K: f64 = 1e-6;
 
-fn fitted_chicago(dir: &std::path::Path) -> Artifact {
+fn fitted_chicago(dir: &std::path::Path) -> ValidArtifact {
     let (out, _) = fit_quick(&workspace_root().join("data/sites/chicago-ohare.toml"), dir);
     ddrmpc_online::encoding::load(&out).expect("the fitted artifact loads")
 }

@@ -7,7 +7,9 @@
 
 use std::time::Instant;
 
-use ddrmpc_online::artifact::{Artifact, Cost, Estimator, Provenance, Sets, SiteInfo, SvcSet, FORMAT_VERSION};
+use ddrmpc_online::artifact::{
+    Artifact, Cost, Estimator, Provenance, Sets, SiteInfo, SvcSet, ValidArtifact, FORMAT_VERSION,
+};
 use ddrmpc_online::lp::Formulation;
 use ddrmpc_online::model::DiscreteModel;
 use ddrmpc_online::schedule::Schedule;
@@ -82,7 +84,6 @@ fn artifact() -> Artifact {
     Artifact {
         format_version: FORMAT_VERSION,
         horizon: H,
-        dt_s: 3600.0,
         u_max_w: 300e3,
         model: DiscreteModel {
             states: vec!["air".into(), "floor".into()],
@@ -125,6 +126,7 @@ fn artifact() -> Artifact {
         },
         post_processing: None,
         model_residual: None,
+        node_limit: None,
     }
 }
 
@@ -188,7 +190,7 @@ struct Figures {
     iterations: Vec<f64>,
 }
 
-fn run(art: &Artifact, mode: Mode, formulation: Formulation, fresh: bool, hs: &[Hour]) -> Figures {
+fn run(art: &ValidArtifact, mode: Mode, formulation: Formulation, fresh: bool, hs: &[Hour]) -> Figures {
     let opts = ControllerOptions::default();
     let mut warm = Controller::with_formulation(art, mode, opts, formulation).expect("controller");
     let (mut wall, mut lp, mut it) = (Vec::new(), Vec::new(), Vec::new());
@@ -243,7 +245,7 @@ fn main() {
             );
             a
         }
-        Err(_) => artifact(),
+        Err(_) => ddrmpc_online::encoding::validate(artifact()).expect("the synthetic artifact validates"),
     };
     let hs = hours(40, art.model.n_states());
     let opts = ControllerOptions::default();

@@ -1,7 +1,9 @@
 //! The frozen controller artifact (ARCHITECTURE §6): everything the online step
 //! needs, plus the provenance an auditor needs to recompute the fit.
 //!
-//! This file holds the types. Their byte encoding (magic, version, checksum,
+//! This file holds the types; [`ValidArtifact`] (an artifact that passed
+//! [`crate::encoding::validate`], the only kind a controller is built from)
+//! lives beside the checks. Their byte encoding (magic, version, checksum,
 //! bincode payload with a byte limit) lives in [`crate::encoding`] only, so the
 //! format can move without touching the types' users.
 
@@ -11,15 +13,17 @@ use crate::model::DiscreteModel;
 use crate::mos::PostProcessing;
 use crate::schedule::Schedule;
 
+pub use crate::encoding::ValidArtifact;
+
 /// Version of the artifact layout; bump on any change of the types below.
-pub const FORMAT_VERSION: u32 = 6;
+/// 7: the sampling time once (`model.dt_s`), the optional `node_limit`.
+pub const FORMAT_VERSION: u32 = 7;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Artifact {
     pub format_version: u32,
-    /// Prediction horizon H [steps of `model.dt_s`].
+    /// Prediction horizon H [steps of `model.dt_s`, the sampling time].
     pub horizon: usize,
-    pub dt_s: f64,
     /// Heater capacity [W].
     pub u_max_w: f64,
     pub model: DiscreteModel,
@@ -41,6 +45,18 @@ pub struct Artifact {
     /// greenhouse log (`None`: the plan trusts the model, ARCHITECTURE §4.8);
     /// the robust modes raise their floors by it.
     pub model_residual: Option<ModelResidual>,
+    /// An upper limit on one state that every plan keeps (`None`: none): a
+    /// pipe rail's water at the boiler's high limit (ARCHITECTURE §5.1).
+    pub node_limit: Option<StateLimit>,
+}
+
+/// x_k[state] ≤ `max_c` along the nominal plan, k = 1..H (ARCHITECTURE §5.1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StateLimit {
+    /// A name of `model.states` (`pipe` for a pipe rail's water).
+    pub state: String,
+    /// [°C], within the range the protocol accepts for that state.
+    pub max_c: f64,
 }
 
 /// How far below the model's prediction the greenhouse's air can be at each

@@ -35,7 +35,7 @@ pub fn artifact_bytes(data: &[u8]) {
     };
     match encoding::decode(&file) {
         Ok(a) => {
-            encoding::validate(&a).expect("decode returned an artifact that does not validate");
+            let a = encoding::validate(a.into_inner()).expect("decode returned an artifact that does not validate");
             let again = encoding::decode(&encoding::encode(&a)).expect("a decoded artifact re-encodes");
             assert!(again == a, "encode → decode changed a decoded artifact");
         }
@@ -55,7 +55,7 @@ pub fn artifact_bytes(data: &[u8]) {
 /// non-blank input line, each a JSON object with either `error` or a
 /// heating power within [0, u_max].
 pub fn protocol_bytes(data: &[u8]) {
-    let artifact = encoding::fixture::example_artifact(PROTOCOL_FUZZ_HORIZON);
+    let artifact = encoding::fixture::example_valid(PROTOCOL_FUZZ_HORIZON);
     let u_max = artifact.u_max_w;
     let mut server = Server::new(
         artifact,

@@ -3,11 +3,16 @@
 //! heating power by solving a robust MPC step as an LP on clarabel.
 //!
 //! Nothing here knows about CSV, polars, plotting or training.
+//!
+//! The feature `test-support` adds what tests and fuzz targets share: the
+//! example artifact (`encoding::fixture`) and the fuzz targets' bodies
+//! (`fuzz_checks`). The deployed binary is built without it.
 #![forbid(unsafe_code)]
 
 pub mod artifact;
 pub mod encoding;
 pub mod estimator;
+#[cfg(feature = "test-support")]
 #[doc(hidden)]
 pub mod fuzz_checks;
 pub mod lp;

@@ -33,7 +33,7 @@ fn refusal(bytes: &[u8]) -> ArtifactError {
 fn round_trip_is_exact_and_deterministic() {
     for h in [1, 6, 12] {
         let a = example_artifact(h);
-        validate(&a).unwrap();
+        validate(a.clone()).unwrap();
         let bytes = encode(&a);
         assert_eq!(&bytes[..8], &MAGIC);
         assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), FORMAT_VERSION);
@@ -275,10 +275,10 @@ fn inconsistent_dimensions_are_named() {
     inconsistent(|a| a.sets.solar.theta *= 1.5, "sets.solar.theta");
     inconsistent(|a| a.sets.ambient.n_calib += 1, "sets.ambient");
     inconsistent(|a| a.sets.ambient.nu = 0.0, "sets.ambient.nu");
-    inconsistent(|a| a.dt_s = 1800.0, "dt_s");
+    inconsistent(|a| a.model.dt_s = 0.0, "model.dt_s");
     inconsistent(|a| a.u_max_w = 0.0, "u_max_w");
     inconsistent(|a| a.schedule.day_start_h = 23, "schedule");
-    inconsistent(|a| a.format_version = 7, "format_version");
+    inconsistent(|a| a.format_version = 6, "format_version");
     inconsistent(|a| a.model.disturbances.pop().map(drop).unwrap(), "model.disturbances");
 }
 

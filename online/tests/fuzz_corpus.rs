@@ -222,7 +222,10 @@ fn request_lines_cut_at_every_byte_pass_the_protocol_checks() {
     protocol_bytes(&whole);
     // The seed requests are served, not refused: the fuzzer starts from
     // inputs that reach the estimator and every mode's step.
-    let mut server = Server::new(example_artifact(PROTOCOL_FUZZ_HORIZON), ServeOptions::default());
+    let mut server = Server::new(
+        ddrmpc_online::encoding::validate(example_artifact(PROTOCOL_FUZZ_HORIZON)).unwrap(),
+        ServeOptions::default(),
+    );
     for l in &lines {
         let answer: serde_json::Value = serde_json::from_str(&server.respond(l)).unwrap();
         assert!(answer.get("heating_w").is_some(), "{l}\n→ {answer}");

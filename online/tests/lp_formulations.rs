@@ -7,6 +7,7 @@ use ddrmpc_online::lp::Formulation;
 use ddrmpc_online::step::{Controller, ControllerOptions, Mode, Status};
 
 mod lp_common;
+use ddrmpc_online::encoding::validate;
 use lp_common::*;
 
 #[test]
@@ -18,7 +19,9 @@ fn every_formulation_has_the_plain_optimum() {
             physical_bounds: pb,
             ..ControllerOptions::default()
         };
-        let build = |f| Controller::with_formulation(&art, Mode::Ddrmpc, opts, f).expect("controller");
+        let build = |f| {
+            Controller::with_formulation(&validate(art.clone()).unwrap(), Mode::Ddrmpc, opts, f).expect("controller")
+        };
         let mut plain = build(Formulation::Plain);
         let mut others = [
             build(Formulation::Substituted),
@@ -68,8 +71,16 @@ fn cempc_equals_ddrmpc_with_the_set_shrunk_to_zero_and_rmpc_with_zero_budget() {
     for set in [&mut art.sets.ambient, &mut art.sets.solar] {
         set.support_vectors = vec![vec![0.0; 5]];
         set.alpha = vec![1.0];
+        set.n_bsv = 1;
+        // θ = 0: every calibration score at zero too, so that the set validates.
+        set.calibration_scores.iter_mut().for_each(|s| *s = 0.0);
         set.theta = 0.0;
+        for p in &mut set.prefixes {
+            p.calibration_scores.iter_mut().for_each(|s| *s = 0.0);
+            p.theta = 0.0;
+        }
     }
+    let art = validate(art).unwrap();
     let opts = ControllerOptions::default();
     let mut cempc = Controller::new(&art, Mode::Cempc, opts).expect("cempc");
     let mut ddr = Controller::new(&art, Mode::Ddrmpc, opts).expect("ddrmpc");
@@ -98,11 +109,12 @@ fn data_update_path_equals_a_fresh_build() {
     let art = artifact(14, 5, 20);
     let mut rng = Rng::new(15);
     for mode in [Mode::Ddrmpc, Mode::Rmpc { omega: 2.0 }, Mode::Cempc] {
-        let mut warm = Controller::new(&art, mode, ControllerOptions::default()).expect("controller");
+        let mut warm =
+            Controller::new(&validate(art.clone()).unwrap(), mode, ControllerOptions::default()).expect("controller");
         for _ in 0..3 {
             let c = case(&mut rng, 5);
             let a = warm.step(&c.input());
-            let b = Controller::new(&art, mode, ControllerOptions::default())
+            let b = Controller::new(&validate(art.clone()).unwrap(), mode, ControllerOptions::default())
                 .expect("fresh")
                 .step(&c.input());
             assert_eq!(a.status, b.status);
@@ -125,7 +137,7 @@ fn robust_modes_cost_more_and_infeasible_floors_go_soft() {
     let e: Vec<f64> = [Mode::Cempc, Mode::Rmpc { omega: 1.0 }, Mode::Rmpc { omega: 4.0 }]
         .iter()
         .map(|&m| {
-            Controller::new(&art, m, opts)
+            Controller::new(&validate(art.clone()).unwrap(), m, opts)
                 .expect("controller")
                 .step(&c.input())
                 .objective_kwh
@@ -139,7 +151,7 @@ fn robust_modes_cost_more_and_infeasible_floors_go_soft() {
         floors: vec![60.0; 5],
         ..c
     };
-    let out = Controller::new(&art, Mode::Ddrmpc, opts)
+    let out = Controller::new(&validate(art.clone()).unwrap(), Mode::Ddrmpc, opts)
         .expect("controller")
         .step(&hot.input());
     assert_eq!(out.status, Status::Soft);
@@ -153,7 +165,12 @@ fn robust_modes_cost_more_and_infeasible_floors_go_soft() {
 #[test]
 fn invalid_input_and_fallback_rule() {
     let art = artifact(18, 5, 10);
-    let mut ctl = Controller::new(&art, Mode::Ddrmpc, ControllerOptions::default()).expect("controller");
+    let mut ctl = Controller::new(
+        &validate(art.clone()).unwrap(),
+        Mode::Ddrmpc,
+        ControllerOptions::default(),
+    )
+    .expect("controller");
     let mut rng = Rng::new(19);
     let mut c = case(&mut rng, 5);
     c.amb[2] = f64::NAN;
@@ -168,9 +185,13 @@ fn invalid_input_and_fallback_rule() {
     assert_eq!(p.h_w[0], art.u_max_w);
     c.x0 = vec![c.floors[0] + 5.0, c.floors[0]];
     let (p, _) = ctl.fallback(&c.input());
-    let cempc = Controller::new(&art, Mode::Cempc, ControllerOptions::default())
-        .expect("cempc")
-        .step(&c.input());
+    let cempc = Controller::new(
+        &validate(art.clone()).unwrap(),
+        Mode::Cempc,
+        ControllerOptions::default(),
+    )
+    .expect("cempc")
+    .step(&c.input());
     assert!((p.h_w[0] - cempc.heating_w).abs() <= 1e-3 * art.u_max_w);
 }
 
@@ -183,8 +204,8 @@ fn switching_the_worst_case_report_off_changes_nothing_else() {
         ..ControllerOptions::default()
     };
     for mode in [Mode::Ddrmpc, Mode::DdrmpcLead, Mode::Rmpc { omega: 3.0 }, Mode::Cempc] {
-        let mut with = Controller::new(&art, mode, ControllerOptions::default()).unwrap();
-        let mut without = Controller::new(&art, mode, off).unwrap();
+        let mut with = Controller::new(&validate(art.clone()).unwrap(), mode, ControllerOptions::default()).unwrap();
+        let mut without = Controller::new(&validate(art.clone()).unwrap(), mode, off).unwrap();
         for _ in 0..4 {
             let c = case(&mut rng, 5);
             let (a, b) = (with.step(&c.input()), without.step(&c.input()));
@@ -216,12 +237,13 @@ fn clear_sky_mode_needs_the_knapsack_forms() {
     let art = ddrmpc_online::encoding::fixture::example_artifact(5);
     let opts = ControllerOptions::default();
     for f in [Formulation::Plain, Formulation::Substituted] {
-        match Controller::with_formulation(&art, Mode::DdrmpcLeadCs, opts, f) {
+        match Controller::with_formulation(&validate(art.clone()).unwrap(), Mode::DdrmpcLeadCs, opts, f) {
             Err(e) => assert!(e.to_string().contains("knapsack or generated"), "{e}"),
             Ok(_) => panic!("{f:?} accepted mode ddrmpc-lead-cs"),
         }
     }
     for f in [Formulation::Knapsack, Formulation::Generated] {
-        Controller::with_formulation(&art, Mode::DdrmpcLeadCs, opts, f).expect("knapsack forms build");
+        Controller::with_formulation(&validate(art.clone()).unwrap(), Mode::DdrmpcLeadCs, opts, f)
+            .expect("knapsack forms build");
     }
 }

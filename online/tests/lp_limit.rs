@@ -3,8 +3,9 @@
 //! the model independently of the LP, keeps the limited state at or below
 //! its limit at every step, and the limit is what changes the plan.
 
-use ddrmpc_online::artifact::Artifact;
+use ddrmpc_online::artifact::{Artifact, StateLimit};
 use ddrmpc_online::encoding::fixture::example_artifact;
+use ddrmpc_online::encoding::validate;
 use ddrmpc_online::model::{V_AMBIENT, V_GROUND, V_SOLAR};
 use ddrmpc_online::step::{Controller, ControllerOptions, Mode, NodeLimit, StepInput};
 
@@ -40,7 +41,7 @@ fn the_plan_keeps_the_limited_state_below_its_limit() {
     };
     let node = 1; // the floor slab: heated through the air
     for mode in [Mode::Cempc, Mode::Rmpc { omega: 2.0 }, Mode::Ddrmpc] {
-        let free = Controller::new(&art, mode, ControllerOptions::default()).unwrap();
+        let free = Controller::new(&validate(art.clone()).unwrap(), mode, ControllerOptions::default()).unwrap();
         let mut free = free;
         let unlimited = free.step(&input);
         let slab = rollout(&art, &x0, &unlimited.policy.h_w, &ambient, &solar, node);
@@ -52,7 +53,7 @@ fn the_plan_keeps_the_limited_state_below_its_limit() {
             node_limit: Some(NodeLimit { node, max_c }),
             ..ControllerOptions::default()
         };
-        let mut limited = Controller::new(&art, mode, opts).unwrap();
+        let mut limited = Controller::new(&validate(art.clone()).unwrap(), mode, opts).unwrap();
         let out = limited.step(&input);
         // The limit is hard, the floors soft: the plan is solved, with slack where the limit costs a floor.
         assert!(
@@ -74,5 +75,64 @@ fn the_plan_keeps_the_limited_state_below_its_limit() {
         node_limit: Some(NodeLimit { node: 9, max_c: 90.0 }),
         ..ControllerOptions::default()
     };
-    assert!(Controller::new(&art, Mode::Cempc, bad).is_err());
+    assert!(Controller::new(&validate(art.clone()).unwrap(), Mode::Cempc, bad).is_err());
+}
+
+/// An artifact that carries the limit (ARCHITECTURE §5.1, `node_limit`)
+/// gets it in every plan without options: the planned state never above it,
+/// and the same plan as the limit given in the options; the options'
+/// limit overrides the artifact's.
+#[test]
+fn the_artifacts_limit_holds_without_options() {
+    let h = 5;
+    let plain = example_artifact(h);
+    let x0 = [18.0, 17.0, 5.0, 5.0];
+    let (ambient, solar, floors) = (vec![-8.0; h], vec![0.0; h], vec![25.0; h]);
+    let input = StepInput {
+        time_utc: 1_515_000_000,
+        x0_c: &x0,
+        forecast_ambient_c: &ambient,
+        forecast_solar_w_m2: &solar,
+        floors_c: &floors,
+    };
+    let node = 1;
+    for mode in [Mode::Cempc, Mode::Ddrmpc, Mode::DdrmpcRegime] {
+        let valid = validate(plain.clone()).unwrap();
+        let unlimited = Controller::new(&valid, mode, ControllerOptions::default())
+            .unwrap()
+            .step(&input);
+        let slab = rollout(&plain, &x0, &unlimited.policy.h_w, &ambient, &solar, node);
+        let max_c = slab.iter().copied().fold(f64::MIN, f64::max) - 0.3;
+        let mut art = plain.clone();
+        art.node_limit = Some(StateLimit {
+            state: "floor".into(),
+            max_c,
+        });
+        let art = validate(art).unwrap();
+        let out = Controller::new(&art, mode, ControllerOptions::default())
+            .unwrap()
+            .step(&input);
+        let slab = rollout(&art, &x0, &out.policy.h_w, &ambient, &solar, node);
+        for (k, t) in slab.iter().enumerate() {
+            assert!(*t <= max_c + 1e-6, "{mode:?}: step {} at {t} above {max_c}", k + 1);
+        }
+        assert!(
+            slab.iter().any(|t| (t - max_c).abs() < 1e-3),
+            "{mode:?}: binds: {slab:?}"
+        );
+        let given = ControllerOptions {
+            node_limit: Some(NodeLimit { node, max_c }),
+            ..ControllerOptions::default()
+        };
+        let by_options = Controller::new(&valid, mode, given).unwrap().step(&input);
+        assert_eq!(out.policy.h_w, by_options.policy.h_w, "{mode:?}");
+        // A looser limit in the options replaces the artifact's.
+        let looser = ControllerOptions {
+            node_limit: Some(NodeLimit { node, max_c: 60.0 }),
+            ..ControllerOptions::default()
+        };
+        let freed = Controller::new(&art, mode, looser).unwrap().step(&input);
+        let slab = rollout(&art, &x0, &freed.policy.h_w, &ambient, &solar, node);
+        assert!(slab.iter().any(|t| *t > max_c + 1e-3), "{mode:?}: {slab:?}");
+    }
 }

@@ -9,12 +9,18 @@ use ddrmpc_online::step::{oracle_set, Controller, ControllerOptions, Mode, Statu
 use ddrmpc_online::worst_case::{WorstCase, WorstCaseReport};
 
 mod lp_common;
+use ddrmpc_online::encoding::validate;
 use lp_common::*;
 
 #[test]
 fn predicted_air_matches_model_simulation() {
     let art = artifact(1, 5, 20);
-    let mut ctl = Controller::new(&art, Mode::Cempc, ControllerOptions::default()).expect("controller");
+    let mut ctl = Controller::new(
+        &validate(art.clone()).unwrap(),
+        Mode::Cempc,
+        ControllerOptions::default(),
+    )
+    .expect("controller");
     let mut rng = Rng::new(2);
     for _ in 0..5 {
         let c = case(&mut rng, 5);
@@ -39,7 +45,7 @@ fn check_robust(art: &Artifact, mode: Mode, physical_bounds: bool, seed: u64) {
         physical_bounds,
         ..ControllerOptions::default()
     };
-    let mut ctl = Controller::new(art, mode, opts).expect("controller");
+    let mut ctl = Controller::new(&validate(art.clone()).unwrap(), mode, opts).expect("controller");
     let set = oracle_set(art, mode);
     let mut oracle =
         WorstCase::new(&art.model, h, art.site.ground_c, art.u_max_w, set, physical_bounds).expect("oracle");
@@ -134,7 +140,12 @@ fn lead_aware_first_hour_worst_case_is_the_one_lead_interval() {
     let (a_lo, a_hi) = interval(&art.sets.ambient);
     let (s_lo, s_hi) = interval(&art.sets.solar);
     let b = &art.model.b_w[0];
-    let mut ctl = Controller::new(&art, Mode::DdrmpcLead, ControllerOptions::default()).expect("controller");
+    let mut ctl = Controller::new(
+        &validate(art.clone()).unwrap(),
+        Mode::DdrmpcLead,
+        ControllerOptions::default(),
+    )
+    .expect("controller");
     let mut rng = Rng::new(25);
     for _ in 0..4 {
         let c = case(&mut rng, 5);
@@ -157,10 +168,12 @@ fn lead_aware_formulations_have_the_plain_optimum() {
     let art = artifact(26, 5, 25);
     let mut rng = Rng::new(27);
     let opts = ControllerOptions::default();
-    let build = |f| Controller::with_formulation(&art, Mode::DdrmpcLead, opts, f).expect("controller");
+    let build = |f| {
+        Controller::with_formulation(&validate(art.clone()).unwrap(), Mode::DdrmpcLead, opts, f).expect("controller")
+    };
     let mut plain = build(Formulation::Plain);
     let mut fast = [build(Formulation::Knapsack), build(Formulation::Generated)];
-    let mut joint = Controller::new(&art, Mode::Ddrmpc, opts).expect("joint");
+    let mut joint = Controller::new(&validate(art.clone()).unwrap(), Mode::Ddrmpc, opts).expect("joint");
     assert!(fast[1].lp_dims().0 < joint.lp_dims().0, "prefix sets are smaller");
     for _ in 0..4 {
         let c = case(&mut rng, 5);

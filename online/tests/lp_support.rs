@@ -10,6 +10,7 @@ use ddrmpc_online::step::{oracle_set, Controller, ControllerOptions, Mode, Polic
 use ddrmpc_online::worst_case::{budget_support, svc_support, WorstCase, WorstCaseReport};
 
 mod lp_common;
+use ddrmpc_online::encoding::validate;
 use lp_common::*;
 
 #[test]
@@ -179,7 +180,7 @@ fn rmpc_report_by_greedy_equals_the_primal_oracle() {
     let mut rng = Rng::new(44);
     for omega in [0.0, 1.5, 6.0] {
         let mode = Mode::Rmpc { omega };
-        let mut ctl = Controller::new(&art, mode, ControllerOptions::default()).unwrap();
+        let mut ctl = Controller::new(&validate(art.clone()).unwrap(), mode, ControllerOptions::default()).unwrap();
         let mut oracles = primal_and_fast_oracles(&art, mode, true);
         for _ in 0..6 {
             let c = case(&mut rng, 5);
@@ -223,7 +224,7 @@ fn svc_report_in_closed_form_equals_the_primal_oracle() {
             physical_bounds: bound,
             ..ControllerOptions::default()
         };
-        let mut ctl = Controller::new(&art, Mode::Ddrmpc, opts).unwrap();
+        let mut ctl = Controller::new(&validate(art.clone()).unwrap(), Mode::Ddrmpc, opts).unwrap();
         let mut oracles = primal_and_fast_oracles(&art, Mode::Ddrmpc, bound);
         for _ in 0..6 {
             let c = case(&mut rng, 5);

@@ -32,7 +32,7 @@ fn a_robust_plan_with_the_bound_is_the_plan_for_the_raised_floors() {
     let raise = residual.floor_raise_k.clone();
     assert!(raise.iter().all(|&d| d > 0.05), "{raise:?}");
     with.model_residual = Some(residual);
-    validate(&with).unwrap();
+    validate(with.clone()).unwrap();
     let floors = [18.0; H];
     let raised: Vec<f64> = floors.iter().zip(&raise).map(|(f, d)| f + d).collect();
     let options = ControllerOptions::default();
@@ -42,8 +42,8 @@ fn a_robust_plan_with_the_bound_is_the_plan_for_the_raised_floors() {
         Mode::DdrmpcLeadCs,
         Mode::Rmpc { omega: 2.0 },
     ] {
-        let mut a = Controller::new(&with, mode, options).unwrap();
-        let mut b = Controller::new(&plain, mode, options).unwrap();
+        let mut a = Controller::new(&validate(with.clone()).unwrap(), mode, options).unwrap();
+        let mut b = Controller::new(&validate(plain.clone()).unwrap(), mode, options).unwrap();
         assert_eq!(a.floor_raise_k(), &raise[..]);
         assert!(b.floor_raise_k().is_empty());
         for air in [17.0, 18.5, 21.0] {
@@ -63,8 +63,8 @@ fn a_robust_plan_with_the_bound_is_the_plan_for_the_raised_floors() {
         }
     }
     // CEMPC plans on the model alone: the bound is not applied.
-    let mut a = Controller::new(&with, Mode::Cempc, options).unwrap();
-    let mut b = Controller::new(&plain, Mode::Cempc, options).unwrap();
+    let mut a = Controller::new(&validate(with.clone()).unwrap(), Mode::Cempc, options).unwrap();
+    let mut b = Controller::new(&validate(plain.clone()).unwrap(), Mode::Cempc, options).unwrap();
     assert!(a.floor_raise_k().is_empty());
     assert_eq!(
         step(&mut a, 18.5, &floors).heating_w,
@@ -80,7 +80,7 @@ fn the_bound_round_trips_and_a_bad_one_is_refused_by_field() {
     let refused = |f: &dyn Fn(&mut ddrmpc_online::artifact::ModelResidual)| -> String {
         let mut b = a.clone();
         f(b.model_residual.as_mut().unwrap());
-        match validate(&b) {
+        match validate(b) {
             Err(e @ (ArtifactError::Inconsistent(_) | ArtifactError::NonFinite { .. })) => e.to_string(),
             other => panic!("accepted or wrong error: {other:?}"),
         }

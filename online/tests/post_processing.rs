@@ -7,6 +7,7 @@ use std::io::Cursor;
 
 use ddrmpc_online::artifact::Artifact;
 use ddrmpc_online::encoding::fixture::example_artifact;
+use ddrmpc_online::encoding::validate;
 use ddrmpc_online::mos::Measured;
 use ddrmpc_online::protocol::{serve, ServeOptions, Server};
 use ddrmpc_online::solar::ghi_from_cloud_w_m2;
@@ -24,7 +25,7 @@ fn t0() -> i64 {
 
 fn answers(artifact: Artifact, lines: &[Value]) -> Vec<Value> {
     let mut server = Server::new(
-        artifact,
+        validate(artifact).unwrap(),
         ServeOptions {
             explain: true,
             ..ServeOptions::default()
@@ -188,7 +189,7 @@ fn bad_measurements_are_refused_naming_the_field() {
 
 #[test]
 fn numbers_beyond_f64_are_out_of_range_not_strings() {
-    let mut server = Server::new(example_artifact(H), ServeOptions::default());
+    let mut server = Server::new(validate(example_artifact(H)).unwrap(), ServeOptions::default());
     let line = format!(
         "{{\"time_utc\": \"{}\", \"air_c\": 1e400, \"forecast\": {{\"temp_c\": {TEMP:?}, \"cloud_okta\": {CLOUD:?}}}}}",
         format_utc(t0())

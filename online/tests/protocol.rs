@@ -13,6 +13,7 @@ use ddrmpc_online::time::format_utc;
 use serde_json::{json, Value};
 
 mod protocol_common;
+use ddrmpc_online::encoding::validate;
 use protocol_common::*;
 
 #[test]
@@ -112,7 +113,7 @@ fn cloud_forecast_and_floors_follow_the_hour_and_site() {
     let floors = floats(&ans["floors_c"]);
     assert_eq!(floors, vec![25.0; H]);
     // Without --explain only the protocol fields are present.
-    let mut plain = Server::new(a, ServeOptions::default());
+    let mut plain = Server::new(validate(a).unwrap(), ServeOptions::default());
     let ans = &run(&mut plain, &[request(t0(), "cempc").to_string()])[0];
     let mut keys: Vec<&str> = ans.as_object().unwrap().keys().map(String::as_str).collect();
     keys.sort_unstable();
@@ -222,7 +223,7 @@ fn every_answer_says_which_artifact_decided() {
     bad_mode["mode"] = json!("nonsense");
     bad_mode["id"] = json!(9);
     let answers = run(
-        &mut Server::new(a, ServeOptions::default()),
+        &mut Server::new(validate(a).unwrap(), ServeOptions::default()),
         &[
             request(t0(), "ddrmpc").to_string(),
             "not json".into(),
@@ -247,10 +248,10 @@ fn a_replacement_swapped_between_requests_answers_the_next_one() {
     new.provenance.created_at_utc = "2018-05-01T00:00:00Z".into();
     new.site.ground_c = 5.0;
     let loaded = |a: &Artifact| Loaded {
-        artifact: a.clone(),
+        artifact: validate(a.clone()).unwrap(),
         file_sha256: sha256(&encode(a)),
     };
-    let server = Server::new(old.clone(), ServeOptions::default());
+    let server = Server::new(validate(old.clone()).unwrap(), ServeOptions::default());
     let short = example_artifact(3);
     let err = server
         .replacement(loaded(&short))
@@ -258,7 +259,7 @@ fn a_replacement_swapped_between_requests_answers_the_next_one() {
         .expect("another horizon is refused");
     assert!(err.contains("incompatible: horizon H = 3"), "{err}");
     // A mode in use must build from the replacement.
-    let mut server = Server::new(old.clone(), ServeOptions::default());
+    let mut server = Server::new(validate(old.clone()).unwrap(), ServeOptions::default());
     let ans: Value = serde_json::from_str(&server.respond(&request(t0(), "ddrmpc-lead-cs").to_string())).unwrap();
     assert!(ans.get("heating_w").is_some(), "{ans}");
     let mut no_cs = new.clone();
@@ -270,7 +271,7 @@ fn a_replacement_swapped_between_requests_answers_the_next_one() {
         .expect("a mode in use must build");
     assert!(err.contains("cannot build the ddrmpc-lead-cs controller"), "{err}");
 
-    let mut server = Server::new(old.clone(), ServeOptions::default());
+    let mut server = Server::new(validate(old.clone()).unwrap(), ServeOptions::default());
     let lines = [
         request(t0(), "rmpc").to_string(),
         request(t0() + 3600, "ddrmpc").to_string(),
@@ -294,7 +295,7 @@ fn a_replacement_swapped_between_requests_answers_the_next_one() {
     assert_eq!(answers.len(), 3);
     assert_eq!(answers[0]["artifact"], expected_id(&old));
     assert_eq!(answers[1]["artifact"], expected_id(&new));
-    let fresh = Server::new(new.clone(), ServeOptions::default()).respond(&lines[1]);
+    let fresh = Server::new(validate(new.clone()).unwrap(), ServeOptions::default()).respond(&lines[1]);
     let fresh: Value = serde_json::from_str(&fresh).unwrap();
     let heating = |v: &Value| v["heating_w"].as_f64().unwrap();
     assert!(

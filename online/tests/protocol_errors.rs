@@ -8,6 +8,7 @@ use ddrmpc_online::protocol::{serve, ServeEnd, ServeOptions, Server};
 use serde_json::{json, Value};
 
 mod protocol_common;
+use ddrmpc_online::encoding::validate;
 use protocol_common::*;
 
 /// Each bad request gets an error naming the field, and the server goes on
@@ -97,7 +98,10 @@ fn bad_requests_are_answered_with_errors_naming_the_field() {
         lines.push(line.clone());
         lines.push(good.to_string());
     }
-    let answers = run(&mut Server::new(artifact(), ServeOptions::default()), &lines);
+    let answers = run(
+        &mut Server::new(validate(artifact()).unwrap(), ServeOptions::default()),
+        &lines,
+    );
     assert_eq!(answers.len(), 2 * cases.len());
     for (i, (line, needle)) in cases.iter().enumerate() {
         let err = answers[2 * i]["error"]
@@ -122,7 +126,7 @@ fn time_must_not_go_backwards_and_errors_echo_the_id() {
     let mut r0 = request(t0(), "cempc");
     r0["id"] = json!("back");
     let answers = run(
-        &mut Server::new(artifact(), ServeOptions::default()),
+        &mut Server::new(validate(artifact()).unwrap(), ServeOptions::default()),
         &[r1.to_string(), r0.to_string(), r1.to_string()],
     );
     assert_eq!(answers[0]["id"], 1);
@@ -147,7 +151,7 @@ fn long_lines_blank_lines_crlf_and_bad_utf8() {
     input.extend_from_slice(request(t0(), "cempc").to_string().as_bytes());
     // The last line has no newline.
     let mut out = Vec::new();
-    let mut server = Server::new(artifact(), ServeOptions::default());
+    let mut server = Server::new(validate(artifact()).unwrap(), ServeOptions::default());
     let (end, stats) = serve(&mut server, Cursor::new(input), &mut out).unwrap();
     assert_eq!(end, ServeEnd::Eof);
     let answers: Vec<Value> = String::from_utf8(out)
@@ -172,7 +176,7 @@ fn long_lines_blank_lines_crlf_and_bad_utf8() {
 #[test]
 fn a_closed_output_ends_serving_cleanly() {
     let input = format!("{}\n{}\n", request(t0(), "cempc"), request(t0(), "cempc"));
-    let mut server = Server::new(artifact(), ServeOptions::default());
+    let mut server = Server::new(validate(artifact()).unwrap(), ServeOptions::default());
     let (end, stats) = serve(&mut server, Cursor::new(input.into_bytes()), ClosedPipe).unwrap();
     assert_eq!(end, ServeEnd::OutputClosed);
     assert_eq!(stats.answered, 1);
@@ -182,7 +186,8 @@ fn a_closed_output_ends_serving_cleanly() {
 fn clear_sky_mode_without_the_set_is_an_error_naming_it() {
     let mut a = artifact();
     a.sets.solar_clear_sky = None;
-    let mut server = Server::new(a, ServeOptions::default());
+    a.sets.solar_regimes = None;
+    let mut server = Server::new(validate(a).unwrap(), ServeOptions::default());
     let lines = [
         request(t0(), "ddrmpc-lead-cs").to_string(),
         request(t0() + 3600, "ddrmpc-lead").to_string(),
@@ -202,7 +207,7 @@ fn clear_sky_mode_without_the_set_is_an_error_naming_it() {
 fn regime_mode_without_the_regimes_is_an_error_naming_them() {
     let mut a = artifact();
     a.sets.solar_regimes = None;
-    let mut server = Server::new(a, ServeOptions::default());
+    let mut server = Server::new(validate(a).unwrap(), ServeOptions::default());
     let lines = [
         request(t0(), "ddrmpc-regime").to_string(),
         request(t0() + 3600, "ddrmpc-lead-cs").to_string(),

@@ -19,7 +19,7 @@ fn pipe_artifact() -> Artifact {
 }
 
 fn answer(a: Artifact, req: Value) -> Value {
-    let mut server = Server::new(a, ServeOptions::default());
+    let mut server = Server::new(ddrmpc_online::encoding::validate(a).unwrap(), ServeOptions::default());
     let out = run(&mut server, &[req.to_string()]);
     assert_eq!(out.len(), 1);
     out.into_iter().next().unwrap()

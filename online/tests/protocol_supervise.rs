@@ -11,6 +11,7 @@ use ddrmpc_online::time::parse_utc;
 use serde_json::{json, Value};
 
 mod protocol_common;
+use ddrmpc_online::encoding::validate;
 use protocol_common::*;
 
 /// The example artifact without post-processing (the forecast is the
@@ -27,7 +28,7 @@ fn artifact_with(pipe: bool) -> Artifact {
 
 fn answer(a: Artifact, req: &Value) -> Value {
     let mut server = Server::new(
-        a,
+        validate(a).unwrap(),
         ServeOptions {
             explain: true,
             ..ServeOptions::default()
@@ -98,7 +99,7 @@ fn a_supervising_answer_holds_each_floor_to_the_end_of_its_step_and_adds_the_ris
 
 #[test]
 fn supervise_must_be_a_boolean() {
-    let mut server = Server::new(artifact_with(true), ServeOptions::default());
+    let mut server = Server::new(validate(artifact_with(true)).unwrap(), ServeOptions::default());
     let mut req = request(t0(), "cempc");
     req["supervise"] = json!(1);
     let out = run(&mut server, &[req.to_string()]);

@@ -55,7 +55,10 @@ fn request(i: i64) -> Value {
 
 /// The answer a fresh in-process server for `artifact` gives to `req`.
 fn fresh_answer(artifact: Artifact, req: &Value) -> Value {
-    let mut server = Server::new(artifact, ServeOptions::default());
+    let mut server = Server::new(
+        ddrmpc_online::encoding::validate(artifact).unwrap(),
+        ServeOptions::default(),
+    );
     serde_json::from_str(&server.respond(&req.to_string())).unwrap()
 }
 

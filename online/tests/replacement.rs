@@ -13,10 +13,9 @@ use ddrmpc_online::encoding::{encode, validate, Loaded};
 use ddrmpc_online::protocol::{ServeOptions, Server};
 
 fn loaded(a: Artifact) -> Loaded {
-    validate(&a).expect("the replacement itself is a valid artifact");
     let file_sha256 = ddrmpc_online::encoding::sha256(&encode(&a));
     Loaded {
-        artifact: a,
+        artifact: validate(a).expect("the replacement itself is a valid artifact"),
         file_sha256,
     }
 }
@@ -47,7 +46,7 @@ fn three_nodes() -> Artifact {
 
 #[test]
 fn another_structure_is_refused_and_the_same_taken() {
-    let server = Server::new(example_artifact(6), ServeOptions::default());
+    let server = Server::new(validate(example_artifact(6)).unwrap(), ServeOptions::default());
     let e = refusal(&server, example_artifact(3));
     assert!(
         e.starts_with("incompatible: horizon H = 3 where the serving artifact has H = 6"),
@@ -59,7 +58,6 @@ fn another_structure_is_refused_and_the_same_taken() {
         "{e}"
     );
     let mut half_hourly = example_artifact(6);
-    half_hourly.dt_s = 1800.0;
     half_hourly.model.dt_s = 1800.0;
     let e = refusal(&server, half_hourly);
     assert!(
@@ -97,7 +95,7 @@ fn estimator_of(answer: &str) -> String {
 
 #[test]
 fn the_estimator_restarts_with_the_replacement_and_time_carries_over() {
-    let mut server = Server::new(example_artifact(6), ServeOptions::default());
+    let mut server = Server::new(validate(example_artifact(6)).unwrap(), ServeOptions::default());
     assert_eq!(estimator_of(&server.respond(&air_only(0))), "initialised");
     assert_eq!(estimator_of(&server.respond(&air_only(1))), "predicted");
     let mut newer = example_artifact(6);

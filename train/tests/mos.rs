@@ -178,7 +178,7 @@ fn a_fit_carries_it_and_the_audit_checks_the_held_out_hours() {
     };
     let fitted = fit(&f.site, &inputs, &FitOptions::default()).unwrap();
     assert_eq!(fitted.artifact.post_processing.as_ref(), Some(&f.mos.model));
-    ddrmpc_online::encoding::validate(&fitted.artifact).unwrap();
+    ddrmpc_online::encoding::validate(fitted.artifact.clone()).unwrap();
     let report = audit(
         &fitted.artifact,
         &f.site,

@@ -389,6 +389,57 @@ fn nyc_pipes_short_window() {
     check_reports(&out, 4, &names);
     let tuning = std::fs::read_to_string(out.join("loop_tuning.md")).expect("loop_tuning.md");
     assert!(tuning.contains("water loop"), "the pipe loop is a cascade: {tuning}");
+    the_pipe_artifact_keeps_its_water_limit(&out.join("artifact.ddrmpc"));
+}
+
+/// The fitted pipe artifact carries the boiler's limit (`node_limit`,
+/// ARCHITECTURE §5.1), and a controller built from it without options
+/// keeps the planned water at or below it where a plan without it would not.
+fn the_pipe_artifact_keeps_its_water_limit(path: &Path) {
+    use ddrmpc_online::step::{Controller, ControllerOptions, Mode, NodeLimit, StepInput};
+    let art = ddrmpc_online::encoding::load(path).expect("the pipe artifact loads");
+    let spec = ddrmpc_train::spec::GreenhouseSpec::load(&root().join("data/greenhouse-pipes.toml")).unwrap();
+    let max_c = spec.heater.pipe.as_ref().unwrap().max_water_c;
+    let limit = art.node_limit.clone().expect("a pipe artifact carries the water limit");
+    assert_eq!((limit.state.as_str(), limit.max_c), ("pipe", max_c));
+    let (node, _) = art.node_limit().unwrap();
+    let h = art.horizon;
+    let mut x0 = vec![10.0; art.model.n_states()];
+    x0[node] = max_c - 0.5;
+    let (ambient, solar, floors) = (vec![-10.0; h], vec![0.0; h], vec![25.0; h]);
+    let input = StepInput {
+        time_utc: 1_515_000_000,
+        x0_c: &x0,
+        forecast_ambient_c: &ambient,
+        forecast_solar_w_m2: &solar,
+        floors_c: &floors,
+    };
+    let water = |h_w: &[f64]| -> Vec<f64> {
+        let mut x = x0.clone();
+        (0..h)
+            .map(|k| {
+                x = art.model.step(&x, h_w[k], &[solar[k], ambient[k], art.site.ground_c]);
+                x[node]
+            })
+            .collect()
+    };
+    let free = ControllerOptions {
+        node_limit: Some(NodeLimit { node, max_c: 1e6 }),
+        ..ControllerOptions::default()
+    };
+    for mode in [Mode::Cempc, Mode::DdrmpcLeadCs] {
+        let unlimited = Controller::new(&art, mode, free).unwrap().step(&input);
+        let w = water(&unlimited.policy.h_w);
+        assert!(
+            w.iter().any(|t| *t > max_c + 0.1),
+            "{mode:?}: the unlimited plan overheats: {w:?}"
+        );
+        let out = Controller::new(&art, mode, ControllerOptions::default())
+            .unwrap()
+            .step(&input);
+        let w = water(&out.policy.h_w);
+        assert!(w.iter().all(|t| *t <= max_c + 1e-6), "{mode:?}: {w:?} above {max_c}");
+    }
 }
 
 #[test]

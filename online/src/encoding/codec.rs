@@ -11,7 +11,7 @@ use sha2::{Digest, Sha256};
 
 use super::digest::{hex, sha256};
 use super::error::ArtifactError;
-use super::validate::validate;
+use super::validate::{validate, ValidArtifact};
 use crate::artifact::{Artifact, FORMAT_VERSION};
 
 /// The first eight bytes of every artifact.
@@ -46,7 +46,7 @@ pub fn encode(artifact: &Artifact) -> Vec<u8> {
 }
 
 /// Decode and validate a whole file held in memory.
-pub fn decode(bytes: &[u8]) -> Result<Artifact, ArtifactError> {
+pub fn decode(bytes: &[u8]) -> Result<ValidArtifact, ArtifactError> {
     let header = parse_header(&bytes[..bytes.len().min(HEADER_BYTES)])?;
     let payload = &bytes[HEADER_BYTES..];
     check_payload_length(&header, payload.len() as u64)?;
@@ -56,7 +56,7 @@ pub fn decode(bytes: &[u8]) -> Result<Artifact, ArtifactError> {
 /// Read, check and decode the artifact at `path`. The payload is read only
 /// after the header has been checked, so a damaged length field never
 /// allocates more than [`MAX_PAYLOAD_BYTES`].
-pub fn load(path: impl AsRef<Path>) -> Result<Artifact, ArtifactError> {
+pub fn load(path: impl AsRef<Path>) -> Result<ValidArtifact, ArtifactError> {
     load_identified(path).map(|l| l.artifact)
 }
 
@@ -64,7 +64,7 @@ pub fn load(path: impl AsRef<Path>) -> Result<Artifact, ArtifactError> {
 /// (header and payload), which names it in the controller's answers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Loaded {
-    pub artifact: Artifact,
+    pub artifact: ValidArtifact,
     pub file_sha256: [u8; 32],
 }
 
@@ -183,7 +183,7 @@ fn check_payload_length(header: &Header, available: u64) -> Result<(), ArtifactE
 }
 
 /// `payload` has exactly the declared length.
-fn decode_payload(header: &Header, payload: &[u8]) -> Result<Artifact, ArtifactError> {
+fn decode_payload(header: &Header, payload: &[u8]) -> Result<ValidArtifact, ArtifactError> {
     let actual = sha256(payload);
     if actual != header.sha256 {
         return Err(ArtifactError::Checksum {
@@ -202,8 +202,7 @@ fn decode_payload(header: &Header, payload: &[u8]) -> Result<Artifact, ArtifactE
             extra: (payload.len() - used) as u64,
         });
     }
-    validate(&artifact)?;
-    Ok(artifact)
+    validate(artifact)
 }
 
 /// Bytes as a Rust-style escaped string, e.g. `b"\x89DDRMPC\n"`.

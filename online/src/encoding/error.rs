@@ -20,7 +20,10 @@ pub enum ArtifactError {
     },
     #[error("not a DDRMPC artifact: the file starts with {found}, expected the magic {expected}")]
     BadMagic { found: String, expected: String },
-    #[error("artifact format version {found} is not readable by this build, which reads version {supported}")]
+    #[error(
+        "artifact format version {found} is not readable by this build, which reads version {supported}{}",
+        version_hint(*found, *supported)
+    )]
     UnsupportedVersion { found: u32, supported: u32 },
     #[error("the artifact header declares a payload of {declared} bytes, above the limit of {limit} bytes")]
     Oversized { declared: u64, limit: u64 },
@@ -63,5 +66,14 @@ impl ArtifactError {
             ArtifactError::InFile { inner, .. } => inner.kind(),
             other => other,
         }
+    }
+}
+
+/// What to do about a file of another format version.
+fn version_hint(found: u32, supported: u32) -> &'static str {
+    if found < supported {
+        ": an older artifact, refit it with this version's `ddrmpc-train fit`"
+    } else {
+        ": a newer artifact, deploy the ddrmpc-online that came with the ddrmpc-train that wrote it"
     }
 }

@@ -6,7 +6,7 @@
 
 use crate::artifact::{
     Artifact, ClearSkySet, Cost, Estimator, InputFile, PrefixSet, Provenance, RegimeSet, Sets, SiteInfo, SolarRegimes,
-    SvcSet, FORMAT_VERSION,
+    SvcSet, ValidArtifact, FORMAT_VERSION,
 };
 use crate::model::DiscreteModel;
 use crate::schedule::Schedule;
@@ -16,6 +16,11 @@ use super::digest::{hex, sha256};
 
 /// 2018-01-01T00:00:00Z, the first training hour of the example.
 const TRAIN_START_UTC: i64 = 1_514_764_800;
+
+/// [`example_artifact`], validated: what a controller or server is built from.
+pub fn example_valid(horizon: usize) -> ValidArtifact {
+    super::validate(example_artifact(horizon)).expect("the example artifact validates")
+}
 
 /// The example artifact with prediction horizon `horizon` (≥ 1).
 pub fn example_artifact(horizon: usize) -> Artifact {
@@ -33,45 +38,13 @@ pub fn example_artifact(horizon: usize) -> Artifact {
         set: svc_set(&clear_sky_sigma, n_train, &mut rng),
         scale: clear_sky_sigma.clone(),
     };
-    // Regimes: two with sets of their own, the clear one falling back.
-    let regime_set = |rng: &mut Lcg| ClearSkySet {
-        floor_w_m2: 50.0,
-        set: svc_set(&clear_sky_sigma, n_train, rng),
-        scale: clear_sky_sigma.clone(),
-    };
-    let solar_regimes = SolarRegimes {
-        sun_min_w_m2: 50.0,
-        clear_index_min: 0.9,
-        regimes: vec![
-            RegimeSet {
-                name: SolarRegime::Dark.name().into(),
-                season_hours: 900,
-                set: Some(regime_set(&mut rng)),
-                fallback_reason: String::new(),
-            },
-            RegimeSet {
-                name: SolarRegime::Clear.name().into(),
-                season_hours: 30,
-                set: None,
-                fallback_reason: "only 20 decision hours at least 24 h apart could be drawn from 30 samples, \
-                                  45 wanted"
-                    .into(),
-            },
-            RegimeSet {
-                name: SolarRegime::Cloudy.name().into(),
-                season_hours: 700,
-                set: Some(regime_set(&mut rng)),
-                fallback_reason: String::new(),
-            },
-        ],
-    };
+    let solar_regimes = example_regimes(&clear_sky_sigma, n_train, &mut rng);
     let process_noise_k2 = vec![0.05, 0.01, 0.2, 0.2];
     let measurement_noise_k2 = 0.01;
     let gain = crate::estimator::steady_state_gain(&model, &process_noise_k2, measurement_noise_k2);
     Artifact {
         format_version: FORMAT_VERSION,
         horizon,
-        dt_s: model.dt_s,
         u_max_w: 300_000.0,
         model,
         schedule: Schedule {
@@ -116,6 +89,42 @@ pub fn example_artifact(horizon: usize) -> Artifact {
         },
         post_processing: Some(example_post_processing(horizon)),
         model_residual: None,
+        node_limit: None,
+    }
+}
+
+/// Regimes: two with sets of their own, the clear one falling back.
+fn example_regimes(clear_sky_sigma: &[f64], n_train: usize, rng: &mut Lcg) -> SolarRegimes {
+    let regime_set = |rng: &mut Lcg| ClearSkySet {
+        floor_w_m2: 50.0,
+        set: svc_set(clear_sky_sigma, n_train, rng),
+        scale: clear_sky_sigma.to_vec(),
+    };
+    SolarRegimes {
+        sun_min_w_m2: 50.0,
+        clear_index_min: 0.9,
+        regimes: vec![
+            RegimeSet {
+                name: SolarRegime::Dark.name().into(),
+                season_hours: 900,
+                set: Some(regime_set(rng)),
+                fallback_reason: String::new(),
+            },
+            RegimeSet {
+                name: SolarRegime::Clear.name().into(),
+                season_hours: 30,
+                set: None,
+                fallback_reason: "only 20 decision hours at least 24 h apart could be drawn from 30 samples, \
+                                  45 wanted"
+                    .into(),
+            },
+            RegimeSet {
+                name: SolarRegime::Cloudy.name().into(),
+                season_hours: 700,
+                set: Some(regime_set(rng)),
+                fallback_reason: String::new(),
+            },
+        ],
     }
 }
 

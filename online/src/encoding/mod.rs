@@ -17,16 +17,17 @@
 //! docs/guides/reliability.md, "Exit codes").
 //!
 //! One idea a file: `error.rs` (the refusals and their codes), `digest.rs`
-//! (SHA-256 and hex), `finite.rs` (the non-finite check), `validate.rs`
-//! (the semantic checks), `codec.rs` (the byte format), `atomic.rs` (the atomic writer), `save.rs`
-//! (validate → encode → write, the one way an artifact is written) and `fixture.rs` (an
-//! example artifact for tests).
+//! (SHA-256 and hex), `validate/` (every check of an artifact, decoded or
+//! built in memory, and [`ValidArtifact`], the type it makes), `codec.rs`
+//! (the byte format), `atomic.rs` (the atomic writer), `save.rs` (validate →
+//! encode → write, the one way an artifact is written) and, with the
+//! `test-support` feature only, `fixture.rs` (an example artifact for tests).
 
 mod atomic;
 mod codec;
 mod digest;
 mod error;
-mod finite;
+#[cfg(any(test, feature = "test-support"))]
 pub mod fixture;
 mod save;
 mod validate;
@@ -38,4 +39,4 @@ pub use codec::{
 pub use digest::{hex, sha256};
 pub use error::ArtifactError;
 pub use save::{save, SaveError};
-pub use validate::validate;
+pub use validate::{validate, ValidArtifact};

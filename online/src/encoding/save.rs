@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use crate::artifact::Artifact;
 
-use super::{encode, validate, write_atomic, ArtifactError};
+use super::{encode, validate::check, write_atomic, ArtifactError};
 
 /// Why an artifact was not written.
 #[derive(Debug, thiserror::Error)]
@@ -27,10 +27,10 @@ pub enum SaveError {
     },
 }
 
-/// Validate `artifact`, encode it and write it to `path` atomically
-/// ([`write_atomic`]); the number of bytes written.
+/// Validate `artifact` ([`super::validate`]'s checks), encode it and write it
+/// to `path` atomically ([`write_atomic`]); the number of bytes written.
 pub fn save(path: &Path, artifact: &Artifact) -> Result<usize, SaveError> {
-    validate(artifact).map_err(|source| SaveError::Invalid {
+    check(artifact).map_err(|source| SaveError::Invalid {
         path: path.to_path_buf(),
         source,
     })?;
@@ -54,7 +54,7 @@ mod tests {
         let a = example_artifact(5);
         let n = save(&path, &a).unwrap();
         assert_eq!(n as u64, std::fs::metadata(&path).unwrap().len());
-        assert_eq!(load(&path).unwrap(), a);
+        assert_eq!(load(&path).unwrap().artifact(), &a);
     }
 
     #[test]
@@ -68,6 +68,6 @@ mod tests {
         let e = save(&path, &bad).unwrap_err();
         assert!(matches!(e, SaveError::Invalid { .. }), "{e}");
         assert!(e.to_string().contains("a.ddrmpc"), "{e}");
-        assert_eq!(load(&path).unwrap(), good);
+        assert_eq!(load(&path).unwrap().artifact(), &good);
     }
 }

@@ -91,6 +91,6 @@ mod serve;
 mod server;
 
 pub use answer::{ArtifactId, ARTIFACT_ID_HEX};
-pub use request::{GHI_RANGE_W_M2, OKTA_RANGE, OMEGA_RANGE, TEMP_RANGE_C};
+pub use request::{GHI_RANGE_W_M2, OKTA_RANGE, OMEGA_RANGE, PIPE_RANGE_C, PIPE_STATE, TEMP_RANGE_C};
 pub use serve::{serve, serve_with, ServeEnd, ServeStats};
 pub use server::{ServeOptions, Server, MAX_LINE_BYTES};

@@ -6,7 +6,7 @@
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use super::answer::ArtifactId;
-use crate::artifact::Artifact;
+use crate::artifact::ValidArtifact;
 use crate::encoding::{encode, sha256, Loaded};
 use crate::estimator::StateEstimator;
 use crate::mode::Mode;
@@ -53,7 +53,7 @@ impl ModeKey {
 /// The controller behind the protocol: the artifact and its id, the
 /// controllers built so far, the state estimator and the latest accepted time.
 pub struct Server {
-    pub(super) artifact: Artifact,
+    pub(super) artifact: ValidArtifact,
     pub(super) file_sha256: [u8; 32],
     pub(super) id: ArtifactId,
     pub(super) options: ServeOptions,
@@ -68,7 +68,7 @@ impl Server {
     /// those bytes, which is the file's when the file was written by
     /// `ddrmpc-train` (or [`encode`]). For a file read from disk use
     /// [`Server::from_loaded`], which hashes the bytes actually read.
-    pub fn new(artifact: Artifact, options: ServeOptions) -> Server {
+    pub fn new(artifact: ValidArtifact, options: ServeOptions) -> Server {
         let file_sha256 = sha256(&encode(&artifact));
         Server::from_loaded(Loaded { artifact, file_sha256 }, options)
     }
@@ -91,7 +91,7 @@ impl Server {
     }
 
     /// The artifact being served.
-    pub fn artifact(&self) -> &Artifact {
+    pub fn artifact(&self) -> &ValidArtifact {
         &self.artifact
     }
 

@@ -1,28 +1,50 @@
-//! Building a controller: the artifact's checks, the mode's sets in LP form
+//! Building a controller from a [`ValidArtifact`] (every check of the
+//! artifact is [`crate::encoding::validate`]'s): the mode's sets in LP form
 //! (`robust_sets.rs`), the MPC LP (with its all-pieces twin and the CEMPC LP
 //! of the fallback) and the independent worst case, all once per
 //! controller; for `ddrmpc-regime`, one lead-cs controller per regime.
 
 use super::clear_sky::clear_sky_scale;
 use super::controller::{Controller, RegimeSwitch};
+use super::io::NodeLimit;
 use super::io::{artifact_error, ControllerOptions, StepError};
 use super::robust_sets::RobustSets;
 use super::solve::SolvedLp;
-use crate::artifact::Artifact;
+use crate::artifact::{Artifact, ValidArtifact};
 use crate::lp::horizon::Horizon;
 use crate::lp::{Formulation, LpSet, LpSpec, MpcLp};
 use crate::mode::Mode;
 use crate::sets::WScale;
-use crate::solar::SolarRegime;
 use crate::worst_case::{Method, OracleSet, WorstCase, WorstCaseReport};
 
 impl Controller {
-    pub fn new(artifact: &Artifact, mode: Mode, options: ControllerOptions) -> Result<Controller, StepError> {
+    /// The controller of `mode` for a validated artifact. The artifact's
+    /// state limit holds in every plan unless `options.node_limit` gives
+    /// another (ARCHITECTURE §5.1).
+    pub fn new(artifact: &ValidArtifact, mode: Mode, options: ControllerOptions) -> Result<Controller, StepError> {
         Controller::with_formulation(artifact, mode, options, Formulation::Generated)
     }
 
     /// Like [`Controller::new`] with a chosen SVC formulation (the plain one is the reference).
     pub fn with_formulation(
+        artifact: &ValidArtifact,
+        mode: Mode,
+        options: ControllerOptions,
+        formulation: Formulation,
+    ) -> Result<Controller, StepError> {
+        let options = ControllerOptions {
+            node_limit: options
+                .node_limit
+                .or_else(|| artifact.node_limit().map(|(node, max_c)| NodeLimit { node, max_c })),
+            ..options
+        };
+        Controller::build(artifact, mode, options, formulation)
+    }
+
+    /// [`Controller::with_formulation`] on an artifact that is valid (or
+    /// derived from a valid one by swapping in one of its own sets), with
+    /// the options' limit as the only one.
+    fn build(
         artifact: &Artifact,
         mode: Mode,
         options: ControllerOptions,
@@ -31,7 +53,11 @@ impl Controller {
         if mode == Mode::DdrmpcRegime {
             return Controller::with_regimes(artifact, options, formulation);
         }
-        check_artifact(artifact, mode)?;
+        if let Mode::Rmpc { omega } = mode {
+            if !(omega.is_finite() && omega >= 0.0) {
+                return Err(StepError::BadOmega(omega));
+            }
+        }
         let h = artifact.horizon;
         let sigma_ok = artifact.rmpc_sigma.len() == 2 * h;
         let mut scale = if sigma_ok {
@@ -124,17 +150,8 @@ impl Controller {
                 "is missing: mode ddrmpc-regime needs an artifact fitted with solar regimes (refit with this version)",
             ));
         };
-        if regimes.regimes.len() != SolarRegime::ALL.len() {
-            return Err(artifact_error(
-                "sets.solar_regimes.regimes",
-                format!(
-                    "has {} entries, expected {}",
-                    regimes.regimes.len(),
-                    SolarRegime::ALL.len()
-                ),
-            ));
-        }
-        let mut pooled = Controller::with_formulation(artifact, Mode::DdrmpcLeadCs, options, formulation)?;
+        // One entry per regime, in order: `validate` checked it.
+        let mut pooled = Controller::build(artifact, Mode::DdrmpcLeadCs, options, formulation)?;
         let mut controllers = Vec::with_capacity(regimes.regimes.len());
         for (i, g) in regimes.regimes.iter().enumerate() {
             controllers.push(match &g.set {
@@ -142,20 +159,17 @@ impl Controller {
                     let mut own = artifact.clone();
                     own.sets.solar_clear_sky = Some(cs.clone());
                     own.sets.solar_regimes = None;
-                    let c =
-                        Controller::with_formulation(&own, Mode::DdrmpcLeadCs, options, formulation).map_err(|e| {
-                            match e {
-                                StepError::Artifact { field, reason } => StepError::Artifact {
-                                    field: field.replacen(
-                                        "sets.solar_clear_sky",
-                                        &format!("sets.solar_regimes.regimes[{i}].set"),
-                                        1,
-                                    ),
-                                    reason,
-                                },
-                                other => other,
-                            }
-                        })?;
+                    let c = Controller::build(&own, Mode::DdrmpcLeadCs, options, formulation).map_err(|e| match e {
+                        StepError::Artifact { field, reason } => StepError::Artifact {
+                            field: field.replacen(
+                                "sets.solar_clear_sky",
+                                &format!("sets.solar_regimes.regimes[{i}].set"),
+                                1,
+                            ),
+                            reason,
+                        },
+                        other => other,
+                    })?;
                     Some(c)
                 }
                 None => None,
@@ -173,37 +187,6 @@ impl Controller {
         }));
         Ok(pooled)
     }
-}
-
-/// What every mode's LP relies on, beyond [`crate::encoding::validate`]
-/// (an artifact built in memory has not been through it), and Ω of RMPC.
-fn check_artifact(artifact: &Artifact, mode: Mode) -> Result<(), StepError> {
-    if artifact.horizon == 0 {
-        return Err(artifact_error("horizon", "must be at least 1"));
-    }
-    artifact.model.check().map_err(|e| artifact_error("model", e))?;
-    let positive = |v: f64| v.is_finite() && v > 0.0;
-    if !positive(artifact.u_max_w) {
-        return Err(artifact_error(
-            "u_max_w",
-            format!("{} is not a positive number", artifact.u_max_w),
-        ));
-    }
-    if !positive(artifact.model.dt_s) {
-        return Err(artifact_error("model.dt_s", "is not a positive number"));
-    }
-    if !positive(artifact.cost.penalty_kwh_per_k) {
-        return Err(artifact_error("cost.penalty_kwh_per_k", "is not a positive number"));
-    }
-    if !artifact.site.ground_c.is_finite() {
-        return Err(artifact_error("site.ground_c", "is not finite"));
-    }
-    if let Mode::Rmpc { omega } = mode {
-        if !(omega.is_finite() && omega >= 0.0) {
-            return Err(StepError::BadOmega(omega));
-        }
-    }
-    Ok(())
 }
 
 /// The mode's LP (with every piece beside it for piece generation) and,

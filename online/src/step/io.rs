@@ -10,7 +10,8 @@ use crate::policy::Policy;
 use crate::worst_case::WorstCaseError;
 
 /// An upper limit on one state over the horizon: a pipe rail's water at
-/// the boiler's high limit (ARCHITECTURE §5.1).
+/// the boiler's high limit (ARCHITECTURE §5.1), as the LP takes it (the
+/// artifact's `node_limit` names the state, [`crate::artifact::StateLimit`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NodeLimit {
     /// Index of the state in the model.
@@ -29,7 +30,9 @@ pub struct ControllerOptions {
     pub worst_case_report: bool,
     /// Keep this state at or below its limit along the nominal plan
     /// (x_k[node] ≤ max for k = 1..H at w = 0; robust modes bound the
-    /// nominal inputs h, not their disturbance feedback).
+    /// nominal inputs h, not their disturbance feedback). `None`: the
+    /// artifact's own `node_limit`, if it has one; `Some`: this limit
+    /// instead of the artifact's.
     pub node_limit: Option<NodeLimit>,
 }
 
@@ -108,6 +111,9 @@ pub struct StepOutput {
 pub enum StepError {
     #[error("artifact field {field}: {reason}")]
     Artifact { field: String, reason: String },
+    /// The artifact fails [`crate::encoding::validate`].
+    #[error(transparent)]
+    Invalid(#[from] crate::encoding::ArtifactError),
     #[error("RMPC budget Ω = {0} must be finite and ≥ 0")]
     BadOmega(f64),
     #[error("step input {field} has {got} entries, expected {expected}")]

@@ -63,8 +63,9 @@ pub fn svc_set(samples: &[Vec<f64>], calib: &[Vec<f64>], sigma: &[f64]) -> SvcSe
         beta: 0.1,
         calibration_scores: Vec::new(),
         order_statistic_k: calib.len(),
-        train_hours_utc: Vec::new(),
-        calib_hours_utc: Vec::new(),
+        // Made-up decision hours, one per sample, so that the set validates.
+        train_hours_utc: (0..n as i64).map(|i| i * 3600).collect(),
+        calib_hours_utc: (0..calib.len() as i64).map(|i| (n as i64 + i) * 3600).collect(),
         prefixes: Vec::new(),
     };
     let mut scores: Vec<f64> = calib.iter().map(|u| set.score(u)).collect();
@@ -124,7 +125,6 @@ pub fn artifact(seed: u64, h: usize, n_sv: usize) -> Artifact {
     Artifact {
         format_version: FORMAT_VERSION,
         horizon: h,
-        dt_s: 3600.0,
         u_max_w,
         model: model(),
         schedule: Schedule::default(),
@@ -161,6 +161,7 @@ pub fn artifact(seed: u64, h: usize, n_sv: usize) -> Artifact {
         },
         post_processing: None,
         model_residual: None,
+        node_limit: None,
     }
 }
 

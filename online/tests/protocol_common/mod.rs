@@ -48,7 +48,7 @@ pub fn run(server: &mut Server, lines: &[String]) -> Vec<Value> {
 
 pub fn explaining() -> Server {
     Server::new(
-        artifact(),
+        ddrmpc_online::encoding::validate(artifact()).unwrap(),
         ServeOptions {
             explain: true,
             ..ServeOptions::default()

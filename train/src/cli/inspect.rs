@@ -126,7 +126,7 @@ pub fn to_text(a: &Artifact, file: &FileInfo) -> String {
         g(site.longitude_deg),
         g(site.ground_c)
     );
-    let _ = writeln!(w, "horizon      H = {} steps of dt = {} s", a.horizon, g(a.dt_s));
+    let _ = writeln!(w, "horizon      H = {} steps of dt = {} s", a.horizon, g(a.model.dt_s));
     let _ = writeln!(w, "heater       u_max = {} W", g(a.u_max_w));
     let _ = writeln!(
         w,

@@ -322,9 +322,9 @@ pub fn plant_design(name: &str, spec: Option<&Path>) -> anyhow::Result<PlantDesi
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let site = Site::load(&args.data.site)?;
-    let artifact = Arc::new(load(&args.artifact)?);
+    let artifact = Arc::new(load(&args.artifact)?.into_inner());
     let wide = match &args.artifact_wide {
-        Some(p) => Some(Arc::new(load(p)?)),
+        Some(p) => Some(Arc::new(load(p)?.into_inner())),
         None => None,
     };
     let (observations, forecasts) = site_inputs(

@@ -21,8 +21,8 @@ pub use regimes::{regime_set_name, regimes_of};
 use std::path::{Path, PathBuf};
 
 use ddrmpc_online::artifact::{
-    Artifact, ClearSkySet, Cost, InputFile, PrefixSet, Provenance, RegimeSet, Sets, SiteInfo, SolarRegimes, SvcSet,
-    FORMAT_VERSION,
+    Artifact, ClearSkySet, Cost, InputFile, PrefixSet, Provenance, RegimeSet, Sets, SiteInfo, SolarRegimes, StateLimit,
+    SvcSet, FORMAT_VERSION,
 };
 use ddrmpc_online::encoding::{hex, sha256};
 use ddrmpc_online::mos::PostProcessing;
@@ -284,6 +284,7 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
     };
 
     let gm = greenhouse_model(&inputs.spec, NodeResolution::PerElement)?;
+    let node_limit = water_limit(&gm.spec, &gm.discrete);
     let model = gm.discrete;
     let u_max_w = gm.spec.heater.max_power_w;
     let estimator = steady_state_estimator(&model, &options.noise)?;
@@ -365,7 +366,6 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
     let artifact = Artifact {
         format_version: FORMAT_VERSION,
         horizon: h,
-        dt_s,
         u_max_w,
         model,
         schedule: Schedule {
@@ -392,6 +392,7 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         estimator,
         post_processing: inputs.post_processing.as_ref().map(|p| p.model.clone()),
         model_residual: None,
+        node_limit,
         provenance: Provenance {
             tool: "ddrmpc-train fit".into(),
             tool_version: env!("CARGO_PKG_VERSION").into(),
@@ -414,4 +415,23 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         solar_clear_sky: cs_summary,
         regimes: regime_summaries,
     })
+}
+
+/// A pipe spec's boiler limit on the model's water node (`[heater.pipe]`
+/// `max_water_c`, ARCHITECTURE §5.1), which every plan of the controller
+/// keeps; `None` for an air heater.
+fn water_limit(spec: &crate::spec::GreenhouseSpec, model: &ddrmpc_online::model::DiscreteModel) -> Option<StateLimit> {
+    let pipe = spec
+        .heater
+        .pipe
+        .as_ref()
+        .filter(|_| spec.heater.kind == crate::spec::HeaterKind::Pipe)?;
+    model
+        .states
+        .iter()
+        .any(|s| s == crate::rc::PIPE_NODE)
+        .then(|| StateLimit {
+            state: crate::rc::PIPE_NODE.into(),
+            max_c: pipe.max_water_c,
+        })
 }

@@ -35,7 +35,6 @@ pub fn substep_artifact(artifact: &Artifact, plant: &Plant, decision_s: f64) -> 
     let mut a = artifact.clone();
     a.model = discretize(continuous, decision_s);
     a.model.states.clone_from(&artifact.model.states);
-    a.dt_s = decision_s;
     a.horizon = artifact.horizon * per_hour.round() as usize;
     Ok(a)
 }

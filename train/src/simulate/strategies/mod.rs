@@ -16,6 +16,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use ddrmpc_online::artifact::{Artifact, SvcSet};
+use ddrmpc_online::encoding::validate;
 use ddrmpc_online::estimator::StateEstimator;
 use ddrmpc_online::model::{AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 use ddrmpc_online::schedule::Schedule;
@@ -343,16 +344,25 @@ pub fn run_strategy(
         }
         _ => None,
     };
+    let sub_valid = sub_artifact
+        .clone()
+        .map(validate)
+        .transpose()
+        .map_err(|e| sub_err(e.to_string()))?;
     let build = |artifact: &Artifact| {
+        let artifact = &validate(artifact.clone()).map_err(|e| StrategyError::Controller {
+            name: strategy.name.clone(),
+            source: e.into(),
+        })?;
         match &strategy.kind {
             Kind::PerfectForecast => Some(Controller::new(artifact, Mode::Cempc, options)),
             Kind::PerfectSub { .. } | Kind::CertaintySub { .. } => {
-                sub_artifact.as_ref().map(|a| Controller::new(a, Mode::Cempc, options))
+                sub_valid.as_ref().map(|a| Controller::new(a, Mode::Cempc, options))
             }
             Kind::Mpc(mode) => Some(Controller::new(artifact, *mode, options)),
             // The supervisor's margin reads the plan's worst case (ARCHITECTURE §8.5).
             Kind::Supervised { mode, .. } => Some(Controller::new(
-                sub_artifact.as_ref().unwrap_or(artifact),
+                sub_valid.as_ref().unwrap_or(artifact),
                 *mode,
                 ControllerOptions {
                     worst_case_report: true,
