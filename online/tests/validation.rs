@@ -16,6 +16,9 @@ fn limited(state: &str, max_c: f64) -> Artifact {
     a
 }
 
+/// A change of an artifact and the field its refusal names.
+type Damage = (&'static str, fn(&mut Artifact));
+
 /// `a`'s refusal by [`validate`], which must be decode's too.
 fn refused(a: Artifact) -> ArtifactError {
     let decoded = decode(&encode(&a)).expect_err("decode accepted it");
@@ -82,7 +85,7 @@ fn a_file_of_format_version_6_is_refused_with_what_to_do() {
 #[test]
 fn an_artifact_built_in_memory_meets_the_decoders_checks() {
     // Each kind of refusal: a dimension, a range, a number, a version.
-    let changes: [(&str, fn(&mut Artifact)); 4] = [
+    let changes: [Damage; 4] = [
         ("rmpc_sigma", |a| {
             a.rmpc_sigma.pop();
         }),

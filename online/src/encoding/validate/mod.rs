@@ -181,7 +181,7 @@ fn check_sigma_and_estimator(a: &Artifact) -> Result<(), ArtifactError> {
 /// protocol would accept for that state (the pipe water's range for `pipe`,
 /// the temperature range for any other node), so that a plan can keep it.
 fn check_node_limit(l: &StateLimit, model: &DiscreteModel) -> Result<(), ArtifactError> {
-    if !model.states.iter().any(|s| *s == l.state) {
+    if !model.states.contains(&l.state) {
         return bad(format!(
             "node_limit.state = {:?} is not a state of the model ({})",
             l.state,
