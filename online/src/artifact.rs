@@ -224,7 +224,60 @@ pub struct PrefixSet {
     pub order_statistic_k: usize,
 }
 
+impl Artifact {
+    /// This artifact for a certainty-equivalent controller (mode `cempc`)
+    /// of `horizon` steps, e.g. one deciding inside the hour: every set the
+    /// set {0} of that dimension, σ of lead k the one of lead k·H/`horizon`,
+    /// no clear-sky or regime sets, post-processing or model residual, so
+    /// that it validates. The model and everything else are this one's.
+    pub fn nominal(&self, horizon: usize) -> Artifact {
+        let h = self.horizon;
+        let at = |k: usize| k * h / horizon;
+        let mut rmpc_sigma: Vec<f64> = (0..horizon).map(|k| self.rmpc_sigma[at(k)]).collect();
+        rmpc_sigma.extend((0..horizon).map(|k| self.rmpc_sigma[h + at(k)]));
+        let first_hour = self.sets.ambient.train_hours_utc.first().copied().unwrap_or(0);
+        Artifact {
+            horizon,
+            sets: Sets {
+                ambient: SvcSet::zero(horizon, &self.sets.ambient, first_hour),
+                solar: SvcSet::zero(horizon, &self.sets.solar, first_hour),
+                solar_clear_sky: None,
+                solar_regimes: None,
+            },
+            rmpc_sigma,
+            post_processing: None,
+            model_residual: None,
+            ..self.clone()
+        }
+    }
+}
+
 impl SvcSet {
+    /// The set {0} of dimension `dim` (one support vector at the origin,
+    /// θ = 0), with `like`'s ε and β, calibrated on one sample at `hour_utc`.
+    pub fn zero(dim: usize, like: &SvcSet, hour_utc: i64) -> SvcSet {
+        SvcSet {
+            q: (0..dim)
+                .map(|r| (0..dim).map(|c| f64::from(u8::from(r == c))).collect())
+                .collect(),
+            support_vectors: vec![vec![0.0; dim]],
+            alpha: vec![1.0],
+            theta: 0.0,
+            nu: 1.0,
+            l: vec![0.0; dim],
+            n_train: 1,
+            n_bsv: 0,
+            n_calib: 1,
+            epsilon: like.epsilon,
+            beta: like.beta,
+            calibration_scores: vec![0.0],
+            order_statistic_k: 1,
+            train_hours_utc: vec![hour_utc],
+            calib_hours_utc: vec![hour_utc],
+            prefixes: Vec::new(),
+        }
+    }
+
     pub fn dim(&self) -> usize {
         self.q.len()
     }

@@ -127,7 +127,10 @@ pub fn to_text(a: &Artifact, file: &FileInfo) -> String {
         g(site.ground_c)
     );
     let _ = writeln!(w, "horizon      H = {} steps of dt = {} s", a.horizon, g(a.model.dt_s));
-    let _ = writeln!(w, "heater       u_max = {} W", g(a.u_max_w));
+    let limit = a.node_limit.as_ref().map_or(String::new(), |l| {
+        format!(", every plan keeps {} <= {} °C", l.state, g(l.max_c))
+    });
+    let _ = writeln!(w, "heater       u_max = {} W{limit}", g(a.u_max_w));
     let _ = writeln!(
         w,
         "penalty      rho = {} kWh per K of floor slack",
@@ -396,14 +399,14 @@ mod tests {
         for key in [
             "format_version",
             "horizon",
-            "dt_s",
             "u_max_w",
             "rmpc_sigma",
             "provenance",
+            "node_limit",
         ] {
             assert!(v.get(key).is_some(), "missing {key}");
         }
-        for key in ["states", "a", "b_u", "b_v", "b_w"] {
+        for key in ["states", "dt_s", "a", "b_u", "b_v", "b_w"] {
             assert!(v["model"].get(key).is_some(), "missing model.{key}");
         }
         for key in [

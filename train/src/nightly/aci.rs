@@ -59,14 +59,20 @@ pub fn aci_scales(nights: &[Night], aci: &Aci) -> Scales {
     }
 }
 
+/// θ and the calibration scores it is the order statistic of, scaled
+/// alike (s > 0), so that the set still validates: the same k*, a set
+/// s times as wide in f.
 fn scale_set(set: &mut SvcSet, s: f64) {
     set.theta *= s;
+    set.calibration_scores.iter_mut().for_each(|c| *c *= s);
     for p in set.prefixes.iter_mut() {
         p.theta *= s;
+        p.calibration_scores.iter_mut().for_each(|c| *c *= s);
     }
 }
 
-/// `artifact` with each set's θ (and its prefixes') scaled.
+/// `artifact` with each set's θ (and its prefixes') scaled, with the
+/// calibration scores they are read from.
 pub fn scaled(artifact: &Artifact, ambient: f64, solar: f64, clear_sky: f64) -> Artifact {
     let mut a = artifact.clone();
     scale_set(&mut a.sets.ambient, ambient);

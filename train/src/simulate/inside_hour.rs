@@ -17,7 +17,8 @@ use super::plant::Plant;
 use super::strategies::INITIAL_TEMP_C;
 use crate::discretize::discretize;
 
-/// The artifact of a controller deciding every `decision_s` inside the hour:
+/// The artifact of a controller deciding every `decision_s` inside the hour (a
+/// CEMPC one: [`Artifact::nominal`]):
 /// the controllers' continuous model discretized at that step, the horizon
 /// the same length of time (H hours).
 pub fn substep_artifact(artifact: &Artifact, plant: &Plant, decision_s: f64) -> Result<Artifact, String> {
@@ -32,10 +33,9 @@ pub fn substep_artifact(artifact: &Artifact, plant: &Plant, decision_s: f64) -> 
             "a decision step of {decision_s} s must divide the hour and be a whole number of plant sub-steps ({sub} s)"
         ));
     }
-    let mut a = artifact.clone();
+    let mut a = artifact.nominal(artifact.horizon * per_hour.round() as usize);
     a.model = discretize(continuous, decision_s);
     a.model.states.clone_from(&artifact.model.states);
-    a.horizon = artifact.horizon * per_hour.round() as usize;
     Ok(a)
 }
 
