@@ -1,7 +1,9 @@
 //! The frozen controller artifact (ARCHITECTURE §6): everything the online step
 //! needs, plus the provenance an auditor needs to recompute the fit.
 //!
-//! This file holds the types. Their byte encoding (magic, version, checksum,
+//! This file holds the types; [`ValidArtifact`] (an artifact that passed
+//! [`crate::encoding::validate`], the only kind a controller is built from)
+//! lives beside the checks. Their byte encoding (magic, version, checksum,
 //! bincode payload with a byte limit) lives in [`crate::encoding`] only, so the
 //! format can move without touching the types' users.
 
@@ -11,15 +13,17 @@ use crate::model::DiscreteModel;
 use crate::mos::PostProcessing;
 use crate::schedule::Schedule;
 
+pub use crate::encoding::ValidArtifact;
+
 /// Version of the artifact layout; bump on any change of the types below.
-pub const FORMAT_VERSION: u32 = 6;
+/// 7: the sampling time once (`model.dt_s`), the optional `node_limit`.
+pub const FORMAT_VERSION: u32 = 7;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Artifact {
     pub format_version: u32,
-    /// Prediction horizon H [steps of `model.dt_s`].
+    /// Prediction horizon H [steps of `model.dt_s`, the sampling time].
     pub horizon: usize,
-    pub dt_s: f64,
     /// Heater capacity [W].
     pub u_max_w: f64,
     pub model: DiscreteModel,
@@ -41,6 +45,18 @@ pub struct Artifact {
     /// greenhouse log (`None`: the plan trusts the model, ARCHITECTURE §4.8);
     /// the robust modes raise their floors by it.
     pub model_residual: Option<ModelResidual>,
+    /// An upper limit on one state that every plan keeps (`None`: none): a
+    /// pipe rail's water at the boiler's high limit (ARCHITECTURE §5.1).
+    pub node_limit: Option<StateLimit>,
+}
+
+/// x_k[state] ≤ `max_c` along the nominal plan, k = 1..H (ARCHITECTURE §5.1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StateLimit {
+    /// A name of `model.states` (`pipe` for a pipe rail's water).
+    pub state: String,
+    /// [°C], within the range the protocol accepts for that state.
+    pub max_c: f64,
 }
 
 /// How far below the model's prediction the greenhouse's air can be at each
@@ -208,7 +224,60 @@ pub struct PrefixSet {
     pub order_statistic_k: usize,
 }
 
+impl Artifact {
+    /// This artifact for a certainty-equivalent controller (mode `cempc`)
+    /// of `horizon` steps, e.g. one deciding inside the hour: every set the
+    /// set {0} of that dimension, σ of lead k the one of lead k·H/`horizon`,
+    /// no clear-sky or regime sets, post-processing or model residual, so
+    /// that it validates. The model and everything else are this one's.
+    pub fn nominal(&self, horizon: usize) -> Artifact {
+        let h = self.horizon;
+        let at = |k: usize| k * h / horizon;
+        let mut rmpc_sigma: Vec<f64> = (0..horizon).map(|k| self.rmpc_sigma[at(k)]).collect();
+        rmpc_sigma.extend((0..horizon).map(|k| self.rmpc_sigma[h + at(k)]));
+        let first_hour = self.sets.ambient.train_hours_utc.first().copied().unwrap_or(0);
+        Artifact {
+            horizon,
+            sets: Sets {
+                ambient: SvcSet::zero(horizon, &self.sets.ambient, first_hour),
+                solar: SvcSet::zero(horizon, &self.sets.solar, first_hour),
+                solar_clear_sky: None,
+                solar_regimes: None,
+            },
+            rmpc_sigma,
+            post_processing: None,
+            model_residual: None,
+            ..self.clone()
+        }
+    }
+}
+
 impl SvcSet {
+    /// The set {0} of dimension `dim` (one support vector at the origin,
+    /// θ = 0), with `like`'s ε and β, calibrated on one sample at `hour_utc`.
+    pub fn zero(dim: usize, like: &SvcSet, hour_utc: i64) -> SvcSet {
+        SvcSet {
+            q: (0..dim)
+                .map(|r| (0..dim).map(|c| f64::from(u8::from(r == c))).collect())
+                .collect(),
+            support_vectors: vec![vec![0.0; dim]],
+            alpha: vec![1.0],
+            theta: 0.0,
+            nu: 1.0,
+            l: vec![0.0; dim],
+            n_train: 1,
+            n_bsv: 0,
+            n_calib: 1,
+            epsilon: like.epsilon,
+            beta: like.beta,
+            calibration_scores: vec![0.0],
+            order_statistic_k: 1,
+            train_hours_utc: vec![hour_utc],
+            calib_hours_utc: vec![hour_utc],
+            prefixes: Vec::new(),
+        }
+    }
+
     pub fn dim(&self) -> usize {
         self.q.len()
     }

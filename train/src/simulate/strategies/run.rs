@@ -5,7 +5,8 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use ddrmpc_online::artifact::Artifact;
+use ddrmpc_online::artifact::{Artifact, ValidArtifact};
+use ddrmpc_online::encoding::validate;
 use ddrmpc_online::estimator::StateEstimator;
 use ddrmpc_online::model::{DiscreteModel, AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 use ddrmpc_online::step::{Controller, ControllerOptions, Mode, StepError, StepInput};
@@ -37,6 +38,8 @@ pub(super) struct Run<'a> {
     options: ControllerOptions,
     /// The controller's artifact at a decision step inside the hour.
     sub_artifact: Option<Artifact>,
+    /// … validated, as every artifact a controller is built from.
+    sub_valid: Option<ValidArtifact>,
     controller: Option<Controller>,
     climate: Option<ClimateComputer>,
     /// What the supervisor gave the loop at its last decision.
@@ -73,6 +76,11 @@ impl<'a> Run<'a> {
             }
             _ => None,
         };
+        let sub_valid = sub_artifact
+            .clone()
+            .map(validate)
+            .transpose()
+            .map_err(|e| sub_err(e.to_string()))?;
         let loop_settings = |margin_k: Option<f64>, settings: &Option<LoopSettings>| {
             let settings = settings.ok_or_else(|| StrategyError::LoopUntuned(strategy.name.clone()))?;
             let settings = LoopSettings {
@@ -95,6 +103,7 @@ impl<'a> Run<'a> {
             weather,
             options,
             sub_artifact,
+            sub_valid,
             controller: None,
             climate,
             plan: None,
@@ -126,16 +135,20 @@ impl<'a> Run<'a> {
     /// The controller of the strategy's kind on `artifact` (none for RBC and LOOP).
     fn build(&self, artifact: &Artifact) -> Result<Option<Controller>, StrategyError> {
         let options = self.options;
+        let artifact = &validate(artifact.clone()).map_err(|e| StrategyError::Controller {
+            name: self.strategy.name.clone(),
+            source: e.into(),
+        })?;
         match &self.strategy.kind {
             Kind::PerfectForecast => Some(Controller::new(artifact, Mode::Cempc, options)),
             Kind::PerfectSub { .. } | Kind::CertaintySub { .. } => self
-                .sub_artifact
+                .sub_valid
                 .as_ref()
                 .map(|a| Controller::new(a, Mode::Cempc, options)),
             Kind::Mpc(mode) => Some(Controller::new(artifact, *mode, options)),
             // The supervisor's margin reads the plan's worst case (ARCHITECTURE §8.5).
             Kind::Supervised { mode, .. } => Some(Controller::new(
-                self.sub_artifact.as_ref().unwrap_or(artifact),
+                self.sub_valid.as_ref().unwrap_or(artifact),
                 *mode,
                 ControllerOptions {
                     worst_case_report: true,
