@@ -67,10 +67,7 @@
 
 use std::sync::Mutex;
 
-use argmin::core::{
-    CostFunction, Executor, Gradient, Hessian, IterState, Problem, Solver, State, TerminationReason, TerminationStatus,
-    KV,
-};
+use argmin::core::{CostFunction, Executor, Gradient, Hessian, State};
 use argmin::solver::trustregion::{Steihaug, TrustRegion};
 use faer::Mat;
 
@@ -85,9 +82,11 @@ pub mod params;
 pub mod predict;
 mod problem;
 pub mod record;
+mod solver;
 
-use covariance::{covariances, gram, psd_inverse};
+use covariance::{covariances, gram};
 use problem::{half_sum_sq, FitProblem};
+use solver::GaussNewtonTrustRegion;
 
 use log::{GreenhouseLog, LogError};
 use params::{coordinates, spec_at, Param, PIPE_PARAMS};
@@ -355,57 +354,6 @@ fn pipe_part_rmse(windows: &[&Window], log: &GreenhouseLog, horizon: usize) -> P
     }
 }
 
-/// argmin's trust region with a stopping rule on the Gauss–Newton model.
-#[derive(Clone)]
-struct GaussNewtonTrustRegion {
-    inner: TrustRegion<Steihaug<Vec<f64>, f64>, f64>,
-}
-
-type FitState = IterState<Vec<f64>, Vec<f64>, (), Vec<Vec<f64>>, (), f64>;
-
-impl<'a> Solver<FitProblem<'a>, FitState> for GaussNewtonTrustRegion {
-    fn name(&self) -> &str {
-        "trust region (Steihaug) on the Gauss–Newton Hessian"
-    }
-
-    fn init(
-        &mut self,
-        problem: &mut Problem<FitProblem<'a>>,
-        state: FitState,
-    ) -> Result<(FitState, Option<KV>), argmin::core::Error> {
-        self.inner.init(problem, state)
-    }
-
-    fn next_iter(
-        &mut self,
-        problem: &mut Problem<FitProblem<'a>>,
-        state: FitState,
-    ) -> Result<(FitState, Option<KV>), argmin::core::Error> {
-        self.inner.next_iter(problem, state)
-    }
-
-    fn terminate(&mut self, state: &FitState) -> TerminationStatus {
-        let (Some(g), Some(h)) = (state.get_gradient(), state.get_hessian()) else {
-            return TerminationStatus::NotTerminated;
-        };
-        // Predicted decrease of a full Gauss–Newton step: ½ gᵀ H⁺ g.
-        let hinv = psd_inverse(h);
-        let mut dec = 0.0;
-        for (a, ga) in g.iter().enumerate() {
-            for (b, gb) in g.iter().enumerate() {
-                if hinv[a][b].is_finite() {
-                    dec += 0.5 * ga * hinv[a][b] * gb;
-                }
-            }
-        }
-        if dec <= CONVERGED_REL_DECREASE * state.get_cost().max(f64::MIN_POSITIVE) {
-            TerminationStatus::Terminated(TerminationReason::SolverConverged)
-        } else {
-            TerminationStatus::NotTerminated
-        }
-    }
-}
-
 /// The log's windows cut at the split: all, the fit part's (targets before
 /// the split) and the held-out part's (decision hours from it).
 fn split_plans(log: &GreenhouseLog, rules: &WindowRules, split: usize) -> (WindowPlan, WindowPlan, WindowPlan) {
@@ -602,122 +550,4 @@ pub fn identify(
 }
 
 #[cfg(test)]
-mod refusals {
-    use super::*;
-    use crate::identify::log::{LogReport, LogRow};
-    use crate::spec::default_spec_path;
-
-    /// `hours` complete hours, the air at 15 °C (below the vents), from 2017-01-01.
-    fn log(hours: usize) -> GreenhouseLog {
-        let t0 = 1_483_228_800;
-        GreenhouseLog {
-            path: "short.csv".into(),
-            start_utc: t0,
-            hours: (0..hours)
-                .map(|i| LogRow {
-                    time_utc: t0 + 3600 * i as i64,
-                    air_c: Some(15.0),
-                    heating_w: Some(50_000.0),
-                    temp_c: Some(-2.0),
-                    ghi_w_m2: Some(0.0),
-                    pipe_c: None,
-                })
-                .collect(),
-            report: LogReport::default(),
-        }
-    }
-
-    #[test]
-    fn too_few_windows_are_refused_with_the_count_by_hand() {
-        let base = GreenhouseSpec::load(&default_spec_path()).unwrap();
-        let options = IdentifyOptions::default();
-        // By hand, defaults H = 5, burn-in 24 h, half held out: the fit part
-        // ends at round(n/2); decision hour t needs t ≥ 24 and t + 5 < n/2,
-        // so n = 100 gives t = 24..=44, 21 windows; 5 parameters need
-        // 4 · max(5, 6) = 24.
-        for (n, got) in [(100, 21), (104, 23), (40, 0)] {
-            match identify(&base, &log(n), &options) {
-                Err(IdentifyError::TooFewWindows {
-                    got: g,
-                    need,
-                    horizon,
-                    burn_in,
-                    path,
-                }) => {
-                    assert_eq!((g, need, horizon, burn_in), (got, 24, 5, 24), "{n} hours");
-                    assert_eq!(path, "short.csv");
-                }
-                other => panic!("{n} hours: {:?}", other.map(|i| i.windows_fit)),
-            }
-        }
-    }
-
-    #[test]
-    fn bad_options_are_refused_naming_the_option() {
-        let base = GreenhouseSpec::load(&default_spec_path()).unwrap();
-        let refused = |change: fn(&mut IdentifyOptions), name: &str, why: &str| {
-            let mut o = IdentifyOptions::default();
-            change(&mut o);
-            match identify(&base, &log(400), &o) {
-                Err(e @ IdentifyError::BadOption { .. }) => {
-                    let msg = e.to_string();
-                    assert!(
-                        msg.starts_with(&format!("option {name} = ")) && msg.ends_with(why),
-                        "{msg}"
-                    );
-                }
-                other => panic!("{name}: {:?}", other.map(|i| i.windows_fit)),
-            }
-        };
-        refused(|o| o.params.clear(), "params", "name at least one parameter");
-        refused(|o| o.params.push(o.params[0]), "params", "named twice");
-        refused(|o| o.horizon = 0, "horizon", "must lie in [1, 48] h");
-        refused(|o| o.horizon = 49, "horizon", "must lie in [1, 48] h");
-        refused(|o| o.holdout_fraction = 0.0, "holdout_fraction", "must lie in (0, 1)");
-        refused(|o| o.holdout_fraction = 1.0, "holdout_fraction", "must lie in (0, 1)");
-        refused(|o| o.max_air_c = f64::NAN, "max_air_c", "must be a finite temperature");
-        refused(|o| o.max_iters = 0, "max_iters", "must be at least 1");
-    }
-
-    #[test]
-    fn the_rails_parameters_need_a_rail() {
-        let base = GreenhouseSpec::load(&default_spec_path()).unwrap();
-        assert_eq!(default_params(&base), DEFAULT_PARAMS.to_vec());
-        let pipes = GreenhouseSpec::load(&default_spec_path().with_file_name("greenhouse-pipes.toml")).unwrap();
-        assert_eq!(default_params(&pipes)[5..], PIPE_PARAMS);
-        let options = IdentifyOptions {
-            params: vec![Param::EnvelopeUa, Param::PipeCapacity],
-            ..IdentifyOptions::default()
-        };
-        let e = identify(&base, &log(400), &options).map(|i| i.windows_fit).unwrap_err();
-        assert!(
-            matches!(e, IdentifyError::NotApplicable { param: "pipe_capacity" }),
-            "{e}"
-        );
-        // The pipe spec refuses a log without the water, naming the file and the column.
-        let e = identify(&pipes, &log(400), &IdentifyOptions::default())
-            .map(|i| i.windows_fit)
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.starts_with("short.csv: line 1: the header lacks column `pipe_c`"),
-            "{e}"
-        );
-    }
-
-    #[test]
-    fn a_parameter_is_determined_when_its_relative_error_is_at_most_a_quarter() {
-        let e = |value: f64, std: f64| Estimate {
-            param: DEFAULT_PARAMS[0],
-            spec_value: value,
-            value,
-            std,
-            naive_std: std,
-        };
-        assert!(e(4.0, 1.0).determined(), "25 % exactly");
-        assert!(!e(4.0, 1.01).determined());
-        assert!(e(-4.0, 0.5).determined(), "the size of the value counts");
-        assert!(!e(4.0, f64::INFINITY).determined());
-        assert!(!e(4.0, f64::NAN).determined());
-    }
-}
+mod refusals;

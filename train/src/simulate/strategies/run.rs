@@ -340,26 +340,15 @@ impl<'a> Run<'a> {
 
     /// The heating over sub-step `k` (from `tau`) of hour `i`.
     fn substep_heating(&mut self, i: usize, k: usize, tau: i64, hour_heating_w: f64, status: &mut &'static str) -> f64 {
-        let schedule = &self.strategy.artifact.schedule;
         let weather = self.weather;
         let sub_s = self.plant.substep_s();
         let water = self.plant.water_limit.map(|w| self.x[w.node]);
         match (&self.strategy.kind, self.climate.as_mut(), self.controller.as_mut()) {
             (Kind::Loop { .. }, Some(cc), _) => cc.control(tau, sub_s, self.x[AIR], water, weather.ambient_c[i]),
-            (Kind::Supervised { decision_s, .. }, Some(_), Some(c)) => {
-                if *decision_s < HOUR_S as f64 && self.sub_plan.decides_at(k) {
-                    let (u, st) = self.sub_plan.decide(
-                        c,
-                        k,
-                        tau,
-                        (self.plant, &self.x, &mut self.xc),
-                        (weather, i, true),
-                        schedule,
-                        &mut self.traj.step_ms,
-                    );
-                    if st != "optimal" {
-                        *status = st;
-                    }
+            (Kind::Supervised { decision_s, .. }, Some(_), Some(_)) => {
+                let decision_s = *decision_s;
+                if decision_s < HOUR_S as f64 && self.sub_plan.decides_at(k) {
+                    let u = self.sub_decision(i, k, tau, true, status);
                     let end = tau + decision_s.round() as i64;
                     self.plan = Some(supervision(
                         self.plan_model(),
@@ -377,24 +366,35 @@ impl<'a> Run<'a> {
                     self.plan.as_ref(),
                 )
             }
-            (Kind::PerfectSub { .. } | Kind::CertaintySub { .. }, _, Some(c)) => {
+            (Kind::PerfectSub { .. } | Kind::CertaintySub { .. }, _, Some(_)) => {
                 let forecast = matches!(self.strategy.kind, Kind::CertaintySub { .. });
-                let (u, st) = self.sub_plan.decide(
-                    c,
-                    k,
-                    tau,
-                    (self.plant, &self.x, &mut self.xc),
-                    (weather, i, forecast),
-                    schedule,
-                    &mut self.traj.step_ms,
-                );
-                if st != "optimal" {
-                    *status = st;
-                }
-                u
+                self.sub_decision(i, k, tau, forecast, status)
             }
             _ => hour_heating_w,
         }
+    }
+
+    /// Sub-step `k` of hour `i` in a plan inside the hour ([`SubPlan::decide`],
+    /// the forecast or, without `forecast`, the observed weather); a status
+    /// other than `optimal` becomes the hour's.
+    fn sub_decision(&mut self, i: usize, k: usize, tau: i64, forecast: bool, status: &mut &'static str) -> f64 {
+        let c = self
+            .controller
+            .as_mut()
+            .expect("a plan inside the hour has its controller");
+        let (u, st) = self.sub_plan.decide(
+            c,
+            k,
+            tau,
+            (self.plant, &self.x, &mut self.xc),
+            (self.weather, i, forecast),
+            &self.strategy.artifact.schedule,
+            &mut self.traj.step_ms,
+        );
+        if st != "optimal" {
+            *status = st;
+        }
+        u
     }
 
     /// What the deployed controller records: the lead-0 weather it planned with.
