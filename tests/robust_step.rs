@@ -17,6 +17,7 @@ use ddrmpc_online::encoding::validate;
 use ddrmpc_online::lp::Formulation;
 use ddrmpc_online::step::{oracle_set, Controller, ControllerOptions, Mode, Status, StepInput};
 use ddrmpc_online::worst_case::{WorstCase, WorstCaseReport};
+use ddrmpc_train::formats::{ForecastArchive, Observations};
 use ddrmpc_train::samples::{error_samples, ErrorSamples};
 use ddrmpc_train::site::Site;
 
@@ -33,14 +34,10 @@ fn fitted(dir: &Path, site_path: PathBuf) -> (ValidArtifact, ErrorSamples, Site)
 fn loaded(out: PathBuf, work: PathBuf, site_path: PathBuf) -> (ValidArtifact, ErrorSamples, Site) {
     let artifact = ddrmpc_online::encoding::load(&out).expect("load the fitted artifact");
     let site = Site::load(&site_path).expect("site file");
-    let samples = error_samples(
-        &work.join("observations.csv"),
-        &work.join("forecasts.csv"),
-        &site,
-        &site.eval,
-        artifact.horizon,
-    )
-    .expect("evaluation-season samples");
+    let observations = Observations::read(&work.join("observations.csv")).expect("observations");
+    let forecasts = ForecastArchive::read(&work.join("forecasts.csv")).expect("forecast archive");
+    let samples = error_samples(&observations.rows, &forecasts, &site, &site.eval, artifact.horizon)
+        .expect("evaluation-season samples");
     (artifact, samples, site)
 }
 

@@ -7,9 +7,8 @@
 use std::path::Path;
 use std::time::Instant;
 
-use ddrmpc_train::pipeline::prepare_site;
+use ddrmpc_train::pipeline::{load_site, prepare_site};
 use ddrmpc_train::samples::error_samples;
-use ddrmpc_train::site::Site;
 
 const RUNS: usize = 15;
 const HORIZON: usize = 5;
@@ -27,17 +26,17 @@ fn main() {
         1
     };
     let site_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/sites/chicago-ohare.toml");
-    let site = Site::load(&site_path).expect("site file");
+    let (site, site_file) = load_site(&site_path).expect("site file");
     let work = tempfile::tempdir().expect("temporary directory");
     let (mut total, mut prepare, mut samples_ms) = (Vec::new(), Vec::new(), Vec::new());
     let mut n_samples = 0;
     for _ in 0..runs {
         let start = Instant::now();
-        let prepared = prepare_site(&site, work.path(), HORIZON).expect("import and forecast");
+        let prepared = prepare_site(&site, site_file.clone(), work.path(), HORIZON).expect("import and forecast");
         let mid = Instant::now();
         let s = error_samples(
-            &prepared.observations_path,
-            &prepared.forecasts_path,
+            &prepared.observations.rows,
+            &prepared.provider,
             &site,
             &site.train,
             HORIZON,

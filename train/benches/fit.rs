@@ -16,11 +16,11 @@ use std::path::Path;
 use std::time::Instant;
 
 use ddrmpc_online::encoding::encode;
-use ddrmpc_train::fit::{fit, training_samples, FitInputs, FitOptions};
-use ddrmpc_train::pipeline::prepare_site;
+use ddrmpc_train::fit::FitOptions;
+use ddrmpc_train::pipeline::{fit_sequence, load_site, prepare_site, Forecaster, Sequence};
 use ddrmpc_train::samples::error_samples;
-use ddrmpc_train::site::Site;
-use ddrmpc_train::spec::default_spec_path;
+
+use ddrmpc_train::spec::{default_spec_path, SpecFile};
 use ddrmpc_train::svc::{smo, wgik, SmoSettings};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -90,19 +90,15 @@ fn main() {
     let full = std::env::args().any(|a| a == "--bench");
     let runs = |n: usize| if full { n } else { 1 };
     let site_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/sites/chicago-ohare.toml");
-    let site = Site::load(&site_path).expect("site file");
+    let (site, site_file) = load_site(&site_path).expect("site file");
     let work = tempfile::tempdir().expect("temporary directory");
     let options = FitOptions::default();
     let h = options.horizon;
-    let prepared = prepare_site(&site, work.path(), h).expect("import and forecast");
-    let inputs = FitInputs {
-        observations: prepared.observations_path.clone(),
-        forecasts: prepared.forecasts_path.clone(),
-        spec: default_spec_path(),
-        post_processing: None,
-    };
-    let train = training_samples(&site, &inputs, h).expect("training samples");
-    let eval = error_samples(&inputs.observations, &inputs.forecasts, &site, &site.eval, h).expect("eval samples");
+    let spec = SpecFile::read(&default_spec_path()).expect("spec");
+    let prepared = prepare_site(&site, site_file.clone(), work.path(), h).expect("import and forecast");
+    let obs = &prepared.observations.rows;
+    let train = ddrmpc_train::history::training_samples(obs, &prepared.provider, &site, h).expect("training samples");
+    let eval = error_samples(obs, &prepared.provider, &site, &site.eval, h).expect("eval samples");
 
     // Baseline: Dα at N = 1000 on the ambient problem.
     let d1000 = dual_problem(&subsample(&train.ambient, 1000, 1));
@@ -170,14 +166,18 @@ fn main() {
     ] {
         let mut artifact_bytes = 0;
         let fit_times = time_ms(runs(RUNS_FIT), || {
-            let prepared = prepare_site(&site, work.path(), h).expect("import and forecast");
-            let inputs = FitInputs {
-                observations: prepared.observations_path,
-                forecasts: prepared.forecasts_path,
-                spec: default_spec_path(),
-                post_processing: None,
+            let prepared = prepare_site(&site, site_file.clone(), work.path(), h).expect("import and forecast");
+            let seq = Sequence {
+                forecaster: Forecaster::Baseline,
+                options: opts,
+                fits: &[(opts.calibration, "the bench's fit".to_string())],
+                dir: work.path(),
+                write: false,
             };
-            let fitted = fit(&site, &inputs, opts).expect("fit");
+            let fitted = fit_sequence(&site, &prepared, &spec, &seq)
+                .expect("fit")
+                .fitted
+                .remove(0);
             let bytes = encode(&fitted.artifact);
             artifact_bytes = bytes.len();
             bytes

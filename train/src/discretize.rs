@@ -16,7 +16,7 @@ use faer::prelude::*;
 use faer::{Mat, MatRef, Scale};
 
 use crate::rc::{ContinuousModel, NodeResolution, RcNetwork, IN_AMBIENT, IN_GROUND, IN_HEATING, IN_SOLAR};
-use crate::spec::{GreenhouseSpec, SpecError};
+use crate::spec::{GreenhouseSpec, SpecError, SpecFile};
 
 /// The controller's sampling time [s].
 pub const DT_S: f64 = 3600.0;
@@ -239,9 +239,14 @@ fn check_pipe_design(spec: &GreenhouseSpec, net: &RcNetwork, m: &ContinuousModel
 /// `GreenhouseModel::discrete` is the controller's model for the default
 /// resolution [`NodeResolution::PerElement`].
 pub fn greenhouse_model(spec_path: &Path, resolution: NodeResolution) -> Result<GreenhouseModel, ModelError> {
-    GreenhouseModel::from_spec(GreenhouseSpec::load(spec_path)?, resolution).map_err(|e| match e {
+    greenhouse_model_of(&SpecFile::read(spec_path)?, resolution)
+}
+
+/// [`greenhouse_model`] of a spec already read.
+pub fn greenhouse_model_of(spec: &SpecFile, resolution: NodeResolution) -> Result<GreenhouseModel, ModelError> {
+    GreenhouseModel::from_spec(spec.spec.clone(), resolution).map_err(|e| match e {
         ModelError::Spec(SpecError::Invalid { key, value, why, .. }) => ModelError::Spec(SpecError::Invalid {
-            origin: spec_path.display().to_string(),
+            origin: spec.file.path.display().to_string(),
             key,
             value,
             why,

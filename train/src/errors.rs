@@ -5,10 +5,10 @@
 /// types print their source in their own message and also return it as
 /// `source()` (e.g. `{path}: {source}`); a cause whose text the message
 /// before it already contains is not printed again.
-pub fn error_report(e: &anyhow::Error) -> String {
+pub fn error_report(e: &(dyn std::error::Error + 'static)) -> String {
     let mut out = String::new();
     let mut previous = String::new();
-    for cause in e.chain() {
+    for cause in std::iter::successors(Some(e), |c| c.source()) {
         let message = cause.to_string();
         if previous.contains(&message) {
             continue;
@@ -43,9 +43,9 @@ mod tests {
         })
         .context("loading");
         assert_eq!(format!("{e:#}"), "loading: a.toml: gone: gone");
-        assert_eq!(error_report(&e), "loading: a.toml: gone");
+        assert_eq!(error_report(e.as_ref()), "loading: a.toml: gone");
         // A source that is not embedded is still printed.
         let e = anyhow::Error::new(io()).context("reading a.toml");
-        assert_eq!(error_report(&e), "reading a.toml: gone");
+        assert_eq!(error_report(e.as_ref()), "reading a.toml: gone");
     }
 }

@@ -35,14 +35,15 @@ use std::path::{Path, PathBuf};
 use ddrmpc_online::time::{format_utc, HOUR_S};
 use thiserror::Error;
 
-use crate::observations::{write_file_atomic, ObservationRow};
+use crate::formats::archive::{archive_csv, Numbers};
+use crate::formats::{write_file_atomic, ArchiveRow, ObservationRow};
 
 /// Length of the climatology and autocorrelation window [h] (14 days).
 pub const HISTORY_H: usize = 336;
 /// Default number of leads k = 0..H−1 (ARCHITECTURE §3.4).
 pub const DEFAULT_HORIZON: usize = 5;
 /// Header of the long-format forecast archive (ARCHITECTURE §3.3).
-pub const FORECAST_HEADER: &str = "issue_time_utc,valid_time_utc,temp_c,cloud_okta";
+pub use crate::formats::archive::FORECAST_HEADER;
 /// Largest cloud cover [okta].
 const MAX_OKTA: f64 = 8.0;
 /// Largest anomaly persistence φ.
@@ -252,32 +253,23 @@ pub fn forecast_observations(rows: &[ObservationRow], horizon: usize) -> Result<
     baseline_forecasts(&hours, horizon)
 }
 
-/// `{:.4}` without a negative zero, so equal values print equal bytes.
-pub fn format_value(x: f64) -> String {
-    let s = format!("{x:.4}");
-    if s == "-0.0000" {
-        "0.0000".to_string()
-    } else {
-        s
+impl From<&ForecastRow> for ArchiveRow {
+    fn from(r: &ForecastRow) -> Self {
+        ArchiveRow {
+            issue_time_utc: r.issue_time_utc,
+            valid_time_utc: r.valid_time_utc,
+            temp_c: r.temp_c,
+            cloud_okta: r.cloud_okta,
+            ghi_w_m2: None,
+        }
     }
 }
 
-/// The archive as CSV text with [`FORECAST_HEADER`].
+/// The archive as CSV text with [`FORECAST_HEADER`] (values at four
+/// decimals, [`crate::formats::archive::Numbers::Fixed4`]).
 pub fn forecast_csv(rows: &[ForecastRow]) -> String {
-    let mut s = String::with_capacity(64 * (rows.len() + 1));
-    s.push_str(FORECAST_HEADER);
-    s.push('\n');
-    for r in rows {
-        s.push_str(&format_utc(r.issue_time_utc));
-        s.push(',');
-        s.push_str(&format_utc(r.valid_time_utc));
-        s.push(',');
-        s.push_str(&format_value(r.temp_c));
-        s.push(',');
-        s.push_str(&format_value(r.cloud_okta));
-        s.push('\n');
-    }
-    s
+    let rows: Vec<ArchiveRow> = rows.iter().map(ArchiveRow::from).collect();
+    String::from_utf8(archive_csv(&rows, Numbers::Fixed4)).expect("the archive writer prints UTF-8")
 }
 
 /// Write the archive to `path` atomically.
@@ -401,8 +393,9 @@ mod tests {
 
     #[test]
     fn formatting_is_fixed_and_has_no_negative_zero() {
-        assert_eq!(format_value(-0.00001), "0.0000");
-        assert_eq!(format_value(1.23456), "1.2346");
+        use crate::formats::archive::format_fixed4;
+        assert_eq!(format_fixed4(-0.00001), "0.0000");
+        assert_eq!(format_fixed4(1.23456), "1.2346");
         let rows = [ForecastRow {
             issue_time_utc: T0,
             valid_time_utc: T0 + HOUR_S,

@@ -14,11 +14,11 @@
 //! hour whose horizon touches one is kept.
 
 use std::fmt;
-use std::path::Path;
 
 use ddrmpc_online::time::{format_utc, HOUR_S};
 use thiserror::Error;
 
+use crate::formats::{ForecastArchive, ObservationRow};
 use crate::import::LongGap;
 use crate::samples::{error_samples, ErrorSamples, SamplesError};
 use crate::site::{Season, Site};
@@ -219,11 +219,11 @@ pub fn rolling_site(
     Ok(site.with_train_spans(kept))
 }
 
-/// The error samples of the decision hours in `site.train_spans` (one read
-/// of the files over the spans' hull, then filtered).
+/// The error samples of the decision hours in `site.train_spans` (the
+/// samples over the spans' hull, then filtered).
 pub fn training_samples(
-    observations: &Path,
-    forecasts: &Path,
+    observations: &[ObservationRow],
+    forecasts: &ForecastArchive,
     site: &Site,
     horizon: usize,
 ) -> Result<ErrorSamples, SamplesError> {

@@ -7,10 +7,23 @@ use std::path::{Path, PathBuf};
 use ddrmpc_online::solar::{elevation_deg, ghi_from_cloud_w_m2};
 use ddrmpc_online::time::HOUR_S;
 use ddrmpc_train::forecast::{forecast_csv, forecast_observations, write_forecast_csv, ForecastRow};
+use ddrmpc_train::formats::{ForecastArchive, ObservationRow, Observations};
 use ddrmpc_train::import::{import_site, ImportOptions};
-use ddrmpc_train::observations::{write_observations_csv, ObservationRow};
-use ddrmpc_train::samples::{error_samples, ErrorSamples};
+use ddrmpc_train::samples::{error_samples, ErrorSamples, SamplesError};
 use ddrmpc_train::site::Site;
+
+/// The error samples of the two files as the pipeline reads them.
+fn samples_from(
+    observations: &Path,
+    forecasts: &Path,
+    site: &Site,
+    season: &ddrmpc_train::site::Season,
+    h: usize,
+) -> Result<ErrorSamples, SamplesError> {
+    let o = Observations::read(observations)?;
+    let f = ForecastArchive::read(forecasts)?;
+    error_samples(&o.rows, &f, site, season, h)
+}
 
 fn site_file(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/sites").join(name)
@@ -27,10 +40,10 @@ struct Prepared {
 
 fn prepare(name: &str) -> Prepared {
     let site = Site::load(&site_file(name)).unwrap();
-    let (rows, _) = import_site(&site, ImportOptions::default()).unwrap();
+    let (rows, _, _) = import_site(&site, ImportOptions::default()).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let observations_path = dir.path().join("observations.csv");
-    write_observations_csv(&observations_path, &rows).unwrap();
+    Observations::write(&observations_path, rows.clone()).unwrap();
     let forecasts = forecast_observations(&rows, 5).unwrap();
     let forecasts_path = dir.path().join("forecasts.csv");
     write_forecast_csv(&forecasts_path, &forecasts).unwrap();
@@ -72,8 +85,8 @@ fn forecaster_and_samples_are_deterministic() {
         std::fs::read(&second).unwrap()
     );
 
-    let s1 = error_samples(&a.observations_path, &a.forecasts_path, &a.site, &a.site.train, 5).unwrap();
-    let s2 = error_samples(&a.observations_path, &second, &a.site, &a.site.train, 5).unwrap();
+    let s1 = samples_from(&a.observations_path, &a.forecasts_path, &a.site, &a.site.train, 5).unwrap();
+    let s2 = samples_from(&a.observations_path, &second, &a.site, &a.site.train, 5).unwrap();
     assert!(s1.len() > 4000, "{} samples", s1.len());
     assert_eq!(s1.decision_hours_utc, s2.decision_hours_utc);
     assert_eq!(bits(&s1), bits(&s2));
@@ -115,7 +128,7 @@ fn no_forecast_sees_the_future() {
 fn true_is_forecast_plus_error_on_real_rows() {
     for name in ["chicago-ohare.toml", "nyc-jfk.toml"] {
         let a = prepare(name);
-        let s = error_samples(&a.observations_path, &a.forecasts_path, &a.site, &a.site.eval, 5).unwrap();
+        let s = samples_from(&a.observations_path, &a.forecasts_path, &a.site, &a.site.eval, 5).unwrap();
         assert!(s.len() > 3000, "{name}: {} samples", s.len());
         let row_at = |v: i64| {
             let j = a.rows.binary_search_by_key(&v, |r| r.time_utc).unwrap();
@@ -151,7 +164,7 @@ fn true_is_forecast_plus_error_on_real_rows() {
 fn night_hours_have_zero_solar_error() {
     for name in ["chicago-ohare.toml", "nyc-jfk.toml"] {
         let a = prepare(name);
-        let s = error_samples(&a.observations_path, &a.forecasts_path, &a.site, &a.site.train, 5).unwrap();
+        let s = samples_from(&a.observations_path, &a.forecasts_path, &a.site, &a.site.train, 5).unwrap();
         let (lat, lon) = (a.site.latitude_deg, a.site.longitude_deg);
         let mut dark = 0;
         for i in 0..s.len() {
@@ -190,8 +203,8 @@ fn join_picks_the_latest_issue_at_or_before_the_decision_hour() {
     let path = a.forecasts_path.with_file_name("nwp.csv");
     std::fs::write(&path, text).unwrap();
 
-    let hourly = error_samples(&a.observations_path, &a.forecasts_path, &a.site, &a.site.train, 5).unwrap();
-    let s = error_samples(&a.observations_path, &path, &a.site, &a.site.train, 5).unwrap();
+    let hourly = samples_from(&a.observations_path, &a.forecasts_path, &a.site, &a.site.train, 5).unwrap();
+    let s = samples_from(&a.observations_path, &path, &a.site, &a.site.train, 5).unwrap();
     // Each decision hour t is served by the issue floor₆(t), leads t−issue .. t−issue+4 ≤ 9 < 12
     // (the hours before the first 6-hourly issue of the file have none).
     let first_obs = a.rows[0].time_utc;
@@ -228,7 +241,7 @@ fn join_picks_the_latest_issue_at_or_before_the_decision_hour() {
         .collect();
     let short_path = a.forecasts_path.with_file_name("nwp-short.csv");
     write_forecast_csv(&short_path, &short).unwrap();
-    let s = error_samples(&a.observations_path, &short_path, &a.site, &a.site.train, 5).unwrap();
+    let s = samples_from(&a.observations_path, &short_path, &a.site, &a.site.train, 5).unwrap();
     assert!(!s.is_empty());
     assert!(s.decision_hours_utc.iter().all(|t| t.rem_euclid(6 * HOUR_S) <= HOUR_S));
     let expected = served.iter().filter(|t| t.rem_euclid(6 * HOUR_S) <= HOUR_S).count();

@@ -10,13 +10,13 @@ use std::process::Command;
 use std::sync::OnceLock;
 
 use ddrmpc_online::time::parse_utc;
+use ddrmpc_train::formats::observations::ObservationRow;
 use ddrmpc_train::identify::log::{log_csv_string, parse_log, GreenhouseLog};
 use ddrmpc_train::identify::params::Param;
 use ddrmpc_train::identify::predict::{plan_windows, WindowRules};
 use ddrmpc_train::identify::{identify, model_and_gain, spec_windows, Identification, IdentifyOptions};
 use ddrmpc_train::import::{import_site, ImportOptions};
 use ddrmpc_train::kalman::NoiseAssumptions;
-use ddrmpc_train::observations::ObservationRow;
 use ddrmpc_train::plantlog::{design, generate_log, LinearPlant, LogOptions};
 use ddrmpc_train::site::Site;
 use ddrmpc_train::spec::{default_spec_path, GreenhouseSpec};

@@ -13,13 +13,13 @@ use std::sync::OnceLock;
 
 use ddrmpc_online::time::parse_utc;
 use ddrmpc_train::discretize::GreenhouseModel;
+use ddrmpc_train::formats::observations::ObservationRow;
 use ddrmpc_train::identify::log::{log_csv_string, parse_log, GreenhouseLog};
 use ddrmpc_train::identify::params::{Param, PIPE_PARAMS};
 use ddrmpc_train::identify::predict::{plan_windows, Window, WindowRules};
 use ddrmpc_train::identify::{default_params, identify, spec_windows, Identification, IdentifyOptions};
 use ddrmpc_train::import::{import_site, ImportOptions};
 use ddrmpc_train::kalman::NoiseAssumptions;
-use ddrmpc_train::observations::ObservationRow;
 use ddrmpc_train::plantlog::{design, generate_log, LinearPlant, LogOptions, PlantDesign};
 use ddrmpc_train::rc::NodeResolution;
 use ddrmpc_train::site::Site;

@@ -6,12 +6,12 @@ use std::path::{Path, PathBuf};
 
 use ddrmpc_online::solar::{elevation_deg, ghi_from_cloud_w_m2};
 use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
+use ddrmpc_train::formats::{ObservationRow, Observations};
 use ddrmpc_train::import::lcd::parse_lcd;
 use ddrmpc_train::import::{
     assemble, import_site, isd_lite, lcd, nsrdb, FileReadings, HourlyIrradiance, ImportError, ImportOptions,
     ImportReport, Variable,
 };
-use ddrmpc_train::observations::{read_observations_csv, ObservationRow};
 use ddrmpc_train::site::{Season, Site, TemperatureUnit};
 
 fn project() -> PathBuf {
@@ -150,7 +150,7 @@ fn nsrdb_columns_are_read_by_name_in_either_order() {
 fn jfk_site_import_reproduces_the_raw_reports() {
     let site = Site::load(&project().join("data/sites/nyc-jfk.toml")).unwrap();
     assert_eq!(site.eval.hours(), 3624);
-    let (rows, report) = import_site(&site, ImportOptions::default()).unwrap();
+    let (rows, report, _) = import_site(&site, ImportOptions::default()).unwrap();
     println!("{report}");
     assert_eq!(report.hours, 4344 + 3624);
     assert_eq!(rows.len(), report.hours);
@@ -230,7 +230,7 @@ fn validation_sites_import_their_earlier_seasons() {
     ] {
         let site = Site::load(&project().join("data/sites").join(name)).unwrap();
         assert_eq!((site.train.hours(), site.eval.hours()), (train_h, eval_h), "{name}");
-        let (rows, report) = import_site(&site, ImportOptions { strict: true }).unwrap();
+        let (rows, report, _) = import_site(&site, ImportOptions { strict: true }).unwrap();
         assert_eq!(rows.len(), train_h + eval_h, "{name}");
         assert_eq!(report.files.len(), lcd_files, "{name}");
         // jfk-lcd-2015-2016-jan-jun.csv: 13,068 lines, the header and 13,067 reports.
@@ -254,7 +254,7 @@ fn validation_sites_import_their_earlier_seasons() {
 fn chicago_site_import_and_cli() {
     let site_path = project().join("data/sites/chicago-ohare.toml");
     let site = Site::load(&site_path).unwrap();
-    let (rows, report) = import_site(&site, ImportOptions::default()).unwrap();
+    let (rows, report, _) = import_site(&site, ImportOptions::default()).unwrap();
     println!("{report}");
     // Jan–Jun 2016 (leap year, 182 days) + Jan–May 2017 (151 days).
     assert_eq!(report.hours, (182 + 151) * 24);
@@ -297,7 +297,7 @@ fn chicago_site_import_and_cli() {
     assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
     assert!(String::from_utf8_lossy(&status.stdout).contains("long gaps"));
     assert_eq!(
-        read_observations_csv(&out.path().join("observations.csv")).unwrap(),
+        Observations::read(&out.path().join("observations.csv")).unwrap().rows,
         rows
     );
     let json: serde_json::Value =
@@ -468,7 +468,7 @@ fn jfk_february_2018_sky_gap_is_filled_listed_and_refused_when_strict() {
     let site = Site::load(&site_path).unwrap();
     // Train and eval touch: one imported span of 4 days.
     assert_eq!(site.import_seasons().len(), 1);
-    let (rows, rep) = import_site(&site, ImportOptions::default()).unwrap();
+    let (rows, rep, _) = import_site(&site, ImportOptions::default()).unwrap();
     assert_eq!(rows.len(), 96);
     let cloud: Vec<_> = rep.long_gaps.iter().filter(|g| g.variable == Variable::Cloud).collect();
     // Inside the 4 days (from 2018-02-23T05:00Z) the gap's hours are 06:00Z on
@@ -518,7 +518,7 @@ fn current_lcd_names_units_routine_minutes_flags_and_a_gap() {
         "temperature_unit = \"celsius\"\n",
     ))
     .unwrap();
-    let (rows, rep): (Vec<ObservationRow>, ImportReport) = import_site(&site, ImportOptions::default()).unwrap();
+    let (rows, rep, _): (Vec<ObservationRow>, ImportReport, _) = import_site(&site, ImportOptions::default()).unwrap();
     assert_eq!(rows.len(), 72);
     // `-8.9s` and `FEW:02s 4.88` repaired; `*` is a missing temperature.
     assert_eq!(rep.repaired_flagged_values, 2);

@@ -16,17 +16,19 @@ use ddrmpc_online::mos::{Measured, PostProcessing};
 use ddrmpc_online::time::HOUR_S;
 use ddrmpc_train::audit::{audit, AuditSeason};
 use ddrmpc_train::fit::{fit, FitInputs, FitOptions, PostProcessed};
-use ddrmpc_train::mos::{fit_post_processing, issues, post_process, MosOptions, PostProcessedSite};
-use ddrmpc_train::pipeline::{prepare_site, PreparedSite};
+use ddrmpc_train::formats::ForecastArchive;
+use ddrmpc_train::mos::{fit_post_processing, issues, post_process, PostProcessedSite};
+use ddrmpc_train::pipeline::{load_site, prepare_site, SiteData};
 use ddrmpc_train::samples::error_samples;
-use ddrmpc_train::simulate::data::read_forecast_archive;
 use ddrmpc_train::site::Site;
-use ddrmpc_train::spec::default_spec_path;
+use ddrmpc_train::spec::{default_spec_path, SpecFile};
 
 struct Fixture {
     site: Site,
-    prepared: PreparedSite,
+    prepared: SiteData,
     mos: PostProcessedSite,
+    /// The post-processed archive as a file holds it.
+    mos_archive: ForecastArchive,
     _work: tempfile::TempDir,
 }
 
@@ -34,21 +36,23 @@ fn fixture() -> &'static Fixture {
     static FIXTURE: OnceLock<Fixture> = OnceLock::new();
     FIXTURE.get_or_init(|| {
         let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../data/sites/chicago-ohare.toml");
-        let site = Site::load(&path).expect("Chicago site file");
+        let (site, site_file) = load_site(&path).expect("Chicago site file");
         let work = tempfile::tempdir().expect("temporary directory");
-        let prepared = prepare_site(&site, work.path(), 5).expect("import and forecast");
+        let prepared = prepare_site(&site, site_file, work.path(), 5).expect("import and forecast");
         let mos = post_process(
             &site,
-            &prepared.observations_path,
-            &prepared.forecasts_path,
-            work.path(),
-            &FitOptions::default(),
+            &prepared.observations.rows,
+            &prepared.provider,
+            &FitOptions::default().mos_options(),
         )
         .expect("post-processing fit");
+        let mos_archive = ForecastArchive::write(&work.path().join("forecasts-mos.csv"), &mos.archive_csv)
+            .expect("write the archive");
         Fixture {
             site,
             prepared,
             mos,
+            mos_archive,
             _work: work,
         }
     })
@@ -62,10 +66,11 @@ fn location(site: &Site) -> (f64, f64) {
 fn the_archive_is_what_the_controller_computes() {
     let f = fixture();
     let pp = &f.mos.model;
-    let written = read_forecast_archive(&f.mos.forecasts_path).unwrap();
-    let provider = read_forecast_archive(&f.prepared.forecasts_path).unwrap();
+    let written = ForecastArchive::read(f.mos_archive.path()).unwrap().rows;
+    let provider = ForecastArchive::read(f.prepared.provider.path()).unwrap().rows;
     assert_eq!(written.len(), provider.len(), "one post-processed row per provider row");
-    let obs: std::collections::HashMap<i64, _> = f.prepared.observations.iter().map(|o| (o.time_utc, *o)).collect();
+    let obs: std::collections::HashMap<i64, _> =
+        f.prepared.observations.rows.iter().map(|o| (o.time_utc, *o)).collect();
     let mut checked = 0;
     for (issue, rows) in provider.chunks(5).zip(written.chunks(5)).step_by(37) {
         let t = issue[0].issue_time_utc;
@@ -101,10 +106,10 @@ fn calibration_windows_do_not_enter_the_fit() {
     let f = fixture();
     let pp = &f.mos.model;
     let h = 5;
-    let options = MosOptions::for_fit(&FitOptions::default());
-    let archive = read_forecast_archive(&f.prepared.forecasts_path).unwrap();
-    let refit = |obs: &[ddrmpc_train::observations::ObservationRow]| -> PostProcessing {
-        let all = issues(obs, &archive, location(&f.site), h);
+    let options = FitOptions::default().mos_options();
+    let archive = &f.prepared.provider.rows;
+    let refit = |obs: &[ddrmpc_train::formats::observations::ObservationRow]| -> PostProcessing {
+        let all = issues(obs, archive, location(&f.site), h);
         fit_post_processing(
             &all,
             &f.site.train_spans,
@@ -115,7 +120,7 @@ fn calibration_windows_do_not_enter_the_fit() {
         .unwrap()
         .0
     };
-    let base = refit(&f.prepared.observations);
+    let base = refit(&f.prepared.observations.rows);
     assert_eq!(base, *pp, "the fit is deterministic");
     // Every observation a calibration sample at c uses: c − 1 .. c + H − 1.
     let in_window = |t: i64| {
@@ -123,7 +128,7 @@ fn calibration_windows_do_not_enter_the_fit() {
             .iter()
             .any(|&c| t >= c - HOUR_S && t < c + h as i64 * HOUR_S)
     };
-    let mut changed = f.prepared.observations.clone();
+    let mut changed = f.prepared.observations.rows.clone();
     let mut n = 0;
     for o in changed.iter_mut().filter(|o| in_window(o.time_utc)) {
         o.temp_c += 7.0;
@@ -135,7 +140,7 @@ fn calibration_windows_do_not_enter_the_fit() {
     assert_eq!(moved.temp_coef, base.temp_coef);
     assert_eq!(moved.solar_coef, base.solar_coef);
     // The same change on fitted hours moves the coefficients.
-    let mut control = f.prepared.observations.clone();
+    let mut control = f.prepared.observations.rows.clone();
     for o in control
         .iter_mut()
         .filter(|o| f.site.train.contains(o.time_utc) && !in_window(o.time_utc))
@@ -152,12 +157,12 @@ fn calibration_windows_do_not_enter_the_fit() {
 #[test]
 fn beats_the_provider_on_the_first_hour_out_of_sample() {
     let f = fixture();
-    let rmse0 = |forecasts: &std::path::Path| {
-        let s = error_samples(&f.prepared.observations_path, forecasts, &f.site, &f.site.eval, 5).unwrap();
+    let rmse0 = |forecasts: &ForecastArchive| {
+        let s = error_samples(&f.prepared.observations.rows, forecasts, &f.site, &f.site.eval, 5).unwrap();
         let sq: f64 = s.solar.iter().map(|w| w[0] * w[0]).sum();
         (sq / s.len() as f64).sqrt()
     };
-    let (provider, mos) = (rmse0(&f.prepared.forecasts_path), rmse0(&f.mos.forecasts_path));
+    let (provider, mos) = (rmse0(&f.prepared.provider), rmse0(&f.mos_archive));
     assert!(
         mos < 0.8 * provider,
         "first-hour solar RMSE: post-processed {mos:.1}, provider {provider:.1} W/m²"
@@ -167,14 +172,18 @@ fn beats_the_provider_on_the_first_hour_out_of_sample() {
 #[test]
 fn a_fit_carries_it_and_the_audit_checks_the_held_out_hours() {
     let f = fixture();
+    let spec = SpecFile::read(&default_spec_path()).unwrap();
+    let pp = PostProcessed {
+        model: f.mos.model.clone(),
+        provider_forecasts: f.prepared.provider.file.clone(),
+    };
     let inputs = FitInputs {
-        observations: f.prepared.observations_path.clone(),
-        forecasts: f.mos.forecasts_path.clone(),
-        spec: default_spec_path(),
-        post_processing: Some(PostProcessed {
-            model: f.mos.model.clone(),
-            provider_forecasts: f.prepared.forecasts_path.clone(),
-        }),
+        site_file: &f.prepared.site_file,
+        weather_files: &f.prepared.weather_files,
+        observations: &f.prepared.observations,
+        forecasts: &f.mos_archive,
+        spec: &spec,
+        post_processing: Some(&pp),
     };
     let fitted = fit(&f.site, &inputs, &FitOptions::default()).unwrap();
     assert_eq!(fitted.artifact.post_processing.as_ref(), Some(&f.mos.model));
@@ -182,8 +191,8 @@ fn a_fit_carries_it_and_the_audit_checks_the_held_out_hours() {
     let report = audit(
         &fitted.artifact,
         &f.site,
-        &inputs.observations,
-        &inputs.forecasts,
+        &inputs.observations.rows,
+        inputs.forecasts,
         AuditSeason::Train,
     )
     .unwrap();
@@ -194,10 +203,12 @@ fn a_fit_carries_it_and_the_audit_checks_the_held_out_hours() {
         .expect("the held-out check");
     assert!(check.ok, "{}", check.detail);
     // A post-processing that did not hold those hours out is refused by the fit.
-    let mut leaky = inputs.clone();
-    if let Some(p) = leaky.post_processing.as_mut() {
-        p.model.held_out_hours_utc.clear();
-    }
+    let mut leaky_pp = pp.clone();
+    leaky_pp.model.held_out_hours_utc.clear();
+    let leaky = FitInputs {
+        post_processing: Some(&leaky_pp),
+        ..inputs
+    };
     let e = fit(&f.site, &leaky, &FitOptions::default()).unwrap_err().to_string();
     assert!(e.contains("was not held out of the post-processing fit"), "{e}");
 }

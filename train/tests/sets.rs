@@ -18,10 +18,10 @@ use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverSt
 use ddrmpc_online::artifact::SvcSet;
 use ddrmpc_train::audit::{audit, AuditSeason};
 use ddrmpc_train::fit::{fit, training_samples, FitInputs, FitOptions, Fitted};
-use ddrmpc_train::pipeline::prepare_site;
+use ddrmpc_train::pipeline::{load_site, prepare_site, SiteData};
 use ddrmpc_train::samples::{error_samples, ErrorSamples};
 use ddrmpc_train::site::Site;
-use ddrmpc_train::spec::default_spec_path;
+use ddrmpc_train::spec::{default_spec_path, SpecFile};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -30,8 +30,8 @@ const LP_REL_TOL: f64 = 1e-9;
 
 struct Fixture {
     site: Site,
-    observations: PathBuf,
-    forecasts: PathBuf,
+    data: SiteData,
+    spec: SpecFile,
     fitted: Fitted,
     train: ErrorSamples,
     eval: ErrorSamples,
@@ -45,24 +45,20 @@ fn fixture() -> &'static Fixture {
     static FIXTURE: OnceLock<Fixture> = OnceLock::new();
     FIXTURE.get_or_init(|| {
         let site_path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../data/sites/chicago-ohare.toml");
-        let site = Site::load(&site_path).expect("Chicago site file");
+        let (site, site_file) = load_site(&site_path).expect("Chicago site file");
         let work = tempfile::tempdir().expect("temporary directory");
         let options = FitOptions {
             regimes: true,
             ..FitOptions::default()
         };
-        let prepared = prepare_site(&site, work.path(), options.horizon).expect("import and forecast");
-        let inputs = FitInputs {
-            observations: prepared.observations_path.clone(),
-            forecasts: prepared.forecasts_path.clone(),
-            spec: default_spec_path(),
-            post_processing: None,
-        };
+        let data = prepare_site(&site, site_file, work.path(), options.horizon).expect("import and forecast");
+        let spec = SpecFile::read(&default_spec_path()).expect("spec");
+        let inputs = baseline_inputs(&data, &spec);
         let fitted = fit(&site, &inputs, &options).expect("fit");
         let train = training_samples(&site, &inputs, options.horizon).expect("training samples");
         let eval = error_samples(
-            &inputs.observations,
-            &inputs.forecasts,
+            &data.observations.rows,
+            &data.provider,
             &site,
             &site.eval,
             options.horizon,
@@ -70,14 +66,26 @@ fn fixture() -> &'static Fixture {
         .expect("evaluation samples");
         Fixture {
             site,
-            observations: inputs.observations,
-            forecasts: inputs.forecasts,
+            data,
+            spec,
             fitted,
             train,
             eval,
             _work: work,
         }
     })
+}
+
+/// What a fit on the provider's archive reads.
+fn baseline_inputs<'a>(data: &'a SiteData, spec: &'a SpecFile) -> FitInputs<'a> {
+    FitInputs {
+        site_file: &data.site_file,
+        weather_files: &data.weather_files,
+        observations: &data.observations,
+        forecasts: &data.provider,
+        spec,
+        post_processing: None,
+    }
 }
 
 /// A set with its name and the training and evaluation samples of its disturbance.
@@ -406,7 +414,14 @@ fn clear_sky_direct(samples: &ErrorSamples, lat: f64, lon: f64, floor: f64) -> V
 /// the pooled set's coverage on its hours, counted here too.
 fn check_regimes_against_direct_counts(f: &Fixture, fitted: &Fitted) -> usize {
     let art = &fitted.artifact;
-    let report = audit(art, &f.site, &f.observations, &f.forecasts, AuditSeason::Eval).expect("audit");
+    let report = audit(
+        art,
+        &f.site,
+        &f.data.observations.rows,
+        &f.data.provider,
+        AuditSeason::Eval,
+    )
+    .expect("audit");
     let reg = art.sets.solar_regimes.as_ref().expect("the fit writes the regimes");
     let pooled = art.sets.solar_clear_sky.as_ref().expect("pooled clear-sky set");
     let (lat, lon) = (f.site.latitude_deg, f.site.longitude_deg);
@@ -500,12 +515,7 @@ fn audit_counts_each_regime_directly() {
 #[test]
 fn a_regime_with_too_few_samples_falls_back_to_the_pooled_set() {
     let f = fixture();
-    let inputs = FitInputs {
-        observations: f.observations.clone(),
-        forecasts: f.forecasts.clone(),
-        spec: default_spec_path(),
-        post_processing: None,
-    };
+    let inputs = baseline_inputs(&f.data, &f.spec);
     let options = FitOptions {
         calibration: ddrmpc_train::calibrate::CalibrationDesign::Daily,
         regimes: true,
@@ -534,8 +544,8 @@ fn audit_coverage_equals_a_direct_count() {
     let report = audit(
         &f.fitted.artifact,
         &f.site,
-        &f.observations,
-        &f.forecasts,
+        &f.data.observations.rows,
+        &f.data.provider,
         AuditSeason::Eval,
     )
     .expect("audit");

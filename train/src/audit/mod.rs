@@ -30,6 +30,7 @@ use ddrmpc_online::time::format_utc;
 use serde::Serialize;
 
 use crate::calibrate;
+use crate::formats::{ForecastArchive, ObservationRow};
 use crate::samples::{error_samples, ErrorSamples, SamplesError};
 use crate::site::{Season, Site};
 
@@ -160,21 +161,17 @@ pub struct AuditReport {
     pub passed: bool,
 }
 
-/// Audit `artifact` against `site`'s data (observation and forecast files).
-pub fn audit(
+/// The season an audit measures coverage on and its samples (`None`: the
+/// training season, whose samples the audit already has).
+fn season_samples(
     artifact: &Artifact,
     site: &Site,
-    observations: &std::path::Path,
-    forecasts: &std::path::Path,
+    observations: &[ObservationRow],
+    forecasts: &ForecastArchive,
     season: AuditSeason,
-) -> Result<AuditReport, AuditError> {
+) -> Result<(Season, Option<ErrorSamples>), AuditError> {
     let h = artifact.horizon;
-    let train =
-        crate::history::training_samples(observations, forecasts, site, h).map_err(|source| AuditError::Samples {
-            season: "train",
-            source,
-        })?;
-    let (season_range, measured) = match season {
+    Ok(match season {
         AuditSeason::Train => (site.train, None),
         AuditSeason::Eval => (
             site.eval,
@@ -205,35 +202,12 @@ pub fn audit(
             };
             (range, Some(all.retain_hours(|t| !seen.contains(&t))))
         }
-    };
-    let measured = measured.as_ref().unwrap_or(&train);
-    let (ambient, amb_in) = audit_set(
-        "ambient",
-        &artifact.sets.ambient,
-        h,
-        &train,
-        &train.ambient,
-        &measured.ambient,
-    );
-    let (solar, sol_in) = audit_set("solar", &artifact.sets.solar, h, &train, &train.solar, &measured.solar);
-    let solar_clear_sky = artifact.sets.solar_clear_sky.as_ref().map(|cs| {
-        let units = |samples: &ErrorSamples| {
-            crate::fit::clear_sky_units(
-                &samples.solar,
-                &samples.decision_hours_utc,
-                artifact.site.latitude_deg,
-                artifact.site.longitude_deg,
-                cs.floor_w_m2,
-            )
-        };
-        let (r_train, r_season) = (units(&train), units(measured));
-        audit_set("solar (clear-sky units)", &cs.set, h, &train, &r_train, &r_season).0
-    });
-    let solar_regimes = match (&artifact.sets.solar_regimes, &artifact.sets.solar_clear_sky) {
-        (Some(reg), Some(pooled)) => audit_regimes(artifact, reg, pooled, &train, measured),
-        _ => Vec::new(),
-    };
-    let joint_flags: Vec<bool> = amb_in.iter().zip(&sol_in).map(|(a, b)| *a && *b).collect();
+    })
+}
+
+/// The checks on the artifact as a whole: its site, the seen window of a
+/// gate, the sets' shared calibration hours, the post-processing's held-out hours.
+fn artifact_checks(artifact: &Artifact, site: &Site, season: AuditSeason, measured: &ErrorSamples) -> Vec<Check> {
     let mut checks = vec![check(
         "artifact site matches the site file",
         artifact.site.name == site.name && artifact.schedule.utc_offset_h == site.utc_offset_h,
@@ -277,6 +251,54 @@ pub fn audit(
             ),
         ));
     }
+    checks
+}
+
+/// Audit `artifact` against `site`'s data (its observations and the archive
+/// its sets are about).
+pub fn audit(
+    artifact: &Artifact,
+    site: &Site,
+    observations: &[ObservationRow],
+    forecasts: &ForecastArchive,
+    season: AuditSeason,
+) -> Result<AuditReport, AuditError> {
+    let h = artifact.horizon;
+    let train =
+        crate::history::training_samples(observations, forecasts, site, h).map_err(|source| AuditError::Samples {
+            season: "train",
+            source,
+        })?;
+    let (season_range, measured) = season_samples(artifact, site, observations, forecasts, season)?;
+    let measured = measured.as_ref().unwrap_or(&train);
+    let (ambient, amb_in) = audit_set(
+        "ambient",
+        &artifact.sets.ambient,
+        h,
+        &train,
+        &train.ambient,
+        &measured.ambient,
+    );
+    let (solar, sol_in) = audit_set("solar", &artifact.sets.solar, h, &train, &train.solar, &measured.solar);
+    let solar_clear_sky = artifact.sets.solar_clear_sky.as_ref().map(|cs| {
+        let units = |samples: &ErrorSamples| {
+            crate::fit::clear_sky_units(
+                &samples.solar,
+                &samples.decision_hours_utc,
+                artifact.site.latitude_deg,
+                artifact.site.longitude_deg,
+                cs.floor_w_m2,
+            )
+        };
+        let (r_train, r_season) = (units(&train), units(measured));
+        audit_set("solar (clear-sky units)", &cs.set, h, &train, &r_train, &r_season).0
+    });
+    let solar_regimes = match (&artifact.sets.solar_regimes, &artifact.sets.solar_clear_sky) {
+        (Some(reg), Some(pooled)) => audit_regimes(artifact, reg, pooled, &train, measured),
+        _ => Vec::new(),
+    };
+    let joint_flags: Vec<bool> = amb_in.iter().zip(&sol_in).map(|(a, b)| *a && *b).collect();
+    let mut checks = artifact_checks(artifact, site, season, measured);
     checks.extend(model_residual::model_residual_checks(artifact));
     let passed = checks
         .iter()

@@ -12,8 +12,7 @@ use ddrmpc_online::encoding::load;
 
 use crate::audit::{audit, AuditSeason};
 use crate::cli::args::SiteData;
-use crate::pipeline::{artifact_forecasts, site_inputs, work_dir};
-use crate::site::Site;
+use crate::pipeline::{artifact_forecasts, load_site, site_inputs, work_dir};
 
 /// Exit code of an audit whose recomputation or rule check failed: not 1
 /// (any other error), not clap's 2 (a usage error), not 10–20 (an unusable
@@ -43,14 +42,15 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let artifact = load(&args.artifact)?;
-    let site = Site::load(&args.data.site)?;
+    let (site, site_file) = load_site(&args.data.site)?;
     // A rolling artifact is audited on the spans it learned from.
     let site = match crate::history::recorded_spans(&artifact) {
         Some(spans) if !spans.is_empty() => site.with_train_spans(spans),
         _ => site,
     };
-    let (observations, forecasts) = site_inputs(
+    let data = site_inputs(
         &site,
+        site_file,
         args.data.observations.as_deref(),
         args.data.forecasts.as_deref(),
         args.data.work.as_deref(),
@@ -59,12 +59,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // The sets of an artifact with a post-processing are about the
     // post-processed forecast: apply it to the provider's archive.
     let work = work_dir(&site, args.data.work.as_deref());
-    let forecasts = artifact_forecasts(&artifact, &site, &observations, &forecasts, &work)?;
+    let forecasts = artifact_forecasts(&artifact, &site, &data, &work)?;
     let season = match args.season {
         Season::Eval => AuditSeason::Eval,
         Season::Train => AuditSeason::Train,
     };
-    let report = audit(&artifact, &site, &observations, &forecasts, season)
+    let report = audit(&artifact, &site, &data.observations.rows, &forecasts, season)
         .with_context(|| format!("auditing {}", args.artifact.display()))?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

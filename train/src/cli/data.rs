@@ -15,14 +15,13 @@ use serde::Serialize;
 
 use crate::fit::FitOptions;
 use crate::forecast::DEFAULT_HORIZON;
+use crate::formats::{ForecastArchive, ObservationRow};
 use crate::import::FilledHours;
-use crate::mos::post_process;
-use crate::mos::write_post_processed_archive;
-use crate::observations::ObservationRow;
-use crate::pipeline::{prepare_site, work_dir};
+use crate::mos::{post_process, post_processed_archive, POST_PROCESSED_FILE};
+use crate::pipeline::{load_site, prepare_site, work_dir};
 use crate::samples::{error_samples, lead_skill, ErrorSamples, LeadSkill};
 use crate::simulate::metrics::percentile;
-use crate::site::{Season, Site};
+use crate::site::Season;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -219,41 +218,38 @@ fn render(d: &DataSummary) -> String {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let site = Site::load(&args.site)?;
+    let (site, site_file) = load_site(&args.site)?;
     let work = work_dir(&site, args.work.as_deref());
-    let prepared = prepare_site(&site, &work, args.horizon)?;
+    let prepared = prepare_site(&site, site_file, &work, args.horizon)?;
     let options = FitOptions {
         horizon: args.horizon,
         ..FitOptions::default()
     };
     let location = (site.latitude_deg, site.longitude_deg);
-    let smart = work.join("forecasts-smart-persistence.csv");
-    write_post_processed_archive(
-        &PostProcessing::smart_persistence(args.horizon, options.clear_sky_floor_w_m2),
-        location,
-        &prepared.observations_path,
-        &prepared.forecasts_path,
-        &smart,
+    let obs = &prepared.observations.rows;
+    let smart = ForecastArchive::write(
+        &work.join("forecasts-smart-persistence.csv"),
+        &post_processed_archive(
+            &PostProcessing::smart_persistence(args.horizon, options.clear_sky_floor_w_m2),
+            location,
+            obs,
+            &prepared.provider.rows,
+        ),
     )?;
-    let mos = post_process(
-        &site,
-        &prepared.observations_path,
-        &prepared.forecasts_path,
-        &work,
-        &options,
-    )?;
+    let mos = post_process(&site, obs, &prepared.provider, &options.mos_options())?;
+    let post_processed = ForecastArchive::write(&work.join(POST_PROCESSED_FILE), &mos.archive_csv)?;
     let archives = [
-        ("baseline", prepared.forecasts_path.clone()),
-        ("smart persistence", smart),
-        ("post-processed", mos.forecasts_path.clone()),
+        ("baseline", &prepared.provider),
+        ("smart persistence", &smart),
+        ("post-processed", &post_processed),
     ];
     let mut seasons = Vec::new();
     for (name, season) in [("train", site.train), ("eval", site.eval)] {
         let mut data = None;
         for (forecaster, archive) in &archives {
-            let samples = error_samples(&prepared.observations_path, archive, &site, &season, args.horizon)
+            let samples = error_samples(obs, archive, &site, &season, args.horizon)
                 .with_context(|| format!("error samples of the {name} season ({forecaster})"))?;
-            let d = data.get_or_insert_with(|| season_data(name, &season, &prepared.observations, &samples));
+            let d = data.get_or_insert_with(|| season_data(name, &season, obs, &samples));
             d.forecasters.push(forecaster_skill(forecaster, &samples, location));
         }
         seasons.extend(data);
@@ -263,8 +259,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         latitude_deg: site.latitude_deg,
         longitude_deg: site.longitude_deg,
         horizon: args.horizon,
-        observations: prepared.observations_path,
-        forecasts: prepared.forecasts_path,
+        observations: prepared.observations.file.path.clone(),
+        forecasts: prepared.provider.file.path.clone(),
         seasons,
     };
     if args.json {

@@ -8,9 +8,9 @@ use std::process::ExitCode;
 use anyhow::Context;
 
 use crate::fit::FitOptions;
-use crate::forecast::{forecast_observations, write_forecast_csv, DEFAULT_HORIZON};
-use crate::mos::{prepare_post_processing, MosOptions};
-use crate::observations::read_observations_csv;
+use crate::forecast::{forecast_csv, forecast_observations, write_forecast_csv, DEFAULT_HORIZON};
+use crate::formats::{write_file_atomic, ForecastArchive, Observations};
+use crate::mos::post_process;
 use crate::site::Site;
 
 #[derive(Debug, clap::Args)]
@@ -42,7 +42,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(site_path) = &args.post_process {
         return post_processed(&args, site_path);
     }
-    let rows = read_observations_csv(&args.observations)?;
+    let rows = Observations::read(&args.observations)?.rows;
     let forecasts = forecast_observations(&rows, args.horizon)
         .with_context(|| format!("forecasting from {}", args.observations.display()))?;
     write_forecast_csv(&args.out, &forecasts)?;
@@ -65,15 +65,13 @@ fn post_processed(args: &Args, site_path: &Path) -> anyhow::Result<ExitCode> {
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."))
         .to_path_buf();
+    let observations = Observations::read(&args.observations)?;
     let provider = match &args.provider {
-        Some(p) => p.clone(),
+        Some(p) => ForecastArchive::read(p)?,
         None => {
-            let rows = read_observations_csv(&args.observations)?;
-            let forecasts = forecast_observations(&rows, args.horizon)
+            let forecasts = forecast_observations(&observations.rows, args.horizon)
                 .with_context(|| format!("forecasting from {}", args.observations.display()))?;
-            let path = work.join("forecasts.csv");
-            write_forecast_csv(&path, &forecasts)?;
-            path
+            ForecastArchive::write(&work.join("forecasts.csv"), forecast_csv(&forecasts).as_bytes())?
         }
     };
     let options = FitOptions {
@@ -81,25 +79,13 @@ fn post_processed(args: &Args, site_path: &Path) -> anyhow::Result<ExitCode> {
         seed: args.seed,
         ..FitOptions::default()
     };
-    let mos = MosOptions::for_fit(&options);
-    let scratch = tempfile_dir(&work)?;
-    let pp = prepare_post_processing(&site, &args.observations, &provider, &scratch, &mos)
-        .with_context(|| format!("fitting the post-processing of {}", provider.display()))?;
-    std::fs::rename(&pp.forecasts_path, &args.out)
-        .with_context(|| format!("moving the archive to {}", args.out.display()))?;
-    let _ = std::fs::remove_dir(&scratch);
+    let pp = post_process(&site, &observations.rows, &provider, &options.mos_options())?;
+    write_file_atomic(&args.out, &pp.archive_csv).with_context(|| format!("writing {}", args.out.display()))?;
     eprint!("{}", pp.report.render());
     eprintln!(
         "wrote {} (post-processed forecasts of {})",
         args.out.display(),
-        provider.display()
+        provider.path().display()
     );
     Ok(ExitCode::SUCCESS)
-}
-
-/// A fresh directory beside the output for the archive before its rename.
-fn tempfile_dir(work: &Path) -> anyhow::Result<PathBuf> {
-    let dir = work.join(format!(".ddrmpc-forecast-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    Ok(dir)
 }

@@ -8,8 +8,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 
+use crate::formats::{write_file_atomic, Observations};
 use crate::import::{import_site, ImportOptions};
-use crate::observations::{write_file_atomic, write_observations_csv};
 use crate::site::Site;
 
 #[derive(Debug, clap::Args)]
@@ -27,11 +27,11 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let site = Site::load(&args.site)?;
-    let (rows, report) = import_site(&site, ImportOptions { strict: args.strict })
+    let (rows, report, _) = import_site(&site, ImportOptions { strict: args.strict })
         .with_context(|| format!("importing site {}", site.name))?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let obs = args.out.join("observations.csv");
-    write_observations_csv(&obs, &rows).context("writing the observations")?;
+    Observations::write(&obs, rows).context("writing the observations")?;
     let json_path = args.out.join("import-report.json");
     let mut json = serde_json::to_string_pretty(&report).context("encoding the import report")?;
     json.push('\n');

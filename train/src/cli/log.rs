@@ -103,7 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let start = parse_start(&args.start)?;
     let site = Site::load(&args.site)?;
-    let (weather, _) = import_site(&site, ImportOptions::default())
+    let (weather, _, _) = import_site(&site, ImportOptions::default())
         .with_context(|| format!("importing site {}", args.site.display()))?;
     let plant = LinearPlant::build(&d);
     let options = LogOptions::new(start, args.days * 24, args.seed);

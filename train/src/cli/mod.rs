@@ -87,7 +87,7 @@ pub fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("ddrmpc-train: error: {}", error_report(&e));
+            eprintln!("ddrmpc-train: error: {}", error_report(e.as_ref()));
             ExitCode::from(exit_code_of(&e))
         }
     }

@@ -31,8 +31,8 @@ use crate::audit::{audit, AuditSeason};
 use crate::cli::audit::AUDIT_FAILED_EXIT;
 use crate::cli::error_report;
 use crate::cli::fit;
+use crate::formats::write_file_atomic;
 use crate::history::spans_text;
-use crate::observations::write_file_atomic;
 use crate::pipeline::fit_to_file;
 use crate::site::Season;
 
@@ -100,7 +100,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     fit_args.output = candidate.path.clone();
     let done = match fit::job(&fit_args).and_then(|job| Ok(fit_to_file(&job)?)) {
         Ok(d) => d,
-        Err(e) => return Ok(refuse(1, &format!("fit failed: {}", error_report(&e)))),
+        Err(e) => return Ok(refuse(1, &format!("fit failed: {}", error_report(e.as_ref())))),
     };
     if let Some(report) = &done.post_processing_report {
         eprint!("{report}");
@@ -117,14 +117,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let report = match audit(
         &done.artifact,
         &done.site,
-        &done.observations,
+        &done.data.observations.rows,
         &done.forecasts,
         AuditSeason::Unseen(unseen),
     ) {
         Ok(r) => r,
         Err(e) => {
             let e = anyhow::Error::new(e);
-            return Ok(refuse(1, &format!("audit failed to run: {}", error_report(&e))));
+            return Ok(refuse(1, &format!("audit failed to run: {}", error_report(e.as_ref()))));
         }
     };
     if !report.passed {

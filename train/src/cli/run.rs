@@ -13,6 +13,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context;
+use ddrmpc_online::artifact::Artifact;
 use ddrmpc_online::encoding::save;
 
 use crate::audit::{audit, AuditSeason};
@@ -20,22 +21,21 @@ use crate::calibrate::CalibrationDesign;
 use crate::cli::args::{HistoryArgs, PlantArgs};
 use crate::cli::simulate::{default_threads, evaluate, strategy_names, EvalRequest};
 use crate::cli::UsageError;
-use crate::fit::{fit, FitInputs, FitOptions, PostProcessed};
-use crate::history::spans_text;
-use crate::mos::post_process;
+use crate::fit::FitOptions;
+use crate::formats::{write_file_atomic, ForecastArchive};
+use crate::history::{spans_text, HistoryRule};
 use crate::nightly::{
     aci_scales, history_import, midnights, nightly_strategies, report_markdown, retrain_nightly, scaled,
-    season_coverage, spliced_weather, Aci, NightlyInputs, NightlyOptions,
+    season_coverage, spliced_weather, Aci, Night, NightlyInputs, NightlyOptions, Scales, SeasonCoverage,
 };
-use crate::observations::write_file_atomic;
-use crate::pipeline::{prepare_site, Forecaster};
+use crate::pipeline::{fit_sequence, load_site, prepare_site, Forecaster, Sequence, SiteData};
 use crate::simulate::progress::Progress;
 use crate::simulate::report::{write_reports, ReportContext};
 use crate::simulate::simulate_strategies;
-use crate::simulate::strategies::{StrategyError, StrategyId};
+use crate::simulate::strategies::{Strategy, StrategyError, StrategyId};
 use crate::simulate::SimulateConfig;
 use crate::site::Site;
-use crate::spec::default_spec_path;
+use crate::spec::{default_spec_path, SpecFile};
 use ddrmpc_online::time::{format_utc, HOUR_S};
 
 #[derive(Debug, clap::Args)]
@@ -102,28 +102,28 @@ pub enum Retrain {
     Nightly,
 }
 
-pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let started = Instant::now();
-    // A strategy name is checked before the fit and the retraining, not after them.
-    if let Some(bad) = args
-        .strategies
+/// Refuse an unknown strategy name before the fit and the retraining, not after them.
+fn check_strategy_names(names: &[String]) -> anyhow::Result<()> {
+    match names
         .iter()
         .map(|s| s.trim())
         .find(|s| !s.is_empty() && *s != "all" && StrategyId::parse(s).is_none())
     {
-        return Err(StrategyError::Unknown(bad.to_string()).into());
+        Some(bad) => Err(StrategyError::Unknown(bad.to_string()).into()),
+        None => Ok(()),
     }
-    let site = Site::load(&args.site)?;
-    let out = &args.out;
-    let spec = args.spec.clone().unwrap_or_else(default_spec_path);
-    let options = FitOptions {
-        seed: args.seed,
-        regimes: args.regimes,
-        ..FitOptions::default()
-    };
-    options.check()?;
+}
 
-    let nightly = match args.retrain {
+/// A nightly evaluation's history rule and its nights (midnight, hours).
+type NightlyPlan = (HistoryRule, Vec<(i64, usize)>);
+
+/// An adaptive rule, its scales per night and the season coverage under them.
+type Adapted = (Aci, Scales, Vec<SeasonCoverage>);
+
+/// With `--retrain nightly`: the history rule and the nights of the
+/// evaluation; without it, refuse the options that only mean something with it.
+fn nightly_plan(args: &Args, site: &Site) -> anyhow::Result<Option<NightlyPlan>> {
+    match args.retrain {
         Retrain::Frozen => {
             if let Some(flag) = args.history.given().or(args.aci_gamma.first().map(|_| "--aci-gamma")) {
                 return Err(UsageError(format!(
@@ -131,7 +131,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 ))
                 .into());
             }
-            None
+            Ok(None)
         }
         Retrain::Nightly => {
             let rule = args.history.rule()?;
@@ -140,58 +140,41 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
             let season_hours = site.eval.hours();
             let nights = midnights(&site.eval, args.hours.unwrap_or(season_hours).min(season_hours));
-            Some((rule, nights))
+            Ok(Some((rule, nights)))
         }
-    };
-    let site = match &nightly {
-        Some((rule, nights)) => site.with_extra_import(history_import(&site, rule, nights, options.horizon)),
-        None => site,
-    };
-    let prepared = prepare_site(&site, out, options.horizon)?;
-    eprintln!(
-        "imported {} observation hours into {}",
-        prepared.observations.len(),
-        prepared.observations_path.display()
-    );
-    let (forecasts, post_processing) = match args.forecaster {
-        Forecaster::Baseline => (prepared.forecasts_path.clone(), None),
-        Forecaster::Mos => {
-            let pp = post_process(
-                &site,
-                &prepared.observations_path,
-                &prepared.forecasts_path,
-                out,
-                &options,
-            )?;
-            let text = pp.report.render();
-            eprint!("{text}");
-            let path = out.join("post-processing.txt");
-            write_file_atomic(&path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
-            (
-                pp.forecasts_path,
-                Some(PostProcessed {
-                    model: pp.model,
-                    provider_forecasts: prepared.forecasts_path.clone(),
-                }),
-            )
-        }
-    };
-    let inputs = FitInputs {
-        observations: prepared.observations_path.clone(),
-        forecasts: forecasts.clone(),
-        spec: spec.clone(),
-        post_processing,
-    };
-    let mut artifacts = Vec::new();
-    for (file, calibration) in [
+    }
+}
+
+/// The fit sequence with both calibration designs into `out`: the
+/// post-processing report (printed and written), both artifacts written.
+fn fit_artifacts(
+    args: &Args,
+    site: &Site,
+    data: &SiteData,
+    spec: &SpecFile,
+    options: &FitOptions,
+) -> anyhow::Result<(ForecastArchive, [Arc<Artifact>; 2])> {
+    let out = &args.out;
+    let files = [
         ("artifact.ddrmpc", options.calibration),
         ("artifact-wide.ddrmpc", CalibrationDesign::Daily),
-    ] {
-        let opts = FitOptions {
-            calibration,
-            ..options.clone()
-        };
-        let fitted = fit(&site, &inputs, &opts).with_context(|| format!("fitting {file}"))?;
+    ];
+    let seq = Sequence {
+        forecaster: args.forecaster,
+        options,
+        fits: &files.map(|(file, design)| (design, file.to_string())),
+        dir: out,
+        write: true,
+    };
+    let fits = fit_sequence(site, data, spec, &seq)?;
+    if let Some(report) = &fits.forecasts.report {
+        let text = report.render();
+        eprint!("{text}");
+        let path = out.join("post-processing.txt");
+        write_file_atomic(&path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+    }
+    let mut artifacts = Vec::new();
+    for ((file, _), fitted) in files.iter().zip(fits.fitted) {
         let path = out.join(file);
         save(&path, &fitted.artifact)?;
         eprintln!(
@@ -205,16 +188,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         );
         artifacts.push(Arc::new(fitted.artifact));
     }
-    let (artifact, wide) = (&artifacts[0], &artifacts[1]);
+    let wide = artifacts.pop().expect("two fits");
+    let artifact = artifacts.pop().expect("two fits");
+    Ok((fits.forecasts.archive, [artifact, wide]))
+}
 
-    let report = audit(
-        artifact,
-        &site,
-        &prepared.observations_path,
-        &forecasts,
-        AuditSeason::Eval,
-    )
-    .context("auditing artifact.ddrmpc on the evaluation season")?;
+/// Audit `artifact` on the evaluation season into `audit.txt` and `audit.json`.
+fn write_audit(
+    out: &Path,
+    artifact: &Artifact,
+    site: &Site,
+    data: &SiteData,
+    forecasts: &ForecastArchive,
+) -> anyhow::Result<()> {
+    let report = audit(artifact, site, &data.observations.rows, forecasts, AuditSeason::Eval)
+        .context("auditing artifact.ddrmpc on the evaluation season")?;
     let audit_txt = out.join("audit.txt");
     write_file_atomic(&audit_txt, report.to_string().as_bytes())
         .with_context(|| format!("writing {}", audit_txt.display()))?;
@@ -228,30 +216,59 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             audit_txt.display()
         );
     }
+    Ok(())
+}
 
-    let config = SimulateConfig {
+/// The simulation's configuration from the arguments.
+fn simulate_config(args: &Args, spec: &Path) -> SimulateConfig {
+    let mut config = SimulateConfig {
         strategies: strategy_names(&args.strategies, true, args.regimes),
         ventilation: !args.plant.no_ventilation,
         physical_bounds: !args.plant.no_physical_bounds,
         plant_nodes_per_layer: args.plant.plant_nodes_per_layer,
         custom_plant: None,
         observe_air_only: false,
-        spec_path: spec.clone(),
+        spec_path: spec.to_path_buf(),
         threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),
         substep_s: args.plant.substep_s,
         loop_settings: None,
         loop_tuning_hours: args.plant.loop_tuning_days.map(|d| d.get() * 24),
     };
-    let mut config = config;
     crate::cli::simulate::hourly_defaults(&mut config, &args.strategies);
+    config
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    check_strategy_names(&args.strategies)?;
+    let (site, site_file) = load_site(&args.site)?;
+    let out = &args.out;
+    let spec = SpecFile::read(&args.spec.clone().unwrap_or_else(default_spec_path))?;
+    let options = FitOptions {
+        seed: args.seed,
+        regimes: args.regimes,
+        ..FitOptions::default()
+    };
+    options.check()?;
+    let nightly = nightly_plan(&args, &site)?;
+    let site = match &nightly {
+        Some((rule, nights)) => site.with_extra_import(history_import(&site, rule, nights, options.horizon)),
+        None => site,
+    };
+    let data = prepare_site(&site, site_file, out, options.horizon)?;
+    eprintln!(
+        "imported {} observation hours into {}",
+        data.observations.rows.len(),
+        data.observations.file.path.display()
+    );
+    let (forecasts, [artifact, wide]) = fit_artifacts(&args, &site, &data, &spec, &options)?;
+    write_audit(out, &artifact, &site, &data, &forecasts)?;
+    let config = simulate_config(&args, &spec.file.path);
     if let Some((rule, nights)) = nightly {
         let inputs = NightlyInputs {
             site: &site,
-            observations: &prepared.observations_path,
-            observation_rows: &prepared.observations,
-            provider_forecasts: &prepared.forecasts_path,
+            data: &data,
             spec: &spec,
-            gaps: &prepared.import_report.long_gaps,
             options: &options,
             work: &out.join("nights"),
             frozen: (artifact.clone(), wide.clone()),
@@ -266,21 +283,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                     target: options.epsilon,
                 })
                 .collect(),
-            post_process: args.forecaster == Forecaster::Mos,
+            forecaster: args.forecaster,
             threads: config.threads,
         };
         return run_nightly(&inputs, &opts, &nights, &config, out, started);
     }
     let req = EvalRequest {
         site: &site,
-        observations: &prepared.observations_path,
+        observations: &data.observations,
         forecasts: &forecasts,
         season: site.eval,
         hours: args.hours,
         config,
         out,
     };
-    let (_, written) = evaluate(&req, artifact, Some(wide))?;
+    let (_, written) = evaluate(&req, &artifact, Some(&wide))?;
     print!("{}", written.tables_markdown);
     eprintln!(
         "run took {:.1} s; reports in {}",
@@ -290,39 +307,27 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The evaluation with nightly retraining: retrain, simulate with the
-/// nights' artifacts, write the usual reports plus `nightly.md` / `nightly.json`.
-fn run_nightly(
-    inputs: &NightlyInputs,
+/// The strategies of the nightly evaluation: each named strategy switching
+/// to its night's artifact (the climate computer's loop does not retrain:
+/// it runs in the frozen evaluation), and per adaptive rule the adapted
+/// variants `<name>_aci<γ>` with the rule's scales and season coverage.
+fn nightly_strategy_list(
+    retrained: &[Night],
     opts: &NightlyOptions,
-    nights: &[(i64, usize)],
     config: &SimulateConfig,
-    out: &Path,
-    started: Instant,
-) -> anyhow::Result<ExitCode> {
-    let t0 = Instant::now();
-    let mut last = usize::MAX;
-    let retrained = retrain_nightly(inputs, opts, nights, |done, total| {
-        if done != last && (done % 10 == 0 || done == total) {
-            eprintln!("retrained {done}/{total} nights");
-            last = done;
-        }
-    })?;
-    eprintln!("nightly retraining took {:.1} s", t0.elapsed().as_secs_f64());
-    let epsilon = inputs.options.epsilon;
-    let coverage = season_coverage(&retrained, None, epsilon);
-    // The climate computer's loop does not retrain: it runs in the frozen evaluation.
+    epsilon: f64,
+) -> anyhow::Result<(Vec<Strategy>, Vec<Adapted>)> {
     let names: Vec<String> = config
         .strategies
         .iter()
         .filter(|n| !crate::simulate::strategies::needs_loop_tuning(n))
         .cloned()
         .collect();
-    let mut list = nightly_strategies(&names, &retrained)?;
+    let mut list = nightly_strategies(&names, retrained)?;
     let mut adapted = Vec::new();
     for aci in &opts.aci {
-        let scales = aci_scales(&retrained, aci);
-        let cov = season_coverage(&retrained, Some(&scales), epsilon);
+        let scales = aci_scales(retrained, aci);
+        let cov = season_coverage(retrained, Some(&scales), epsilon);
         let nights: Vec<_> = retrained
             .iter()
             .enumerate()
@@ -351,6 +356,59 @@ fn run_nightly(
         }
         adapted.push((*aci, scales, cov));
     }
+    Ok((list, adapted))
+}
+
+/// `nightly.md` and `nightly.json`: the nights, their coverage and the adaptive rules.
+fn write_nightly_reports(
+    out: &Path,
+    retrained: &[Night],
+    rule: &HistoryRule,
+    coverage: &[SeasonCoverage],
+    adapted: &[Adapted],
+) -> anyhow::Result<String> {
+    let md = report_markdown(retrained, rule, coverage, adapted);
+    let md_path = out.join("nightly.md");
+    write_file_atomic(&md_path, md.as_bytes()).with_context(|| format!("writing {}", md_path.display()))?;
+    let json = serde_json::json!({
+        "history_rule": rule.to_string(),
+        "aci": adapted.iter().map(|(a, s, c)| serde_json::json!({"rule": a, "scales": s, "coverage": c})).collect::<Vec<_>>(),
+        "coverage": coverage,
+        "nights": retrained.iter().map(|n| serde_json::json!({
+            "start_utc": format_utc(n.start_utc),
+            "fit_s": n.fit_s,
+            "spans": spans_text(&n.spans),
+            "kept_previous": n.kept_previous,
+        })).collect::<Vec<_>>(),
+    });
+    let json_path = out.join("nightly.json");
+    write_file_atomic(&json_path, format!("{json:#}\n").as_bytes())
+        .with_context(|| format!("writing {}", json_path.display()))?;
+    Ok(md)
+}
+
+/// The evaluation with nightly retraining: retrain, simulate with the
+/// nights' artifacts, write the usual reports plus `nightly.md` / `nightly.json`.
+fn run_nightly(
+    inputs: &NightlyInputs,
+    opts: &NightlyOptions,
+    nights: &[(i64, usize)],
+    config: &SimulateConfig,
+    out: &Path,
+    started: Instant,
+) -> anyhow::Result<ExitCode> {
+    let t0 = Instant::now();
+    let mut last = usize::MAX;
+    let retrained = retrain_nightly(inputs, opts, nights, |done, total| {
+        if done != last && (done % 10 == 0 || done == total) {
+            eprintln!("retrained {done}/{total} nights");
+            last = done;
+        }
+    })?;
+    eprintln!("nightly retraining took {:.1} s", t0.elapsed().as_secs_f64());
+    let epsilon = inputs.options.epsilon;
+    let coverage = season_coverage(&retrained, None, epsilon);
+    let (list, adapted) = nightly_strategy_list(&retrained, opts, config, epsilon)?;
     let weather = spliced_weather(&retrained);
     let reference = retrained[0].artifact.clone();
     let mut progress = Progress::stderr(list.len(), weather.len());
@@ -370,23 +428,7 @@ fn run_nightly(
     };
     let written = write_reports(out, &sim, &reference, &ctx)
         .with_context(|| format!("writing the reports into {}", out.display()))?;
-    let md = report_markdown(&retrained, &opts.rule, &coverage, &adapted);
-    let md_path = out.join("nightly.md");
-    write_file_atomic(&md_path, md.as_bytes()).with_context(|| format!("writing {}", md_path.display()))?;
-    let json = serde_json::json!({
-        "history_rule": opts.rule.to_string(),
-        "aci": adapted.iter().map(|(a, s, c)| serde_json::json!({"rule": a, "scales": s, "coverage": c})).collect::<Vec<_>>(),
-        "coverage": coverage,
-        "nights": retrained.iter().map(|n| serde_json::json!({
-            "start_utc": format_utc(n.start_utc),
-            "fit_s": n.fit_s,
-            "spans": spans_text(&n.spans),
-            "kept_previous": n.kept_previous,
-        })).collect::<Vec<_>>(),
-    });
-    let json_path = out.join("nightly.json");
-    write_file_atomic(&json_path, format!("{json:#}\n").as_bytes())
-        .with_context(|| format!("writing {}", json_path.display()))?;
+    let md = write_nightly_reports(out, &retrained, &opts.rule, &coverage, &adapted)?;
     print!("{}", written.tables_markdown);
     print!("\n{md}");
     eprintln!(

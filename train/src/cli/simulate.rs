@@ -13,11 +13,11 @@ use ddrmpc_online::encoding::load;
 use ddrmpc_online::time::{format_utc, HOUR_S};
 
 use crate::cli::args::{PlantArgs, SiteData};
-use crate::observations::read_observations_csv;
-use crate::pipeline::{artifact_forecasts, site_inputs, work_dir};
+use crate::formats::{ForecastArchive, Observations};
+use crate::pipeline::{artifact_forecasts, load_site, site_inputs, work_dir};
 use crate::plantlog::{design, LinearPlant, PlantDesign, DESIGNS};
 use crate::simulate::climate_computer::{LoopSettings, Tuning};
-use crate::simulate::data::{eval_weather, read_forecast_archive, Location};
+use crate::simulate::data::{eval_weather, Location};
 use crate::simulate::progress::Progress;
 use crate::simulate::report::{write_reports, ReportContext, Written};
 use crate::simulate::strategies::{all_names, decides_inside_the_hour, default_names, needs_loop_tuning};
@@ -82,8 +82,9 @@ pub struct Args {
 #[derive(Debug, Clone)]
 pub struct EvalRequest<'a> {
     pub site: &'a Site,
-    pub observations: &'a Path,
-    pub forecasts: &'a Path,
+    pub observations: &'a Observations,
+    /// The archive the artifact plans with.
+    pub forecasts: &'a ForecastArchive,
     pub season: Season,
     pub hours: Option<usize>,
     pub config: SimulateConfig,
@@ -136,8 +137,8 @@ pub fn evaluate(
             site.utc_offset_h
         );
     }
-    let observations = read_observations_csv(req.observations)?;
-    let archive = read_forecast_archive(req.forecasts)?;
+    let observations = &req.observations.rows;
+    let archive = &req.forecasts.rows;
     let season_hours = req.season.hours();
     let hours = match req.hours {
         Some(n) if n > season_hours => {
@@ -151,8 +152,8 @@ pub fn evaluate(
         longitude_deg: site.longitude_deg,
     };
     let weather = eval_weather(
-        &observations,
-        &archive,
+        observations,
+        archive,
         location,
         req.season.start_utc,
         hours,
@@ -161,16 +162,16 @@ pub fn evaluate(
     .with_context(|| {
         format!(
             "weather of {} and {}",
-            req.observations.display(),
-            req.forecasts.display()
+            req.observations.file.path.display(),
+            req.forecasts.path().display()
         )
     })?;
     let mut config = req.config.clone();
     let tuning = if config.loop_settings.is_none() && config.strategies.iter().any(|n| needs_loop_tuning(n)) {
         let started = Instant::now();
         let train = eval_weather(
-            &observations,
-            &archive,
+            observations,
+            archive,
             location,
             site.train.start_utc,
             config
@@ -181,7 +182,7 @@ pub fn evaluate(
         .with_context(|| {
             format!(
                 "the training season's weather for tuning LOOP, from {}",
-                req.observations.display()
+                req.observations.file.path.display()
             )
         })?;
         let tuning = tune_loop(artifact, &train, &config)?;
@@ -216,7 +217,7 @@ pub fn evaluate(
         .with_context(|| format!("writing the reports into {}", req.out.display()))?;
     if let Some(t) = &tuning {
         let path = req.out.join("loop_tuning.md");
-        crate::observations::write_file_atomic(&path, tuning_markdown(t).as_bytes())
+        crate::formats::write_file_atomic(&path, tuning_markdown(t).as_bytes())
             .with_context(|| format!("writing {}", path.display()))?;
         written.files.push(path);
     }
@@ -321,14 +322,15 @@ pub fn plant_design(name: &str, spec: Option<&Path>) -> anyhow::Result<PlantDesi
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let site = Site::load(&args.data.site)?;
+    let (site, site_file) = load_site(&args.data.site)?;
     let artifact = Arc::new(load(&args.artifact)?.into_inner());
     let wide = match &args.artifact_wide {
         Some(p) => Some(Arc::new(load(p)?.into_inner())),
         None => None,
     };
-    let (observations, forecasts) = site_inputs(
+    let data = site_inputs(
         &site,
+        site_file,
         args.data.observations.as_deref(),
         args.data.forecasts.as_deref(),
         args.data.work.as_deref(),
@@ -337,7 +339,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // An artifact with a post-processing plans with the post-processed
     // forecast: apply it to the provider's archive, as the controller does.
     let work = work_dir(&site, args.data.work.as_deref());
-    let forecasts = artifact_forecasts(&artifact, &site, &observations, &forecasts, &work)?;
+    let forecasts = artifact_forecasts(&artifact, &site, &data, &work)?;
     if let Some(w) = &wide {
         if w.post_processing != artifact.post_processing {
             anyhow::bail!("--artifact-wide has another post-processing than --artifact: the strategies would plan with different forecasts");
@@ -375,7 +377,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     hourly_defaults(&mut config, &args.strategies);
     let req = EvalRequest {
         site: &site,
-        observations: &observations,
+        observations: &data.observations,
         forecasts: &forecasts,
         season: match args.season {
             SeasonArg::Eval => site.eval,

@@ -3,7 +3,7 @@
 //! disturbance → θ by the order-statistic rule → model, Kalman gain and RMPC
 //! σ → one [`Artifact`] (ARCHITECTURE §4, §6).
 //!
-//! Deterministic: the same input files, options and seed give the same
+//! Deterministic: the same inputs, options and seed give the same
 //! artifact, bit for bit (no wall clock, no thread-dependent sums, no hash
 //! maps in anything that reaches the payload).
 //!
@@ -18,22 +18,19 @@ pub use options::{FitError, FitInputs, FitOptions, PostProcessed};
 
 use regimes::fit_regimes;
 pub use regimes::{regime_set_name, regimes_of};
-use std::path::{Path, PathBuf};
 
 use ddrmpc_online::artifact::{
-    Artifact, ClearSkySet, Cost, InputFile, PrefixSet, Provenance, RegimeSet, Sets, SiteInfo, SolarRegimes, StateLimit,
-    SvcSet, FORMAT_VERSION,
+    Artifact, ClearSkySet, Cost, PrefixSet, Provenance, RegimeSet, Sets, SiteInfo, SolarRegimes, StateLimit, SvcSet,
+    FORMAT_VERSION,
 };
-use ddrmpc_online::encoding::{hex, sha256};
 use ddrmpc_online::mos::PostProcessing;
 use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::solar::{solar_regime, SolarRegime};
 use ddrmpc_online::time::{civil_from_unix, format_utc};
 
 use crate::calibrate::{self, CalibrationDesign, Split};
-use crate::discretize::greenhouse_model;
+use crate::discretize::greenhouse_model_of;
 use crate::kalman::steady_state_estimator;
-use crate::observations::read_observations_csv;
 use crate::rc::NodeResolution;
 use crate::samples::ErrorSamples;
 use crate::site::{Season, Site};
@@ -209,18 +206,6 @@ fn column_std(w: &[Vec<f64>], rows: &[usize], what: &str) -> Result<Vec<f64>, Fi
         .collect()
 }
 
-fn input_file(path: &Path) -> Result<InputFile, FitError> {
-    let bytes = std::fs::read(path).map_err(|source| FitError::Hash {
-        path: path.display().to_string(),
-        source,
-    })?;
-    Ok(InputFile {
-        path: path.display().to_string(),
-        sha256: hex(&sha256(&bytes)),
-        bytes: bytes.len() as u64,
-    })
-}
-
 /// `YYYY-MM-DD` of an instant in local standard time (UTC + `offset_h`).
 fn date_local(t_utc: i64, offset_h: i32) -> String {
     let c = civil_from_unix(t_utc + offset_h as i64 * 3600);
@@ -234,8 +219,8 @@ fn season_text(s: &Season) -> String {
 /// The training season's error samples (the same call the audit makes).
 pub fn training_samples(site: &Site, inputs: &FitInputs, horizon: usize) -> Result<ErrorSamples, FitError> {
     Ok(crate::history::training_samples(
-        &inputs.observations,
-        &inputs.forecasts,
+        &inputs.observations.rows,
+        inputs.forecasts,
         site,
         horizon,
     )?)
@@ -255,106 +240,87 @@ fn check_held_out(pp: &PostProcessing, hours: &[i64], split: &Split) -> Result<(
     }
 }
 
-/// Run the whole fit. See the module docs.
-pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitted, FitError> {
-    options.check()?;
-    let h = options.horizon;
-    let samples = training_samples(site, inputs, h)?;
+/// The sets of a fit and their figures.
+struct FittedSets {
+    sets: Sets,
+    ambient: SetSummary,
+    solar: SetSummary,
+    solar_clear_sky: SetSummary,
+    regimes: Vec<RegimeSummary>,
+}
+
+/// Every set on the training rows of `split`, calibrated on its calibration rows.
+fn fit_sets(site: &Site, samples: &ErrorSamples, split: &Split, options: &FitOptions) -> Result<FittedSets, FitError> {
     let hours = &samples.decision_hours_utc;
-    let split = calibrate::split(hours, options.calibration, h, options.max_train, options.seed)?;
-    if let Some(pp) = &inputs.post_processing {
-        check_held_out(&pp.model, hours, &split)?;
-    }
-    let (ambient, ambient_summary) = fit_set("ambient", &samples.ambient, hours, &split, options)?;
-    let (solar, solar_summary) = fit_set("solar", &samples.solar, hours, &split, options)?;
+    let (ambient, ambient_summary) = fit_set("ambient", &samples.ambient, hours, split, options)?;
+    let (solar, solar_summary) = fit_set("solar", &samples.solar, hours, split, options)?;
     let floor = options.clear_sky_floor_w_m2;
     let r = clear_sky_units(&samples.solar, hours, site.latitude_deg, site.longitude_deg, floor);
-    let (cs_set, cs_summary) = fit_set("solar (clear-sky units)", &r, hours, &split, options)?;
+    let (cs_set, cs_summary) = fit_set("solar (clear-sky units)", &r, hours, split, options)?;
     let solar_clear_sky = ClearSkySet {
         floor_w_m2: floor,
         scale: column_std(&r, &split.train, "solar (clear-sky units)")?,
         set: cs_set,
     };
-
-    let (solar_regimes, regime_summaries) = if options.regimes {
-        let (r, s) = fit_regimes(site, &samples, &r, options)?;
+    let (solar_regimes, regimes) = if options.regimes {
+        let (r, s) = fit_regimes(site, samples, &r, options)?;
         (Some(r), s)
     } else {
         (None, Vec::new())
     };
+    Ok(FittedSets {
+        sets: Sets {
+            ambient,
+            solar,
+            solar_clear_sky: Some(solar_clear_sky),
+            solar_regimes,
+        },
+        ambient: ambient_summary,
+        solar: solar_summary,
+        solar_clear_sky: cs_summary,
+        regimes,
+    })
+}
 
-    let gm = greenhouse_model(&inputs.spec, NodeResolution::PerElement)?;
-    let node_limit = water_limit(&gm.spec, &gm.discrete);
-    let model = gm.discrete;
-    let u_max_w = gm.spec.heater.max_power_w;
-    let estimator = steady_state_estimator(&model, &options.noise)?;
-    let mut rmpc_sigma = column_std(&samples.ambient, &split.train, "ambient")?;
-    rmpc_sigma.extend(column_std(&samples.solar, &split.train, "solar")?);
-
-    let created_at_utc = match options.created_at_utc {
-        Some(t) => t,
-        None => read_observations_csv(&inputs.observations)?
-            .last()
-            .map_or(site.train.end_utc, |r| r.time_utc),
-    };
-    let mut files: Vec<PathBuf> = vec![site.path.clone(), inputs.spec.clone()];
-    files.extend(site.weather.files.iter().cloned());
-    if let Some(irr) = &site.irradiance {
-        files.extend(irr.files.iter().cloned());
-    }
-    files.push(inputs.observations.clone());
-    if let Some(pp) = &inputs.post_processing {
-        files.push(pp.provider_forecasts.clone());
-    }
-    files.push(inputs.forecasts.clone());
-    let inputs_recorded = files
-        .iter()
-        .map(|p| input_file(p.as_path()))
-        .collect::<Result<Vec<_>, _>>()?;
+/// The fit's settings as the provenance records them.
+fn settings(site: &Site, options: &FitOptions, n_samples: usize) -> Vec<(String, String)> {
     let design = match options.calibration {
         CalibrationDesign::Fixed(n) => format!("fixed {n}"),
         CalibrationDesign::Daily => "daily (25 h stride)".to_string(),
     };
-    let mut settings: Vec<(String, String)> = vec![
-        ("nu".into(), options.nu.to_string()),
-        ("max_train".into(), options.max_train.to_string()),
-        ("calibration".into(), design),
-        ("epsilon".into(), options.epsilon.to_string()),
-        ("beta".into(), options.beta.to_string()),
-        ("horizon_h".into(), h.to_string()),
-        ("train_season_utc".into(), season_text(&site.train)),
-        ("eval_season_utc".into(), season_text(&site.eval)),
-        ("season_samples".into(), samples.len().to_string()),
-        ("smo_tol".into(), options.smo.tol.to_string()),
-        ("eigenvalue_floor".into(), svc::wgik::EIGENVALUE_FLOOR.to_string()),
-        ("wgik_offset_margin".into(), svc::wgik::OFFSET_MARGIN.to_string()),
-        ("alpha_tol".into(), svc::ALPHA_TOL.to_string()),
-        ("node_resolution".into(), "per-element".into()),
-        ("clear_sky_floor_w_m2".into(), floor.to_string()),
-        (
-            "solar_regimes".into(),
-            if options.regimes {
-                format!(
-                    "on (clear index >= {}, at least {} training samples per regime)",
-                    options.regime_clear_index_min, options.regime_min_train
-                )
-            } else {
-                "off".into()
-            },
-        ),
-        (
-            "kalman_process_std_air_k".into(),
-            options.noise.process_std_air_k.to_string(),
-        ),
-        (
-            "kalman_process_std_other_k".into(),
-            options.noise.process_std_other_k.to_string(),
-        ),
-        (
-            "kalman_measurement_std_k".into(),
-            options.noise.measurement_std_k.to_string(),
-        ),
-    ];
+    let regimes = if options.regimes {
+        format!(
+            "on (clear index >= {}, at least {} training samples per regime)",
+            options.regime_clear_index_min, options.regime_min_train
+        )
+    } else {
+        "off".into()
+    };
+    let noise = &options.noise;
+    let mut settings: Vec<(String, String)> = [
+        ("nu", options.nu.to_string()),
+        ("max_train", options.max_train.to_string()),
+        ("calibration", design),
+        ("epsilon", options.epsilon.to_string()),
+        ("beta", options.beta.to_string()),
+        ("horizon_h", options.horizon.to_string()),
+        ("train_season_utc", season_text(&site.train)),
+        ("eval_season_utc", season_text(&site.eval)),
+        ("season_samples", n_samples.to_string()),
+        ("smo_tol", options.smo.tol.to_string()),
+        ("eigenvalue_floor", svc::wgik::EIGENVALUE_FLOOR.to_string()),
+        ("wgik_offset_margin", svc::wgik::OFFSET_MARGIN.to_string()),
+        ("alpha_tol", svc::ALPHA_TOL.to_string()),
+        ("node_resolution", "per-element".into()),
+        ("clear_sky_floor_w_m2", options.clear_sky_floor_w_m2.to_string()),
+        ("solar_regimes", regimes),
+        ("kalman_process_std_air_k", noise.process_std_air_k.to_string()),
+        ("kalman_process_std_other_k", noise.process_std_other_k.to_string()),
+        ("kalman_measurement_std_k", noise.measurement_std_k.to_string()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
     if options.history.is_some() || site.train_spans != [site.train] {
         // A rolling fit (ARCHITECTURE §3.6): the spans it learned from.
         settings.push(("train_spans_utc".into(), crate::history::spans_text(&site.train_spans)));
@@ -362,6 +328,60 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
             settings.push(("history_rule".into(), rule.to_string()));
         }
     }
+    settings
+}
+
+/// Where the artifact came from: the tool, its inputs' records, the seasons and settings.
+fn provenance(site: &Site, inputs: &FitInputs, options: &FitOptions, n_samples: usize) -> Provenance {
+    let created_at_utc = match options.created_at_utc {
+        Some(t) => t,
+        None => inputs
+            .observations
+            .rows
+            .last()
+            .map_or(site.train.end_utc, |r| r.time_utc),
+    };
+    let mut files = vec![inputs.site_file, &inputs.spec.file];
+    files.extend(inputs.weather_files);
+    files.push(&inputs.observations.file);
+    if let Some(pp) = inputs.post_processing {
+        files.push(&pp.provider_forecasts);
+    }
+    files.push(&inputs.forecasts.file);
+    Provenance {
+        tool: "ddrmpc-train fit".into(),
+        tool_version: env!("CARGO_PKG_VERSION").into(),
+        created_at_utc: format_utc(created_at_utc),
+        site_file: site.path.display().to_string(),
+        inputs: files.iter().map(|f| f.input_file()).collect(),
+        train_season: [
+            date_local(site.train.start_utc, site.utc_offset_h),
+            date_local(site.train.end_utc - 1, site.utc_offset_h),
+        ],
+        seed: options.seed,
+        settings: settings(site, options, n_samples),
+    }
+}
+
+/// Run the whole fit. See the module docs.
+pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitted, FitError> {
+    options.check()?;
+    let h = options.horizon;
+    let samples = training_samples(site, inputs, h)?;
+    let hours = &samples.decision_hours_utc;
+    let split = calibrate::split(hours, options.calibration, h, options.max_train, options.seed)?;
+    if let Some(pp) = inputs.post_processing {
+        check_held_out(&pp.model, hours, &split)?;
+    }
+    let fitted = fit_sets(site, &samples, &split, options)?;
+
+    let gm = greenhouse_model_of(inputs.spec, NodeResolution::PerElement)?;
+    let node_limit = water_limit(&gm.spec, &gm.discrete);
+    let model = gm.discrete;
+    let u_max_w = gm.spec.heater.max_power_w;
+    let estimator = steady_state_estimator(&model, &options.noise)?;
+    let mut rmpc_sigma = column_std(&samples.ambient, &split.train, "ambient")?;
+    rmpc_sigma.extend(column_std(&samples.solar, &split.train, "solar")?);
     let dt_s = model.dt_s;
     let artifact = Artifact {
         format_version: FORMAT_VERSION,
@@ -382,38 +402,21 @@ pub fn fit(site: &Site, inputs: &FitInputs, options: &FitOptions) -> Result<Fitt
         cost: Cost {
             penalty_kwh_per_k: 1e3 * (u_max_w / 1e3) * (dt_s / 3600.0),
         },
-        sets: Sets {
-            ambient,
-            solar,
-            solar_clear_sky: Some(solar_clear_sky),
-            solar_regimes,
-        },
+        sets: fitted.sets,
         rmpc_sigma,
         estimator,
-        post_processing: inputs.post_processing.as_ref().map(|p| p.model.clone()),
+        post_processing: inputs.post_processing.map(|p| p.model.clone()),
         model_residual: None,
         node_limit,
-        provenance: Provenance {
-            tool: "ddrmpc-train fit".into(),
-            tool_version: env!("CARGO_PKG_VERSION").into(),
-            created_at_utc: format_utc(created_at_utc),
-            site_file: site.path.display().to_string(),
-            inputs: inputs_recorded,
-            train_season: [
-                date_local(site.train.start_utc, site.utc_offset_h),
-                date_local(site.train.end_utc - 1, site.utc_offset_h),
-            ],
-            seed: options.seed,
-            settings,
-        },
+        provenance: provenance(site, inputs, options, samples.len()),
     };
     Ok(Fitted {
         artifact,
         samples: samples.len(),
-        ambient: ambient_summary,
-        solar: solar_summary,
-        solar_clear_sky: cs_summary,
-        regimes: regime_summaries,
+        ambient: fitted.ambient,
+        solar: fitted.solar,
+        solar_clear_sky: fitted.solar_clear_sky,
+        regimes: fitted.regimes,
     })
 }
 

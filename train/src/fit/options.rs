@@ -1,15 +1,15 @@
 //! What a fit takes (its options, validated by [`FitOptions::check`], and
-//! its input files) and why it can fail.
-
-use std::path::PathBuf;
+//! its inputs in memory) and why it can fail.
 
 use ddrmpc_online::mos::PostProcessing;
 
 use crate::calibrate::{self, CalibrationDesign, CalibrationError};
 use crate::discretize::ModelError;
+use crate::formats::{FileRecord, ForecastArchive, Observations};
 use crate::kalman::{KalmanError, NoiseAssumptions};
-use crate::observations::ObservationsError;
+use crate::mos::MosOptions;
 use crate::samples::SamplesError;
+use crate::spec::SpecFile;
 use crate::svc::{SmoSettings, SvcError};
 
 /// Options of a fit, validated by [`FitOptions::check`].
@@ -83,24 +83,30 @@ impl Default for FitOptions {
     }
 }
 
-/// The files a fit reads.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FitInputs {
-    pub observations: PathBuf,
+/// What a fit reads, in memory, each with the record of its file (the
+/// artifact's provenance lists them: the site file, the spec, the weather
+/// files, the observations, the provider's archive when post-processed, the
+/// archive the sets are about).
+#[derive(Debug, Clone, Copy)]
+pub struct FitInputs<'a> {
+    pub site_file: &'a FileRecord,
+    /// The raw weather and irradiance files the observations were imported from.
+    pub weather_files: &'a [FileRecord],
+    pub observations: &'a Observations,
     /// The archive whose errors the sets are fitted on: the provider's, or
     /// the post-processed one of `post_processing`.
-    pub forecasts: PathBuf,
-    pub spec: PathBuf,
+    pub forecasts: &'a ForecastArchive,
+    pub spec: &'a SpecFile,
     /// The post-processing `forecasts` was made with (carried into the
     /// artifact), and the provider's archive it was applied to.
-    pub post_processing: Option<PostProcessed>,
+    pub post_processing: Option<&'a PostProcessed>,
 }
 
 /// A post-processing and the provider archive it was fitted on and applied to.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PostProcessed {
     pub model: PostProcessing,
-    pub provider_forecasts: PathBuf,
+    pub provider_forecasts: FileRecord,
 }
 
 /// Why a fit failed.
@@ -112,16 +118,8 @@ pub enum FitError {
         value: String,
         why: &'static str,
     },
-    #[error("cannot read {path} to record its SHA-256")]
-    Hash {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
     #[error("error samples of the training season")]
     Samples(#[from] SamplesError),
-    #[error("reading the observations")]
-    Observations(#[from] ObservationsError),
     #[error("calibration")]
     Calibration(#[from] CalibrationError),
     #[error("fitting the {set} set")]
@@ -143,6 +141,21 @@ pub enum FitError {
 }
 
 impl FitOptions {
+    /// The post-processing options that hold out the calibration hours of
+    /// a fit with these options (and of the daily design with the same seed).
+    pub fn mos_options(&self) -> MosOptions {
+        MosOptions {
+            horizon: self.horizon,
+            floor_w_m2: self.clear_sky_floor_w_m2,
+            n_calib: match self.calibration {
+                CalibrationDesign::Fixed(n) => n,
+                CalibrationDesign::Daily => MosOptions::default().n_calib,
+            },
+            max_train: self.max_train,
+            seed: self.seed,
+        }
+    }
+
     pub fn check(&self) -> Result<(), FitError> {
         let bad = |name, value: String, why| Err(FitError::BadOption { name, value, why });
         if !(self.nu > 0.0 && self.nu <= 1.0) {

@@ -1,5 +1,5 @@
 //! Raw weather files → the hourly UTC observation rows of
-//! [`crate::observations`] (ARCHITECTURE §3.1).
+//! [`crate::formats::observations`] (ARCHITECTURE §3.1).
 //!
 //! Each format reader ([`isd_lite`], [`lcd`], [`nsrdb`]) turns one file into
 //! timestamped readings, refusing anything malformed with an error that names
@@ -21,7 +21,7 @@ use ddrmpc_online::time::HOUR_S;
 use serde::Serialize;
 use thiserror::Error;
 
-use crate::observations::ObservationRow;
+use crate::formats::{FileRecord, ObservationRow};
 use crate::site::{IrradianceFormat, Season, Site, WeatherFormat};
 
 #[doc(hidden)]
@@ -133,13 +133,20 @@ pub struct HourlyIrradiance {
     pub longitude_deg: f64,
 }
 
-/// Import every season of `site` from its raw files.
-pub fn import_site(site: &Site, options: ImportOptions) -> Result<(Vec<ObservationRow>, ImportReport), ImportError> {
+/// Import every season of `site` from its raw files, each read once: the
+/// observation rows, the report, and the record of each raw file (weather,
+/// then irradiance, in the site's order).
+pub fn import_site(
+    site: &Site,
+    options: ImportOptions,
+) -> Result<(Vec<ObservationRow>, ImportReport, Vec<FileRecord>), ImportError> {
     let mut per_file = Vec::new();
+    let mut records = Vec::new();
     for path in &site.weather.files {
+        let text = read_recorded(path, &mut records)?;
         let r = match site.weather.format {
-            WeatherFormat::IsdLite => isd_lite::read_isd_lite(path)?,
-            WeatherFormat::Lcd => lcd::read_lcd(path, site.utc_offset_h, site.weather.temperature_unit)
+            WeatherFormat::IsdLite => isd_lite::parse_isd_lite(path, &text)?,
+            WeatherFormat::Lcd => lcd::parse_lcd(path, &text, site.utc_offset_h, site.weather.temperature_unit)
                 .map_err(|e| option_context(e, site))?,
         };
         per_file.push((path.clone(), r));
@@ -149,8 +156,9 @@ pub fn import_site(site: &Site, options: ImportOptions) -> Result<(Vec<Observati
         Some(src) => {
             let mut half_hours = Vec::new();
             for path in &src.files {
+                let text = read_recorded(path, &mut records)?;
                 match src.format {
-                    IrradianceFormat::Nsrdb => half_hours.extend(nsrdb::read_nsrdb(path)?.records),
+                    IrradianceFormat::Nsrdb => half_hours.extend(nsrdb::parse_nsrdb(path, &text)?.records),
                 }
             }
             Some(HourlyIrradiance {
@@ -174,7 +182,7 @@ pub fn import_site(site: &Site, options: ImportOptions) -> Result<(Vec<Observati
             gaps: report.long_gaps.clone(),
         });
     }
-    Ok((rows, report))
+    Ok((rows, report, records))
 }
 
 fn option_context(e: ImportError, site: &Site) -> ImportError {
@@ -360,14 +368,32 @@ pub fn assemble(
     Ok((rows, report))
 }
 
+/// Read a file once as text (see [`decode_text`]) and push its record.
+fn read_recorded(path: &Path, records: &mut Vec<FileRecord>) -> Result<String, ImportError> {
+    let bytes = std::fs::read(path).map_err(|source| ImportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    records.push(FileRecord::of(path, &bytes));
+    decode_text(path, bytes)
+}
+
 /// Read a file's bytes as text, gunzipping when it starts with the gzip magic.
 pub(crate) fn read_text(path: &Path) -> Result<String, ImportError> {
+    let bytes = std::fs::read(path).map_err(|source| ImportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    decode_text(path, bytes)
+}
+
+/// A file's bytes as text, gunzipped when they start with the gzip magic.
+fn decode_text(path: &Path, bytes: Vec<u8>) -> Result<String, ImportError> {
     use std::io::Read;
     let io = |source| ImportError::Io {
         path: path.to_path_buf(),
         source,
     };
-    let bytes = std::fs::read(path).map_err(io)?;
     let bytes = if bytes.starts_with(&[0x1f, 0x8b]) {
         let mut out = Vec::new();
         flate2::read::MultiGzDecoder::new(&bytes[..])

@@ -3,6 +3,7 @@
 //! design and its ±H window).
 
 use super::*;
+use crate::calibrate::CalibrationDesign;
 
 /// One decision hour as the post-processing sees it.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,5 +1,5 @@
 //! Fitting the post-processing of the provider's forecast (model output
-//! statistics, ARCHITECTURE §3.5) and writing the post-processed archive.
+//! statistics, ARCHITECTURE §3.5) and the post-processed archive it gives.
 //!
 //! What is fitted: per lead k and per variable, ordinary least squares of
 //! the observed value of hour t + k on the regressors of
@@ -24,22 +24,20 @@
 
 use std::collections::HashMap;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use ddrmpc_online::mos::{
     clear_sky_of_hour, solar_regressors, temp_regressors, Measured, PostProcessing, SolarFeature, SolarLead,
     TempFeature,
 };
 use ddrmpc_online::solar::ghi_from_cloud_w_m2;
-use ddrmpc_online::time::{format_utc, HOUR_S};
+use ddrmpc_online::time::HOUR_S;
 use faer::prelude::*;
 use faer::Mat;
 
-use crate::calibrate::{self, CalibrationDesign, CalibrationError};
-use crate::fit::FitOptions;
-use crate::observations::{read_observations_csv, write_file_atomic, ObservationRow, ObservationsError};
+use crate::calibrate::{self, CalibrationError};
+use crate::formats::{ArchiveRow, ForecastArchive, FormatError, ObservationRow};
 use crate::samples::SamplesError;
-use crate::simulate::data::{read_forecast_archive, ArchiveRow, DataError};
 use crate::site::{Season, Site};
 
 /// Header of a post-processed archive: the long format with irradiance.
@@ -48,13 +46,13 @@ mod issues;
 mod least_squares;
 mod report;
 
-pub use archive::{archive_csv, post_processed_rows, write_post_processed_archive};
+pub use archive::{post_processed_archive, post_processed_rows};
 use issues::near_held_out;
 pub use issues::{held_out_hours, issues, Issue};
 use least_squares::{designs, Design, InFit, ToDesigns, Variable};
 pub use report::{CandidateScore, MosReport};
 
-pub const POST_PROCESSED_HEADER: &str = "issue_time_utc,valid_time_utc,temp_c,cloud_okta,ghi_w_m2";
+pub use crate::formats::archive::POST_PROCESSED_HEADER;
 /// File name of the post-processed archive in a work directory.
 pub const POST_PROCESSED_FILE: &str = "forecasts-mos.csv";
 
@@ -103,9 +101,7 @@ pub const SOLAR_CANDIDATES: [(&str, &[SolarFeature]); 3] = [
 #[derive(Debug, thiserror::Error)]
 pub enum MosError {
     #[error(transparent)]
-    Observations(#[from] ObservationsError),
-    #[error(transparent)]
-    Archive(#[from] DataError),
+    Format(#[from] FormatError),
     #[error("training-season error samples: {0}")]
     Samples(#[from] SamplesError),
     #[error("calibration hours to hold out: {0}")]
@@ -118,8 +114,6 @@ pub enum MosError {
         p: usize,
         season: String,
     },
-    #[error("cannot write {path}: {source}")]
-    Write { path: PathBuf, source: std::io::Error },
     #[error("fitting the post-processing of {provider}: {source}")]
     Fit { provider: PathBuf, source: Box<MosError> },
 }
@@ -134,23 +128,6 @@ pub struct MosOptions {
     pub n_calib: usize,
     pub max_train: usize,
     pub seed: u64,
-}
-
-impl MosOptions {
-    /// The options that hold out the calibration hours of a fit with `o`
-    /// (and of the daily design with the same seed).
-    pub fn for_fit(o: &FitOptions) -> MosOptions {
-        MosOptions {
-            horizon: o.horizon,
-            floor_w_m2: o.clear_sky_floor_w_m2,
-            n_calib: match o.calibration {
-                CalibrationDesign::Fixed(n) => n,
-                CalibrationDesign::Daily => MosOptions::default().n_calib,
-            },
-            max_train: o.max_train,
-            seed: o.seed,
-        }
-    }
 }
 
 impl Default for MosOptions {
@@ -309,72 +286,52 @@ pub fn fit_post_processing(
     Ok((pp, report))
 }
 
-/// A fitted post-processing and the archive it wrote.
+/// A fitted post-processing and the archive it gives.
 #[derive(Debug, Clone)]
 pub struct PostProcessedSite {
     pub model: PostProcessing,
     pub report: MosReport,
-    /// The post-processed archive ([`POST_PROCESSED_FILE`] in the work directory).
-    pub forecasts_path: PathBuf,
+    /// The post-processed archive of every issue, as its file's bytes
+    /// ([`POST_PROCESSED_FILE`]); the caller writes it or keeps it in memory.
+    pub archive_csv: Vec<u8>,
 }
 
 /// Fit the post-processing for `site` on its training season from the
-/// observation file and the provider's archive, and write the
-/// post-processed archive of every hour into `work`.
-pub fn prepare_post_processing(
-    site: &Site,
-    observations: &Path,
-    provider: &Path,
-    work: &Path,
-    options: &MosOptions,
-) -> Result<PostProcessedSite, MosError> {
-    let location = (site.latitude_deg, site.longitude_deg);
-    let train = crate::history::training_samples(observations, provider, site, options.horizon)?;
-    let held_out = held_out_hours(&train.decision_hours_utc, options)?;
-    let rows = read_observations_csv(observations)?;
-    let archive = read_forecast_archive(provider)?;
-    let all = issues(&rows, &archive, location, options.horizon);
-    let (model, report) = fit_post_processing(&all, &site.train_spans, &held_out, location, options)?;
-    let forecasts_path = work.join(POST_PROCESSED_FILE);
-    let text = archive_csv(&post_processed_rows(&model, &all, location));
-    write_file_atomic(&forecasts_path, text.as_bytes()).map_err(|source| MosError::Write {
-        path: forecasts_path.clone(),
-        source,
-    })?;
-    Ok(PostProcessedSite {
-        model,
-        report,
-        forecasts_path,
-    })
-}
-
-/// Fit the post-processing on the site's training season, holding out the
-/// calibration hours a fit with `options` will draw, and write the
-/// post-processed archive into `work` (created if missing).
+/// observations and the provider's archive, holding out the calibration
+/// hours a fit with the same seed will draw (`options`), and the
+/// post-processed archive of every issue.
 pub fn post_process(
     site: &Site,
-    observations: &Path,
-    provider: &Path,
-    work: &Path,
-    options: &FitOptions,
+    observations: &[ObservationRow],
+    provider: &ForecastArchive,
+    options: &MosOptions,
 ) -> Result<PostProcessedSite, MosError> {
     let run = || {
-        std::fs::create_dir_all(work).map_err(|source| MosError::Write {
-            path: work.to_path_buf(),
-            source,
-        })?;
-        prepare_post_processing(site, observations, provider, work, &MosOptions::for_fit(options))
+        let location = (site.latitude_deg, site.longitude_deg);
+        let train = crate::history::training_samples(observations, provider, site, options.horizon)?;
+        let held_out = held_out_hours(&train.decision_hours_utc, options)?;
+        let all = issues(observations, &provider.rows, location, options.horizon);
+        let (model, report) = fit_post_processing(&all, &site.train_spans, &held_out, location, options)?;
+        let archive_csv = crate::formats::archive::archive_csv(
+            &post_processed_rows(&model, &all, location),
+            crate::formats::archive::Numbers::Exact,
+        );
+        Ok(PostProcessedSite {
+            model,
+            report,
+            archive_csv,
+        })
     };
     run().map_err(|e| MosError::Fit {
-        provider: provider.to_path_buf(),
+        provider: provider.path().to_path_buf(),
         source: Box::new(e),
     })
 }
 
 #[cfg(test)]
 mod tests {
-    use super::archive::exact;
     use super::*;
+    use crate::formats::archive::format_exact as exact;
 
     #[test]
     fn least_squares_recovers_exact_coefficients() {

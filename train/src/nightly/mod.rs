@@ -25,26 +25,26 @@
 //! previous night's artifact (the first nights: the frozen artifact fitted
 //! on the site file's training season), and the report says so.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-use anyhow::Context;
 use ddrmpc_online::artifact::{Artifact, SvcSet};
 use ddrmpc_online::time::{format_utc, HOUR_S};
 use serde::Serialize;
 
 use crate::calibrate::CalibrationDesign;
-use crate::fit::{clear_sky_units, fit, FitInputs, FitOptions, PostProcessed};
-use crate::history::{rolling_site, HistoryRule};
-use crate::import::LongGap;
-use crate::mos::post_process;
-use crate::observations::ObservationRow;
-use crate::samples::error_samples;
-use crate::simulate::data::{eval_weather, read_forecast_archive, ArchiveRow, EvalWeather, Location};
+use crate::fit::{clear_sky_units, FitOptions};
+use crate::formats::{ArchiveRow, ForecastArchive, FormatError};
+use crate::history::{rolling_site, HistoryError, HistoryRule};
+use crate::mos::post_processed_archive;
+use crate::pipeline::{fit_sequence, Forecaster, PipelineError, Sequence, SiteData};
+use crate::samples::{error_samples, SamplesError};
+use crate::simulate::data::{eval_weather, DataError, EvalWeather, Location};
 use crate::simulate::strategies::{strategies, Strategy, StrategyError};
 use crate::site::{Season, Site};
+use crate::spec::SpecFile;
 
 mod aci;
 pub mod report;
@@ -59,8 +59,8 @@ pub struct NightlyOptions {
     pub rule: HistoryRule,
     /// Adaptive rules replayed over the nights (each one more strategy variant).
     pub aci: Vec<Aci>,
-    /// Post-process the forecast each night (else the provider's archive).
-    pub post_process: bool,
+    /// The forecast each night learns on and plans with.
+    pub forecaster: Forecaster,
     pub threads: usize,
 }
 
@@ -110,16 +110,35 @@ pub fn history_import(site: &Site, rule: &HistoryRule, nights: &[(i64, usize)], 
     Season::merge(spans)
 }
 
-/// The inputs every night shares.
+/// Why the nightly evaluation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum NightlyError {
+    #[error(transparent)]
+    History(#[from] HistoryError),
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+    #[error("the day's error samples")]
+    Samples(#[source] SamplesError),
+    #[error(transparent)]
+    Weather(#[from] DataError),
+    #[error(transparent)]
+    Format(#[from] FormatError),
+    #[error("night {night}")]
+    Night {
+        night: String,
+        #[source]
+        source: Box<NightlyError>,
+    },
+}
+
+/// The inputs every night shares: the site's data read once for the season.
 pub struct NightlyInputs<'a> {
     pub site: &'a Site,
-    pub observations: &'a Path,
-    pub observation_rows: &'a [ObservationRow],
-    pub provider_forecasts: &'a Path,
-    pub spec: &'a Path,
-    pub gaps: &'a [LongGap],
+    pub data: &'a SiteData,
+    pub spec: &'a SpecFile,
     pub options: &'a FitOptions,
-    /// Where each night's post-processed archive is written (and removed).
+    /// What each night's post-processed archive is named after (nothing is
+    /// written: `<work>/night-<j>/forecasts-mos.csv` in the nights' provenance).
     pub work: &'a Path,
     /// The frozen artifacts, kept while the history is too short.
     pub frozen: (Arc<Artifact>, Arc<Artifact>),
@@ -129,50 +148,38 @@ struct Fitted {
     artifact: Arc<Artifact>,
     wide: Arc<Artifact>,
     spans: Vec<Season>,
-    forecasts: PathBuf,
+    forecasts: ForecastArchive,
 }
 
-fn fit_night(inp: &NightlyInputs, opts: &NightlyOptions, m: i64, dir: &Path) -> anyhow::Result<Fitted> {
+/// Night `m`'s fit: the fit sequence on the rolling site, both designs.
+fn fit_night(inp: &NightlyInputs, opts: &NightlyOptions, m: i64, dir: &Path) -> Result<Fitted, NightlyError> {
     let h = inp.options.horizon;
-    let site = rolling_site(inp.site, &opts.rule, m, h, inp.gaps)?;
+    let gaps = inp.data.import_report.as_ref().map_or(&[][..], |r| &r.long_gaps[..]);
+    let site = rolling_site(inp.site, &opts.rule, m, h, gaps)?;
     let options = FitOptions {
         created_at_utc: Some(m),
         history: Some(opts.rule),
         ..inp.options.clone()
     };
-    let (forecasts, post_processing) = if opts.post_process {
-        let pp = post_process(&site, inp.observations, inp.provider_forecasts, dir, &options)?;
-        (
-            pp.forecasts_path,
-            Some(PostProcessed {
-                model: pp.model,
-                provider_forecasts: inp.provider_forecasts.to_path_buf(),
-            }),
-        )
-    } else {
-        (inp.provider_forecasts.to_path_buf(), None)
+    let what = |design: &str| format!("the night {} ({design})", format_utc(m));
+    let seq = Sequence {
+        forecaster: opts.forecaster,
+        options: &options,
+        fits: &[
+            (options.calibration, what("the paper's calibration")),
+            (CalibrationDesign::Daily, what("daily calibration")),
+        ],
+        dir,
+        write: false,
     };
-    let inputs = FitInputs {
-        observations: inp.observations.to_path_buf(),
-        forecasts: forecasts.clone(),
-        spec: inp.spec.to_path_buf(),
-        post_processing,
-    };
-    let mut out = Vec::with_capacity(2);
-    for calibration in [options.calibration, CalibrationDesign::Daily] {
-        let o = FitOptions {
-            calibration,
-            ..options.clone()
-        };
-        out.push(Arc::new(fit(&site, &inputs, &o)?.artifact));
-    }
-    let wide = out.pop().expect("two fits");
-    let artifact = out.pop().expect("two fits");
+    let mut fits = fit_sequence(&site, inp.data, inp.spec, &seq)?;
+    let wide = Arc::new(fits.fitted.pop().expect("two fits").artifact);
+    let artifact = Arc::new(fits.fitted.pop().expect("two fits").artifact);
     Ok(Fitted {
         artifact,
         wide,
         spans: site.train_spans.clone(),
-        forecasts,
+        forecasts: fits.forecasts.archive,
     })
 }
 
@@ -181,13 +188,18 @@ fn relative_scores(set: &SvcSet, w: &[Vec<f64>]) -> Vec<f64> {
     w.iter().map(|u| set.score(u) / set.theta).collect()
 }
 
-fn day_scores(inp: &NightlyInputs, artifact: &Artifact, forecasts: &Path, day: Season) -> anyhow::Result<DayScores> {
+fn day_scores(
+    inp: &NightlyInputs,
+    artifact: &Artifact,
+    forecasts: &ForecastArchive,
+    day: Season,
+) -> Result<DayScores, NightlyError> {
     let h = artifact.horizon;
-    let s = match error_samples(inp.observations, forecasts, inp.site, &day, h) {
+    let s = match error_samples(&inp.data.observations.rows, forecasts, inp.site, &day, h) {
         Ok(s) => s,
         // A day at the end of the data may hold no complete sample.
-        Err(crate::samples::SamplesError::EmptySeason { .. }) => return Ok(DayScores::default()),
-        Err(e) => return Err(e).context("the day's error samples"),
+        Err(SamplesError::EmptySeason { .. }) => return Ok(DayScores::default()),
+        Err(e) => return Err(NightlyError::Samples(e)),
     };
     let mut out = DayScores {
         ambient: relative_scores(&artifact.sets.ambient, &s.ambient),
@@ -207,23 +219,19 @@ fn day_scores(inp: &NightlyInputs, artifact: &Artifact, forecasts: &Path, day: S
     Ok(out)
 }
 
-/// Retrain at every midnight of `nights` (in parallel on `opts.threads`),
-/// each night's artifacts deciding its day. `on_night(done, total)` reports progress.
-pub fn retrain_nightly(
+/// Every night's result, in night order, computed in parallel on
+/// `opts.threads`; `on_night(done, total)` reports progress.
+fn nights_in_parallel(
     inp: &NightlyInputs,
     opts: &NightlyOptions,
     nights: &[(i64, usize)],
-    mut on_night: impl FnMut(usize, usize),
-) -> anyhow::Result<Vec<Night>> {
-    let archive = read_forecast_archive(inp.provider_forecasts)?;
-    let location = Location {
-        latitude_deg: inp.site.latitude_deg,
-        longitude_deg: inp.site.longitude_deg,
-    };
+    location: Location,
+    on_night: &mut impl FnMut(usize, usize),
+) -> Vec<Result<NightResult, NightlyError>> {
+    let archive = &inp.data.provider.rows[..];
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    type Slot = Option<anyhow::Result<NightResult>>;
-    let mut slots: Vec<Slot> = (0..nights.len()).map(|_| None).collect();
+    let mut slots: Vec<Option<Result<NightResult, NightlyError>>> = (0..nights.len()).map(|_| None).collect();
     std::thread::scope(|scope| {
         let work = || {
             let mut mine = Vec::new();
@@ -232,7 +240,7 @@ pub fn retrain_nightly(
                 let Some(&(m, hours)) = nights.get(j) else {
                     break;
                 };
-                let r = one_night(inp, opts, &archive, location, j, m, hours);
+                let r = one_night(inp, opts, archive, location, j, m, hours);
                 mine.push((j, r));
                 done.fetch_add(1, Ordering::Relaxed);
             }
@@ -257,55 +265,60 @@ pub fn retrain_nightly(
         }
     });
     on_night(nights.len(), nights.len());
+    slots.into_iter().map(|s| s.expect("every night was taken")).collect()
+}
 
+/// Retrain at every midnight of `nights` (in parallel on `opts.threads`),
+/// each night's artifacts deciding its day. `on_night(done, total)` reports progress.
+pub fn retrain_nightly(
+    inp: &NightlyInputs,
+    opts: &NightlyOptions,
+    nights: &[(i64, usize)],
+    mut on_night: impl FnMut(usize, usize),
+) -> Result<Vec<Night>, NightlyError> {
+    let location = Location {
+        latitude_deg: inp.site.latitude_deg,
+        longitude_deg: inp.site.longitude_deg,
+    };
+    let results = nights_in_parallel(inp, opts, nights, location, &mut on_night);
     // In night order: a refused night keeps the previous night's artifacts.
     let mut out: Vec<Night> = Vec::with_capacity(nights.len());
     // The last night whose fit succeeded.
     let mut previous: Option<usize> = None;
-    for (j, slot) in slots.into_iter().enumerate() {
+    for (j, result) in results.into_iter().enumerate() {
         let (m, _) = nights[j];
-        let (fitted, why, fit_s, weather, scores) = slot
-            .expect("every night was taken")
-            .with_context(|| format!("night {}", format_utc(m)))?;
-        let night = match fitted {
+        let (fitted, why, fit_s, weather, scores) = result.map_err(|source| NightlyError::Night {
+            night: format_utc(m),
+            source: Box::new(source),
+        })?;
+        let (artifact, wide, spans, kept_previous) = match fitted {
             Some(f) => {
                 previous = Some(j);
-                Night {
-                    start_utc: m,
-                    artifact: f.artifact,
-                    wide: f.wide,
-                    spans: f.spans,
-                    kept_previous: None,
-                    fit_s,
-                    weather,
-                    scores,
-                }
+                (f.artifact, f.wide, f.spans, None)
             }
-            None => {
-                let (artifact, wide, spans) = match previous {
-                    Some(p) => (out[p].artifact.clone(), out[p].wide.clone(), out[p].spans.clone()),
-                    None => (inp.frozen.0.clone(), inp.frozen.1.clone(), vec![inp.site.train]),
-                };
-                Night {
-                    start_utc: m,
-                    artifact,
-                    wide,
-                    spans,
-                    kept_previous: why,
-                    fit_s,
-                    weather,
-                    scores,
-                }
-            }
+            None => match previous {
+                Some(p) => (out[p].artifact.clone(), out[p].wide.clone(), out[p].spans.clone(), why),
+                None => (inp.frozen.0.clone(), inp.frozen.1.clone(), vec![inp.site.train], why),
+            },
         };
-        out.push(night);
+        out.push(Night {
+            start_utc: m,
+            artifact,
+            wide,
+            spans,
+            kept_previous,
+            fit_s,
+            weather,
+            scores,
+        });
     }
     // Refused nights: their day is decided with the kept artifact's forecast.
     // The kept artifact's post-processing is re-applied for those days only.
+    let archive = &inp.data.provider.rows[..];
     for (night, &(m, hours)) in out.iter_mut().zip(nights) {
         if night.kept_previous.is_some() {
             let a = night.artifact.clone();
-            let (w, sc) = kept_day(inp, &a, &archive, location, m, hours)?;
+            let (w, sc) = kept_day(inp, &a, archive, location, m, hours)?;
             night.weather = w;
             night.scores = sc;
         }
@@ -322,30 +335,28 @@ fn kept_day(
     location: Location,
     m: i64,
     hours: usize,
-) -> anyhow::Result<(EvalWeather, DayScores)> {
+) -> Result<(EvalWeather, DayScores), NightlyError> {
     let day = Season {
         start_utc: m,
         end_utc: m + hours as i64 * HOUR_S,
     };
     let h = inp.options.horizon;
+    let observations = &inp.data.observations.rows;
     match &artifact.post_processing {
         None => Ok((
-            eval_weather(inp.observation_rows, archive, location, m, hours, h)?,
-            day_scores(inp, artifact, inp.provider_forecasts, day)?,
+            eval_weather(observations, archive, location, m, hours, h)?,
+            day_scores(inp, artifact, &inp.data.provider, day)?,
         )),
         Some(pp) => {
-            let path = inp.work.join(format!("kept-{m}.csv"));
-            crate::mos::write_post_processed_archive(
+            let bytes = post_processed_archive(
                 pp,
                 (location.latitude_deg, location.longitude_deg),
-                inp.observations,
-                inp.provider_forecasts,
-                &path,
-            )?;
-            let rows = read_forecast_archive(&path)?;
-            let w = eval_weather(inp.observation_rows, &rows, location, m, hours, h)?;
-            let sc = day_scores(inp, artifact, &path, day)?;
-            let _ = std::fs::remove_file(&path);
+                observations,
+                archive,
+            );
+            let kept = ForecastArchive::in_memory(&inp.work.join(format!("kept-{m}.csv")), &bytes)?;
+            let w = eval_weather(observations, &kept.rows, location, m, hours, h)?;
+            let sc = day_scores(inp, artifact, &kept, day)?;
             Ok((w, sc))
         }
     }
@@ -364,9 +375,8 @@ fn one_night(
     j: usize,
     m: i64,
     hours: usize,
-) -> anyhow::Result<NightResult> {
+) -> Result<NightResult, NightlyError> {
     let dir = inp.work.join(format!("night-{j:03}"));
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let started = Instant::now();
     let fitted = fit_night(inp, opts, m, &dir);
     let fit_s = started.elapsed().as_secs_f64();
@@ -380,24 +390,19 @@ fn one_night(
     };
     // The day's weather and error scores with this night's forecast
     // (a refused night: the frozen artifact's, replaced below by the previous night's).
+    let observations = &inp.data.observations.rows;
+    let h = inp.options.horizon;
     let (weather, scores) = match &fitted {
         Some(f) => {
-            let h = inp.options.horizon;
-            let w = if opts.post_process {
-                let rows = read_forecast_archive(&f.forecasts)?;
-                eval_weather(inp.observation_rows, &rows, location, m, hours, h)?
-            } else {
-                eval_weather(inp.observation_rows, archive, location, m, hours, h)?
-            };
+            let w = eval_weather(observations, &f.forecasts.rows, location, m, hours, h)?;
             let sc = day_scores(inp, &f.artifact, &f.forecasts, day)?;
             (w, sc)
         }
         None => (
-            eval_weather(inp.observation_rows, archive, location, m, hours, inp.options.horizon)?,
+            eval_weather(observations, archive, location, m, hours, h)?,
             DayScores::default(),
         ),
     };
-    let _ = std::fs::remove_dir_all(&dir);
     Ok((fitted, why, fit_s, weather, scores))
 }
 

@@ -8,14 +8,16 @@ use ddrmpc_online::artifact::{Artifact, ModelResidual};
 use ddrmpc_online::encoding::save;
 use ddrmpc_online::time::format_utc;
 
-use super::{prepare_site, site_inputs, work_dir, Forecaster, PipelineError};
-use crate::fit::{fit, FitInputs, FitOptions, PostProcessed, SetSummary};
+use super::{
+    fit_sequence, load_site, prepare_site, site_inputs, work_dir, Forecaster, PipelineError, Sequence, SiteData,
+};
+use crate::fit::{FitOptions, SetSummary};
+use crate::formats::{FileRecord, ForecastArchive};
 use crate::history::{rolling_site, spans_text, HistoryRule};
-use crate::identify::log::read_log;
-use crate::mos::post_process;
+use crate::identify::log::parse_log;
 use crate::residual::{fit_model_residual, ResidualOptions};
 use crate::site::Site;
-use crate::spec::GreenhouseSpec;
+use crate::spec::SpecFile;
 
 /// A site file and where its data come from: the given observation and
 /// forecast files, or imported and forecast into the work directory.
@@ -51,9 +53,10 @@ pub struct FitDone {
     pub bytes: usize,
     /// The site as trained: the rolling spans for a rolling fit.
     pub site: Site,
-    pub observations: PathBuf,
+    /// The site's data as the fit read it.
+    pub data: SiteData,
     /// The archive the sets are about (post-processed unless `Forecaster::Baseline`).
-    pub forecasts: PathBuf,
+    pub forecasts: ForecastArchive,
     pub rolling: Option<(i64, HistoryRule)>,
     /// Decision hours the sets were learned from (training and calibration).
     pub samples: usize,
@@ -68,15 +71,18 @@ pub struct FitDone {
 fn model_residual(
     artifact: &Artifact,
     path: &Path,
-    spec: &Path,
+    spec: &SpecFile,
     options: &FitOptions,
 ) -> Result<(ModelResidual, String), PipelineError> {
-    let log = read_log(path)?;
-    let bytes = std::fs::read(path).map_err(|source| PipelineError::ReadLog {
+    let read_error = |source| PipelineError::ReadLog {
         path: path.to_path_buf(),
         source,
-    })?;
-    let spec = GreenhouseSpec::load(spec)?;
+    };
+    let bytes = std::fs::read(path).map_err(read_error)?;
+    let text =
+        std::str::from_utf8(&bytes).map_err(|e| read_error(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))?;
+    let log = parse_log(path, text)?;
+    let spec = &spec.spec;
     let opts = ResidualOptions {
         epsilon: options.epsilon,
         beta: options.beta,
@@ -113,82 +119,33 @@ fn summary_line(s: &SetSummary) -> String {
     ) + &s.clarabel_rel_diff.map_or(String::new(), |d| format!("; SMO vs clarabel objective rel. diff {d:.1e}"))
 }
 
-/// Fit as `job` says and write the artifact to `job.output` atomically.
-pub fn fit_to_file(job: &FitJob) -> Result<FitDone, PipelineError> {
+/// The site as trained and its data: the site file's training season, or
+/// for a rolling fit the spans of its history rule (imported over every
+/// span, then clipped to the import's long gaps).
+fn training_site(
+    job: &FitJob,
+    site: Site,
+    site_file: FileRecord,
+    horizon: usize,
+) -> Result<(Site, SiteData), PipelineError> {
     let files = &job.files;
-    let site = Site::load(&files.site)?;
-    let rolling = job.rolling;
-    let options = FitOptions {
-        history: rolling.map(|(_, rule)| rule),
-        created_at_utc: job.options.created_at_utc.or(rolling.map(|(until, _)| until)),
-        ..job.options.clone()
+    let (obs, fc) = (files.observations.as_deref(), files.forecasts.as_deref());
+    let Some((until, rule)) = &job.rolling else {
+        let data = site_inputs(&site, site_file, obs, fc, files.work.as_deref(), horizon)?;
+        return Ok((site, data));
     };
-    options.check().map_err(PipelineError::Options)?;
-    let horizon = options.horizon;
-    let work = work_dir(&site, files.work.as_deref());
-    let (site, observations, forecasts) = match &rolling {
-        None => {
-            let (o, f) = site_inputs(
-                &site,
-                files.observations.as_deref(),
-                files.forecasts.as_deref(),
-                files.work.as_deref(),
-                horizon,
-            )?;
-            (site, o, f)
-        }
-        Some((until, rule)) => {
-            let spans = rule.spans(*until, horizon, site.train.start_utc);
-            let wide = site.with_train_spans(if spans.is_empty() { vec![site.train] } else { spans });
-            let (o, f, gaps) = match (files.observations.as_deref(), files.forecasts.as_deref()) {
-                (Some(o), Some(f)) => (o.to_path_buf(), f.to_path_buf(), Vec::new()),
-                _ => {
-                    let p = prepare_site(&wide, &work, horizon)?;
-                    (p.observations_path, p.forecasts_path, p.import_report.long_gaps)
-                }
-            };
-            (rolling_site(&site, rule, *until, horizon, &gaps)?, o, f)
-        }
+    let spans = rule.spans(*until, horizon, site.train.start_utc);
+    let wide = site.with_train_spans(if spans.is_empty() { vec![site.train] } else { spans });
+    let data = match (obs, fc) {
+        (Some(_), Some(_)) => site_inputs(&site, site_file, obs, fc, None, horizon)?,
+        _ => prepare_site(&wide, site_file, &work_dir(&site, files.work.as_deref()), horizon)?,
     };
-    let (forecasts, post_processing, post_processing_report) = match job.forecaster {
-        Forecaster::Baseline => (forecasts, None, None),
-        Forecaster::Mos => {
-            let pp = post_process(&site, &observations, &forecasts, &work, &options)?;
-            (
-                pp.forecasts_path,
-                Some(PostProcessed {
-                    model: pp.model,
-                    provider_forecasts: forecasts,
-                }),
-                Some(pp.report.render()),
-            )
-        }
-    };
-    let inputs = FitInputs {
-        observations,
-        forecasts,
-        spec: job.spec.clone(),
-        post_processing,
-    };
-    let mut fitted = fit(&site, &inputs, &options).map_err(|source| PipelineError::Fit {
-        what: match &rolling {
-            Some((until, rule)) => format!(
-                "site {} on history {rule} up to {} (spans {})",
-                files.site.display(),
-                format_utc(*until),
-                spans_text(&site.train_spans)
-            ),
-            None => format!("site {}", files.site.display()),
-        },
-        source,
-    })?;
-    let mut residual_line = None;
-    if let Some(path) = &job.model_log {
-        let (residual, line) = model_residual(&fitted.artifact, path, &inputs.spec, &options)?;
-        fitted.artifact.model_residual = Some(residual);
-        residual_line = Some(line);
-    }
-    let bytes = save(&job.output, &fitted.artifact)?;
+    let gaps = data.import_report.as_ref().map_or(&[][..], |r| &r.long_gaps[..]);
+    Ok((rolling_site(&site, rule, *until, horizon, gaps)?, data))
+}
+
+/// The summary lines of a fit: one per set, and the model residual's.
+fn summary_text(fitted: &crate::fit::Fitted, residual_line: Option<String>) -> String {
     let mut summary = String::new();
     for s in [&fitted.ambient, &fitted.solar, &fitted.solar_clear_sky] {
         summary.push_str(&summary_line(s));
@@ -205,15 +162,57 @@ pub fn fit_to_file(job: &FitJob) -> Result<FitDone, PipelineError> {
         summary.push_str(&line);
         summary.push('\n');
     }
+    summary
+}
+
+/// Fit as `job` says and write the artifact to `job.output` atomically.
+pub fn fit_to_file(job: &FitJob) -> Result<FitDone, PipelineError> {
+    let files = &job.files;
+    let (site, site_file) = load_site(&files.site)?;
+    let rolling = job.rolling;
+    let options = FitOptions {
+        history: rolling.map(|(_, rule)| rule),
+        created_at_utc: job.options.created_at_utc.or(rolling.map(|(until, _)| until)),
+        ..job.options.clone()
+    };
+    options.check().map_err(PipelineError::Options)?;
+    let work = work_dir(&site, files.work.as_deref());
+    let (site, data) = training_site(job, site, site_file, options.horizon)?;
+    let spec = SpecFile::read(&job.spec)?;
+    let what = match &rolling {
+        Some((until, rule)) => format!(
+            "site {} on history {rule} up to {} (spans {})",
+            files.site.display(),
+            format_utc(*until),
+            spans_text(&site.train_spans)
+        ),
+        None => format!("site {}", files.site.display()),
+    };
+    let seq = Sequence {
+        forecaster: job.forecaster,
+        options: &options,
+        fits: &[(options.calibration, what)],
+        dir: &work,
+        write: true,
+    };
+    let mut fits = fit_sequence(&site, &data, &spec, &seq)?;
+    let mut fitted = fits.fitted.pop().expect("one fit");
+    let mut residual_line = None;
+    if let Some(path) = &job.model_log {
+        let (residual, line) = model_residual(&fitted.artifact, path, &spec, &options)?;
+        fitted.artifact.model_residual = Some(residual);
+        residual_line = Some(line);
+    }
+    let bytes = save(&job.output, &fitted.artifact)?;
     Ok(FitDone {
         samples: fitted.samples,
+        summary: summary_text(&fitted, residual_line),
         artifact: fitted.artifact,
         bytes,
         site,
-        observations: inputs.observations,
-        forecasts: inputs.forecasts,
+        data,
+        forecasts: fits.forecasts.archive,
         rolling,
-        post_processing_report,
-        summary,
+        post_processing_report: fits.forecasts.report.map(|r| r.render()),
     })
 }

@@ -1,16 +1,18 @@
-//! The files a fit, an audit or a simulation reads: observations and the
-//! provider's archive (imported and forecast into a work directory unless
-//! given), and the archive an artifact's sets are about.
+//! What a fit, an audit or a simulation works on, in memory: the site, its
+//! observations and the provider's archive (imported and forecast into a
+//! work directory unless given as files), each with the record of its file,
+//! and the archive an artifact's sets are about.
 
 use std::path::{Path, PathBuf};
 
 use ddrmpc_online::artifact::Artifact;
 
 use super::PipelineError;
-use crate::forecast::{forecast_observations, write_forecast_csv};
+use crate::forecast::forecast_observations;
+use crate::formats::archive::{archive_csv, Numbers};
+use crate::formats::{ArchiveRow, FileRecord, ForecastArchive, Observations};
 use crate::import::{import_site, ImportOptions, ImportReport};
-use crate::mos::{write_post_processed_archive, POST_PROCESSED_FILE};
-use crate::observations::{write_observations_csv, ObservationRow};
+use crate::mos::{post_processed_archive, POST_PROCESSED_FILE};
 use crate::site::Site;
 
 /// Which forecast the sets are learned on and the controllers plan with.
@@ -23,13 +25,25 @@ pub enum Forecaster {
     Mos,
 }
 
-/// A site's observation file and baseline archive, written to a work directory.
+/// A site file, read once, and its record.
+pub fn load_site(path: &Path) -> Result<(Site, FileRecord), PipelineError> {
+    let site = Site::load(path)?;
+    let (_, record) = FileRecord::read(path)?;
+    Ok((site, record))
+}
+
+/// A site's data in memory: each file read or written once.
 #[derive(Debug, Clone)]
-pub struct PreparedSite {
-    pub observations_path: PathBuf,
-    pub forecasts_path: PathBuf,
-    pub observations: Vec<ObservationRow>,
-    pub import_report: ImportReport,
+pub struct SiteData {
+    /// The site file's record.
+    pub site_file: FileRecord,
+    /// The raw weather and irradiance files of the site, in its order.
+    pub weather_files: Vec<FileRecord>,
+    pub observations: Observations,
+    /// The provider's forecast archive.
+    pub provider: ForecastArchive,
+    /// The import's report (`None` when the observations were given as a file).
+    pub import_report: Option<ImportReport>,
 }
 
 fn create_work_dir(work: &Path) -> Result<(), PipelineError> {
@@ -39,28 +53,34 @@ fn create_work_dir(work: &Path) -> Result<(), PipelineError> {
     })
 }
 
-/// Import `site` into `work/observations.csv` and forecast it into `work/forecasts.csv`.
-pub fn prepare_site(site: &Site, work: &Path, horizon: usize) -> Result<PreparedSite, PipelineError> {
+/// Import `site` into `work/observations.csv` and forecast it into
+/// `work/forecasts.csv`; the values are what the files hold.
+pub fn prepare_site(
+    site: &Site,
+    site_file: FileRecord,
+    work: &Path,
+    horizon: usize,
+) -> Result<SiteData, PipelineError> {
     create_work_dir(work)?;
-    let (observations, import_report) =
+    let (rows, import_report, weather_files) =
         import_site(site, ImportOptions::default()).map_err(|source| PipelineError::Import {
             path: site.path.clone(),
             source,
         })?;
-    let observations_path = work.join("observations.csv");
-    write_observations_csv(&observations_path, &observations)?;
+    let observations = Observations::write(&work.join("observations.csv"), rows)?;
     let forecast_error = |source| PipelineError::Forecast {
-        path: observations_path.clone(),
+        path: observations.file.path.clone(),
         source,
     };
-    let forecasts = forecast_observations(&observations, horizon).map_err(forecast_error)?;
-    let forecasts_path = work.join("forecasts.csv");
-    write_forecast_csv(&forecasts_path, &forecasts).map_err(forecast_error)?;
-    Ok(PreparedSite {
-        observations_path,
-        forecasts_path,
+    let forecasts = forecast_observations(&observations.rows, horizon).map_err(forecast_error)?;
+    let rows: Vec<ArchiveRow> = forecasts.iter().map(ArchiveRow::from).collect();
+    let provider = ForecastArchive::write(&work.join("forecasts.csv"), &archive_csv(&rows, Numbers::Fixed4))?;
+    Ok(SiteData {
+        site_file,
+        weather_files,
         observations,
-        import_report,
+        provider,
+        import_report: Some(import_report),
     })
 }
 
@@ -75,20 +95,38 @@ pub fn work_dir(site: &Site, work: Option<&Path>) -> PathBuf {
     })
 }
 
-/// Observation and forecast files for `site`: the given ones, or imported and
-/// forecast into the work directory.
+/// The records of the site's raw weather files, each read once (a fit
+/// records them when the observations are given as a file).
+fn weather_records(site: &Site) -> Result<Vec<FileRecord>, PipelineError> {
+    let irradiance = site.irradiance.iter().flat_map(|i| i.files.iter());
+    site.weather
+        .files
+        .iter()
+        .chain(irradiance)
+        .map(|p| Ok(FileRecord::read(p)?.1))
+        .collect()
+}
+
+/// The data of `site`: the given observation and forecast files, or
+/// imported and forecast into the work directory.
 pub fn site_inputs(
     site: &Site,
+    site_file: FileRecord,
     observations: Option<&Path>,
     forecasts: Option<&Path>,
     work: Option<&Path>,
     horizon: usize,
-) -> Result<(PathBuf, PathBuf), PipelineError> {
+) -> Result<SiteData, PipelineError> {
     if let (Some(o), Some(f)) = (observations, forecasts) {
-        return Ok((o.to_path_buf(), f.to_path_buf()));
+        return Ok(SiteData {
+            site_file,
+            weather_files: weather_records(site)?,
+            observations: Observations::read(o)?,
+            provider: ForecastArchive::read(f)?,
+            import_report: None,
+        });
     }
-    let prepared = prepare_site(site, &work_dir(site, work), horizon)?;
-    Ok((prepared.observations_path, prepared.forecasts_path))
+    prepare_site(site, site_file, &work_dir(site, work), horizon)
 }
 
 /// The archive an artifact's sets are about: the provider's archive, or, for
@@ -97,25 +135,18 @@ pub fn site_inputs(
 pub fn artifact_forecasts(
     artifact: &Artifact,
     site: &Site,
-    observations: &Path,
-    provider: &Path,
+    data: &SiteData,
     work: &Path,
-) -> Result<PathBuf, PipelineError> {
+) -> Result<ForecastArchive, PipelineError> {
     let Some(pp) = &artifact.post_processing else {
-        return Ok(provider.to_path_buf());
+        return Ok(data.provider.clone());
     };
     create_work_dir(work)?;
-    let out = work.join(POST_PROCESSED_FILE);
-    write_post_processed_archive(
+    let bytes = post_processed_archive(
         pp,
         (site.latitude_deg, site.longitude_deg),
-        observations,
-        provider,
-        &out,
-    )
-    .map_err(|source| PipelineError::ApplyPostProcessing {
-        path: provider.to_path_buf(),
-        source,
-    })?;
-    Ok(out)
+        &data.observations.rows,
+        &data.provider.rows,
+    );
+    Ok(ForecastArchive::write(&work.join(POST_PROCESSED_FILE), &bytes)?)
 }

@@ -1,9 +1,13 @@
 //! The offline pipeline the commands share, as a library: a site's weather
-//! files → hourly observations and the provider's forecast archive
-//! ([`prepare_site`]), → the archive an artifact's sets are about
-//! ([`artifact_forecasts`]), → a fitted, validated artifact on file
-//! ([`fit_to_file`]). `cli/` only maps arguments onto these and prints; the
-//! benches and tests call them directly.
+//! files → hourly observations and the provider's forecast archive in
+//! memory ([`prepare_site`], [`site_inputs`]: a [`SiteData`], each file read
+//! or written once), → the fit sequence (the forecaster, then one fit per
+//! calibration design: [`fit_sequence`], the one path of `fit`, `run`,
+//! `retrain` and the nightly evaluation), → a fitted, validated artifact on
+//! file ([`fit_to_file`]); and the archive an existing artifact's sets are
+//! about ([`artifact_forecasts`]). Paths appear here and in `cli/` only: the
+//! stages take and return values. `cli/` maps arguments onto these and
+//! prints; the benches and tests call them directly.
 //!
 //! Every failure is a [`PipelineError`] naming the step and the file; the
 //! step's own error (an import, a forecast, a fit, …) is its source.
@@ -14,20 +18,22 @@ use ddrmpc_online::encoding::SaveError;
 
 use crate::fit::FitError;
 use crate::forecast::ForecastError;
+use crate::formats::FormatError;
 use crate::history::HistoryError;
 use crate::identify::log::LogError;
 use crate::import::ImportError;
 use crate::mos::MosError;
-use crate::observations::ObservationsError;
 use crate::residual::ResidualError;
 use crate::site::SiteError;
 use crate::spec::SpecError;
 
 mod fit_job;
 mod inputs;
+mod sequence;
 
 pub use fit_job::{fit_to_file, FitDone, FitJob, SiteFiles};
-pub use inputs::{artifact_forecasts, prepare_site, site_inputs, work_dir, Forecaster, PreparedSite};
+pub use inputs::{artifact_forecasts, load_site, prepare_site, site_inputs, work_dir, Forecaster, SiteData};
+pub use sequence::{fit_sequence, Fits, Sequence, TrainingForecasts};
 
 /// Why a step of the pipeline failed.
 #[derive(Debug, thiserror::Error)]
@@ -47,7 +53,7 @@ pub enum PipelineError {
         source: ImportError,
     },
     #[error(transparent)]
-    Observations(#[from] ObservationsError),
+    Format(#[from] FormatError),
     #[error("forecasting from {path}")]
     Forecast {
         path: PathBuf,
@@ -56,12 +62,6 @@ pub enum PipelineError {
     },
     #[error(transparent)]
     PostProcessing(#[from] MosError),
-    #[error("applying the artifact's post-processing to the provider's forecasts {path}")]
-    ApplyPostProcessing {
-        path: PathBuf,
-        #[source]
-        source: MosError,
-    },
     #[error(transparent)]
     History(#[from] HistoryError),
     #[error("fit options")]

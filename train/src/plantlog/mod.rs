@@ -51,9 +51,9 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::discretize::{to_mat, to_rows, zoh, DT_S};
+use crate::formats::observations::ObservationRow;
 use crate::identify::log::LogRow;
 use crate::identify::params::Param;
-use crate::observations::ObservationRow;
 use crate::rc::{NodeResolution, RcNetwork, IN_AMBIENT, IN_GROUND, IN_HEATING, IN_SOLAR};
 pub use crate::simulate::plant::sky_temp_c;
 use crate::simulate::plant::{

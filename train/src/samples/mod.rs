@@ -12,25 +12,24 @@
 //! A decision hour is kept only if every lead has a forecast and every hour
 //! t..t+H−1 is observed; valid hours may run past the season's end.
 //!
-//! Both files are read by the project's own readers, which refuse what their
-//! writers would not write and name the file, line and column of what they
-//! refuse: [`read_observations_csv`] and the forecast archive's
-//! [`parse_forecast_archive`]. On top of those, the archive must have a
+//! Both files come in as the values of their readers ([`crate::formats`]),
+//! which refuse what their writers would not write and name the file, line
+//! and column of what they refuse. On top of those, the archive must have a
 //! `cloud_okta` column, a value in every row of its `ghi_w_m2` column when
-//! it has one, times on the hour and no repeated (issue, valid) pair.
+//! it has one ([`ForecastArchive::check_for_samples`]), times on the hour
+//! and no repeated (issue, valid) pair.
 
 mod archive;
 
-use archive::{latest_issue_rows, read_archive, sorted_forecast_keys};
-use std::path::{Path, PathBuf};
+use archive::{latest_issue_rows, sorted_forecast_keys};
+use std::path::PathBuf;
 
 use ddrmpc_online::solar::ghi_from_cloud_w_m2;
 use ddrmpc_online::time::{format_utc, HOUR_S};
 use polars::prelude::{AsofJoinBy, AsofStrategy, Column, DataFrame, PolarsError};
 use thiserror::Error;
 
-use crate::observations::{read_observations_csv, ObservationRow, ObservationsError};
-use crate::simulate::data::{parse_forecast_archive, ArchiveRow, DataError};
+use crate::formats::{ArchiveRow, ForecastArchive, FormatError, ObservationRow};
 use crate::site::{Season, Site};
 
 /// Forecast errors of one season, one row per kept decision hour, in time order.
@@ -125,78 +124,18 @@ pub enum SamplesError {
     ZeroHorizon(usize),
     #[error("season {start} .. {end} holds no hour")]
     EmptySeason { start: String, end: String },
-    #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
-    #[error("{path}: header lacks column `{column}` (found {found:?})")]
-    MissingColumn {
-        path: PathBuf,
-        column: &'static str,
-        found: Vec<String>,
-    },
-    #[error("{path}: line {line}: column `{column}`: {reason}")]
-    BadValue {
-        path: PathBuf,
-        line: usize,
-        column: &'static str,
-        reason: String,
-    },
-    #[error("{path}: line {line}: {reason}")]
-    BadRow { path: PathBuf, line: usize, reason: String },
-    /// What the observation reader refuses besides a value (header, field count).
+    /// A file's format, or a row the samples refuse (off the hour, a repeat).
     #[error(transparent)]
-    Observations(ObservationsError),
-    /// What the archive reader refuses besides a value.
-    #[error(transparent)]
-    Archive(DataError),
+    Format(#[from] FormatError),
     #[error("{path}: as-of join: {source}")]
     Polars { path: PathBuf, source: PolarsError },
 }
 
-impl From<ObservationsError> for SamplesError {
-    fn from(e: ObservationsError) -> Self {
-        match e {
-            ObservationsError::Io { path, source } => SamplesError::Io { path, source },
-            ObservationsError::Field {
-                path,
-                line,
-                field,
-                reason,
-            } => SamplesError::BadValue {
-                path,
-                line,
-                column: field,
-                reason,
-            },
-            e => SamplesError::Observations(e),
-        }
-    }
-}
-
-impl From<DataError> for SamplesError {
-    fn from(e: DataError) -> Self {
-        match e {
-            DataError::Io { path, source } => SamplesError::Io { path, source },
-            DataError::Field {
-                path,
-                line,
-                field,
-                reason,
-            } => SamplesError::BadValue {
-                path,
-                line,
-                column: field,
-                reason,
-            },
-            e => SamplesError::Archive(e),
-        }
-    }
-}
-
-/// Build the error samples of `season` from an observation file and a
+/// Build the error samples of `season` from the observations and a
 /// forecast archive (ARCHITECTURE §3.3 formats) for `site`, with `horizon` leads.
 pub fn error_samples(
-    observations: &Path,
-    forecasts: &Path,
+    observations: &[ObservationRow],
+    forecasts: &ForecastArchive,
     site: &Site,
     season: &Season,
     horizon: usize,
@@ -213,8 +152,8 @@ pub fn error_samples(
 
 /// [`error_samples`] for a site given by its position only.
 pub fn error_samples_at(
-    observations: &Path,
-    forecasts: &Path,
+    obs: &[ObservationRow],
+    forecasts: &ForecastArchive,
     latitude_deg: f64,
     longitude_deg: f64,
     season: &Season,
@@ -238,9 +177,9 @@ pub fn error_samples_at(
     }
 
     // On the hour and strictly increasing: the reader refuses anything else.
-    let obs: Vec<ObservationRow> = read_observations_csv(observations)?;
-    let archive = read_archive(forecasts)?;
-    let order = sorted_forecast_keys(forecasts, &archive)?;
+    forecasts.check_for_samples()?;
+    let archive = forecasts;
+    let order = sorted_forecast_keys(archive)?;
 
     let n = decision_hours.len() * horizon;
     let mut grid_t = Vec::with_capacity(n);
@@ -251,7 +190,7 @@ pub fn error_samples_at(
             grid_v.push(t + k as i64 * HOUR_S);
         }
     }
-    let matched = latest_issue_rows(forecasts, &archive.rows, &order, grid_t, grid_v)?;
+    let matched = latest_issue_rows(archive.path(), &archive.rows, &order, grid_t, grid_v)?;
 
     let mut out = ErrorSamples::empty(horizon);
     'hours: for (d, &t) in decision_hours.iter().enumerate() {
@@ -313,14 +252,31 @@ mod tests {
     const LAT: f64 = 40.64;
     const LON: f64 = -73.78;
 
+    use crate::formats::Observations;
+    use std::path::{Path, PathBuf};
+
     fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
         let p = dir.join(name);
         std::fs::write(&p, text).unwrap();
         p
     }
 
+    /// The samples of the two files as the pipeline reads them.
+    fn samples_of(
+        obs: &Path,
+        fc: &Path,
+        lat: f64,
+        lon: f64,
+        season: &Season,
+        h: usize,
+    ) -> Result<ErrorSamples, SamplesError> {
+        let obs = Observations::read(obs)?;
+        let fc = ForecastArchive::read(fc)?;
+        error_samples_at(&obs.rows, &fc, lat, lon, season, h)
+    }
+
     fn obs_text(temps: &[f64]) -> String {
-        let mut s = String::from(crate::observations::OBSERVATIONS_HEADER);
+        let mut s = String::from(crate::formats::observations::OBSERVATIONS_HEADER);
         s.push('\n');
         for (j, t) in temps.iter().enumerate() {
             s.push_str(&format!("{},{t},0,0,0,0,0,cloud\n", format_utc(T0 + j as i64 * HOUR_S)));
@@ -358,7 +314,7 @@ mod tests {
             start_utc: T0,
             end_utc: T0 + 3 * HOUR_S,
         };
-        let s = error_samples_at(&obs, &fc, LAT, LON, &season, 2).unwrap();
+        let s = samples_of(&obs, &fc, LAT, LON, &season, 2).unwrap();
         assert_eq!(s.decision_hours_utc, vec![T0, T0 + HOUR_S, T0 + 2 * HOUR_S]);
         assert_eq!(
             s.ambient,
@@ -374,7 +330,7 @@ mod tests {
 
         // Horizon 3: t=00 needs valid 02 (issue 00 has it), t=01 needs 03 (issue 01), t=02
         // needs 04 whose only forecast is issued at 03 > t: dropped.
-        let s = error_samples_at(&obs, &fc, LAT, LON, &season, 3).unwrap();
+        let s = samples_of(&obs, &fc, LAT, LON, &season, 3).unwrap();
         assert_eq!(s.decision_hours_utc, vec![T0, T0 + HOUR_S]);
     }
 
@@ -406,7 +362,7 @@ mod tests {
             start_utc: T0,
             end_utc: T0 + 4 * HOUR_S,
         };
-        let s = error_samples_at(&obs, &fc, LAT, LON, &season, 2).unwrap();
+        let s = samples_of(&obs, &fc, LAT, LON, &season, 2).unwrap();
         assert_eq!(s.decision_hours_utc, vec![T0]);
         assert_eq!(s.forecast_solar_w_m2[0], vec![7.0, 8.0]);
         assert_eq!(s.solar[0], vec![-7.0, -8.0]);
@@ -427,7 +383,7 @@ mod tests {
             "issue_time_utc,valid_time_utc,temp_c,cloud_okta\n2017-01-01T00:00:00Z,2017-01-01T00:00:00Z,1,0\n\
              2017-01-01 01:00,2017-01-01T01:00:00Z,1,0\n",
         );
-        let e = error_samples_at(&obs, &bad_time, LAT, LON, &season, 1)
+        let e = samples_of(&obs, &bad_time, LAT, LON, &season, 1)
             .unwrap_err()
             .to_string();
         assert!(e.contains("fc.csv: line 3: column `issue_time_utc`"), "{e}");
@@ -436,22 +392,22 @@ mod tests {
             "fc2.csv",
             "issue_time_utc,valid_time_utc,temp_c,cloud_okta\n2017-01-01T00:00:00Z,2017-01-01T00:00:00Z,warm,0\n",
         );
-        let e = error_samples_at(&obs, &bad_number, LAT, LON, &season, 1)
+        let e = samples_of(&obs, &bad_number, LAT, LON, &season, 1)
             .unwrap_err()
             .to_string();
         assert!(e.contains("fc2.csv: line 2: column `temp_c`: \"warm\""), "{e}");
         let missing = write(dir.path(), "fc3.csv", "issue_time_utc,valid_time_utc,temp_c\n");
-        let e = error_samples_at(&obs, &missing, LAT, LON, &season, 1)
+        let e = samples_of(&obs, &missing, LAT, LON, &season, 1)
             .unwrap_err()
             .to_string();
-        assert!(e.contains("lacks column `cloud_okta`"), "{e}");
+        assert!(e.contains("missing column `cloud_okta`"), "{e}");
         let duplicate = write(
             dir.path(),
             "fc4.csv",
             "issue_time_utc,valid_time_utc,temp_c,cloud_okta\n2017-01-01T00:00:00Z,2017-01-01T00:00:00Z,1,0\n\
              2017-01-01T00:00:00Z,2017-01-01T00:00:00Z,2,0\n",
         );
-        let e = error_samples_at(&obs, &duplicate, LAT, LON, &season, 1)
+        let e = samples_of(&obs, &duplicate, LAT, LON, &season, 1)
             .unwrap_err()
             .to_string();
         assert!(e.contains("fc4.csv: line 3: repeats"), "{e}");
@@ -460,7 +416,7 @@ mod tests {
             "fc5.csv",
             "issue_time_utc,valid_time_utc,temp_c,cloud_okta\n2017-01-01T01:00:00Z,2017-01-01T00:00:00Z,1,0\n",
         );
-        let e = error_samples_at(&obs, &before_issue, LAT, LON, &season, 1)
+        let e = samples_of(&obs, &before_issue, LAT, LON, &season, 1)
             .unwrap_err()
             .to_string();
         assert!(e.contains("fc5.csv: line 2: column `valid_time_utc`: is before"), "{e}");
@@ -471,7 +427,7 @@ mod tests {
             "issue_time_utc,valid_time_utc,temp_c,cloud_okta,ghi_w_m2\n2017-01-01T00:00:00Z,2017-01-01T00:00:00Z,1,0,5\n\
              2017-01-01T00:00:00Z,2017-01-01T01:00:00Z,1,0,\n",
         );
-        let e = error_samples_at(&obs, &ghi_hole, LAT, LON, &season, 1)
+        let e = samples_of(&obs, &ghi_hole, LAT, LON, &season, 1)
             .unwrap_err()
             .to_string();
         assert!(
@@ -485,7 +441,7 @@ mod tests {
             "issue_time_utc,valid_time_utc,temp_c,cloud_okta\n2017-01-01T00:00:00Z,2017-01-01T00:00:00Z,1,0\n\n\
              2017-01-01T00:00:00Z,2017-01-01T01:30:00Z,1,0\n",
         );
-        let e = error_samples_at(&obs, &off_hour, LAT, LON, &season, 1)
+        let e = samples_of(&obs, &off_hour, LAT, LON, &season, 1)
             .unwrap_err()
             .to_string();
         assert!(
@@ -496,7 +452,7 @@ mod tests {
         let mut text = obs_text(&[0.0, 1.0]);
         text.push_str("2017-01-01T02:30:00Z,2,0,0,0,0,0,cloud\n");
         let obs_off_hour = write(dir.path(), "obs2.csv", &text);
-        let e = error_samples_at(&obs_off_hour, &duplicate, LAT, LON, &season, 1)
+        let e = samples_of(&obs_off_hour, &duplicate, LAT, LON, &season, 1)
             .unwrap_err()
             .to_string();
         assert!(
@@ -509,11 +465,11 @@ mod tests {
             "time_utc,temp_c,ghi_w_m2\n2017-01-01T00:00:00Z,1,0\n",
         );
         assert!(matches!(
-            error_samples_at(&obs_header, &duplicate, LAT, LON, &season, 1),
-            Err(SamplesError::Observations(ObservationsError::Header { .. }))
+            samples_of(&obs_header, &duplicate, LAT, LON, &season, 1),
+            Err(SamplesError::Format(FormatError::Header { .. }))
         ));
         assert!(matches!(
-            error_samples_at(&obs, &duplicate, LAT, LON, &season, 0),
+            samples_of(&obs, &duplicate, LAT, LON, &season, 0),
             Err(SamplesError::ZeroHorizon(0))
         ));
     }

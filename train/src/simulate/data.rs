@@ -9,125 +9,20 @@
 //! observation it repeats the last observed value.
 
 use std::collections::{BTreeMap, HashMap};
-use std::path::{Path, PathBuf};
 
 use ddrmpc_online::solar::ghi_from_cloud_w_m2;
-use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
+use ddrmpc_online::time::{format_utc, HOUR_S};
 
-use crate::observations::ObservationRow;
-
-/// One row of the long-format forecast archive.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ArchiveRow {
-    pub issue_time_utc: i64,
-    pub valid_time_utc: i64,
-    pub temp_c: f64,
-    pub cloud_okta: f64,
-    /// Forecast irradiance when the archive carries it [W/m²].
-    pub ghi_w_m2: Option<f64>,
-}
+use crate::formats::{ArchiveRow, ObservationRow};
 
 #[derive(Debug, thiserror::Error)]
 pub enum DataError {
-    #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
-    #[error("{path}: line 1: missing column `{column}` (need issue_time_utc, valid_time_utc, temp_c and cloud_okta or ghi_w_m2)")]
-    MissingColumn { path: PathBuf, column: &'static str },
-    #[error("{path}: line {line}: field `{field}`: {reason}")]
-    Field {
-        path: PathBuf,
-        line: usize,
-        field: &'static str,
-        reason: String,
-    },
     #[error("no observation for the decision hour {time}: the plant needs the true weather of every hour")]
     NoObservation { time: String },
     #[error("no forecast issued at or before the decision hour {time}")]
     NoForecast { time: String },
     #[error("the evaluation window is empty")]
     Empty,
-}
-
-/// Read the forecast archive CSV (ARCHITECTURE §3.3), columns found by name.
-pub fn read_forecast_archive(path: &Path) -> Result<Vec<ArchiveRow>, DataError> {
-    let text = std::fs::read_to_string(path).map_err(|source| DataError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    parse_forecast_archive(path, &text)
-}
-
-pub fn parse_forecast_archive(path: &Path, text: &str) -> Result<Vec<ArchiveRow>, DataError> {
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
-    let col = |name: &'static str| header.iter().position(|h| *h == name);
-    let missing = |column| DataError::MissingColumn {
-        path: path.to_path_buf(),
-        column,
-    };
-    let issue_col = col("issue_time_utc").ok_or_else(|| missing("issue_time_utc"))?;
-    let valid_col = col("valid_time_utc").ok_or_else(|| missing("valid_time_utc"))?;
-    let temp_col = col("temp_c").ok_or_else(|| missing("temp_c"))?;
-    let cloud_col = col("cloud_okta");
-    let ghi_col = col("ghi_w_m2");
-    if cloud_col.is_none() && ghi_col.is_none() {
-        return Err(missing("cloud_okta"));
-    }
-    let mut rows = Vec::new();
-    for (i, line) in lines.enumerate() {
-        let line_no = i + 2;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        let field_err = |field: &'static str, reason: String| DataError::Field {
-            path: path.to_path_buf(),
-            line: line_no,
-            field,
-            reason,
-        };
-        let get = |idx: usize, field: &'static str| -> Result<&str, DataError> {
-            fields
-                .get(idx)
-                .copied()
-                .ok_or_else(|| field_err(field, "missing".to_string()))
-        };
-        let time = |idx: usize, field: &'static str| -> Result<i64, DataError> {
-            parse_utc(get(idx, field)?).map_err(|e| field_err(field, e.to_string()))
-        };
-        let num = |idx: usize, field: &'static str| -> Result<f64, DataError> {
-            let s = get(idx, field)?;
-            match s.parse::<f64>() {
-                Ok(v) if v.is_finite() => Ok(v),
-                _ => Err(field_err(field, format!("{s:?} is not a finite number"))),
-            }
-        };
-        let issue_time_utc = time(issue_col, "issue_time_utc")?;
-        let valid_time_utc = time(valid_col, "valid_time_utc")?;
-        if valid_time_utc < issue_time_utc {
-            return Err(field_err("valid_time_utc", "is before the issue time".to_string()));
-        }
-        let temp_c = num(temp_col, "temp_c")?;
-        let cloud_okta = match cloud_col {
-            Some(c) => num(c, "cloud_okta")?,
-            None => f64::NAN,
-        };
-        let ghi_w_m2 = match ghi_col {
-            Some(c) if fields.get(c).is_some_and(|s| !s.is_empty()) => Some(num(c, "ghi_w_m2")?),
-            _ => None,
-        };
-        if ghi_w_m2.is_none() && !cloud_okta.is_finite() {
-            return Err(field_err("cloud_okta", "needed when ghi_w_m2 is empty".to_string()));
-        }
-        rows.push(ArchiveRow {
-            issue_time_utc,
-            valid_time_utc,
-            temp_c,
-            cloud_okta,
-            ghi_w_m2,
-        });
-    }
-    Ok(rows)
 }
 
 /// The weather of a run, one entry per decision hour (H per hour for the
@@ -271,25 +166,6 @@ mod tests {
             ghi_filled: false,
             ghi_from_irradiance: true,
         }
-    }
-
-    #[test]
-    fn archive_parses_by_column_name_and_refuses_bad_fields() {
-        let text = "issue_time_utc,valid_time_utc,temp_c,cloud_okta,ghi_w_m2\n\
-                    2017-01-01T00:00:00Z,2017-01-01T01:00:00Z,-3.5,8,12.5\n\
-                    2017-01-01T00:00:00Z,2017-01-01T02:00:00Z,-3.0,8,\n";
-        let rows = parse_forecast_archive(Path::new("f.csv"), text).unwrap();
-        assert_eq!(rows.len(), 2);
-        assert_eq!(rows[0].valid_time_utc, T0 + HOUR_S);
-        assert_eq!(rows[0].ghi_w_m2, Some(12.5));
-        assert_eq!(rows[1].ghi_w_m2, None);
-        let bad = "issue_time_utc,valid_time_utc,temp_c,cloud_okta\n2017-01-01T00:00:00Z,2017-01-01T01:00:00Z,x,8\n";
-        let e = parse_forecast_archive(Path::new("f.csv"), bad).unwrap_err().to_string();
-        assert!(e.contains("f.csv: line 2: field `temp_c`"), "{e}");
-        let e = parse_forecast_archive(Path::new("f.csv"), "issue_time_utc,temp_c\n")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("valid_time_utc"), "{e}");
     }
 
     #[test]

@@ -283,14 +283,34 @@ pub struct GreenhouseSpec {
     pub identification: Option<crate::identify::record::IdentificationRecord>,
 }
 
+/// A spec as read from its file, with the file's record (for the artifact's provenance).
+#[derive(Debug, Clone)]
+pub struct SpecFile {
+    pub spec: GreenhouseSpec,
+    pub file: crate::formats::FileRecord,
+}
+
+impl SpecFile {
+    /// Read the file once and validate the spec; errors name the file and the key.
+    pub fn read(path: &Path) -> Result<SpecFile, SpecError> {
+        let read_error = |source| SpecError::Read {
+            path: path.to_path_buf(),
+            source,
+        };
+        let bytes = std::fs::read(path).map_err(read_error)?;
+        let text = std::str::from_utf8(&bytes)
+            .map_err(|e| read_error(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))?;
+        Ok(SpecFile {
+            spec: GreenhouseSpec::parse(text, &path.display().to_string())?,
+            file: crate::formats::FileRecord::of(path, &bytes),
+        })
+    }
+}
+
 impl GreenhouseSpec {
     /// Read and validate a spec file; errors name the file and the key.
     pub fn load(path: &Path) -> Result<GreenhouseSpec, SpecError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SpecError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        GreenhouseSpec::parse(&text, &path.display().to_string())
+        Ok(SpecFile::read(path)?.spec)
     }
 
     /// Parse and validate TOML text; `origin` names the source in errors.

@@ -25,7 +25,7 @@ use serde_json::{json, Map, Value};
 use super::data::EvalWeather;
 use super::metrics::{extra_energy_pct, Totals};
 use super::Simulation;
-use crate::observations::write_file_atomic;
+use crate::formats::write_file_atomic;
 
 pub mod plot;
 pub mod png;

@@ -238,7 +238,7 @@ fn plot_files_are_written_and_read_back() {
     let dir = tempfile::tempdir().unwrap();
     for (name, bytes) in &files {
         let path = dir.path().join(name);
-        crate::observations::write_file_atomic(&path, bytes).unwrap();
+        crate::formats::write_file_atomic(&path, bytes).unwrap();
         assert_eq!(&std::fs::read(&path).unwrap(), bytes, "{name}");
     }
     // Without PB only Fig. 3; without any of its strategies nothing.
