@@ -47,7 +47,7 @@ use ddrmpc_online::model::{AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 use ddrmpc_online::time::format_utc;
 
 use crate::calibrate::{order_statistic_k, split, CalibrationDesign, CalibrationError};
-use crate::identify::log::GreenhouseLog;
+use crate::formats::log::GreenhouseLog;
 use crate::identify::record::IdentificationRecord;
 
 /// How residual hours are cut and calibrated.
@@ -292,7 +292,7 @@ pub fn coverage(residual: &ModelResidual, hours: &[ResidualHour]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::identify::log::{GreenhouseLog, LogReport, LogRow};
+    use crate::formats::log::{GreenhouseLog, LogReport, LogRow};
     use ddrmpc_online::encoding::fixture::example_artifact;
 
     /// A log the artifact's own model wrote (no noise), then perturbed.

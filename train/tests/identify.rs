@@ -10,8 +10,8 @@ use std::process::Command;
 use std::sync::OnceLock;
 
 use ddrmpc_online::time::parse_utc;
+use ddrmpc_train::formats::log::{log_csv_string, parse_log, GreenhouseLog};
 use ddrmpc_train::formats::observations::ObservationRow;
-use ddrmpc_train::identify::log::{log_csv_string, parse_log, GreenhouseLog};
 use ddrmpc_train::identify::params::Param;
 use ddrmpc_train::identify::predict::{plan_windows, WindowRules};
 use ddrmpc_train::identify::{identify, model_and_gain, spec_windows, Identification, IdentifyOptions};
@@ -123,7 +123,7 @@ fn predictions_of_the_exact_model_match_an_independent_plant_simulation() {
     o.measurement_std_k = 0.0;
     o.process_std_air_k = 0.0;
     let g = generate_log(&plant, weather(), &o).unwrap();
-    let log = parse_log(Path::new("exact.csv"), &log_csv_string(&g.rows)).unwrap();
+    let log = parse_log(Path::new("exact.csv"), log_csv_string(&g.rows)).unwrap();
     let rules = WindowRules {
         horizon: 5,
         burn_in_h: 150,
@@ -262,7 +262,7 @@ fn commands_log_identify_then_model_and_fit_read_the_identified_spec() {
     lines[5] = lines[5].replacen(',', ",warm", 1);
     std::fs::write(&bad, lines.join("\n")).unwrap();
     let e = refused(train_bin().args(["identify", "--log", bad.to_str().unwrap(), "-o", out.to_str().unwrap()]));
-    assert!(e.contains("bad.csv: line 6: field `air_c`"), "{e}");
+    assert!(e.contains("bad.csv: line 6: column `air_c`"), "{e}");
     // An unknown key in the identification table is refused.
     let unknown = dir.path().join("unknown.toml");
     std::fs::write(
@@ -282,7 +282,7 @@ fn commands_log_identify_then_model_and_fit_read_the_identified_spec() {
 /// without it.
 #[test]
 fn the_log_residual_bounds_the_model_error_and_the_robust_plan_keeps_it() {
-    use ddrmpc_train::identify::log::read_log;
+    use ddrmpc_train::formats::log::read_log;
     use ddrmpc_train::residual::{coverage, out_of_sample_start, residual_hours, ResidualOptions};
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();

@@ -13,8 +13,8 @@ use std::sync::OnceLock;
 
 use ddrmpc_online::time::parse_utc;
 use ddrmpc_train::discretize::GreenhouseModel;
+use ddrmpc_train::formats::log::{log_csv_string, parse_log, GreenhouseLog};
 use ddrmpc_train::formats::observations::ObservationRow;
-use ddrmpc_train::identify::log::{log_csv_string, parse_log, GreenhouseLog};
 use ddrmpc_train::identify::params::{Param, PIPE_PARAMS};
 use ddrmpc_train::identify::predict::{plan_windows, Window, WindowRules};
 use ddrmpc_train::identify::{default_params, identify, spec_windows, Identification, IdentifyOptions};
@@ -183,7 +183,7 @@ fn predictions_of_the_exact_pipe_model_match_an_independent_plant_simulation() {
     o.process_std_air_k = 0.0;
     o.pipe_measurement_std_k = 0.0;
     let g = generate_log(&plant, weather(), &o).unwrap();
-    let log = parse_log(Path::new("exact.csv"), &log_csv_string(&g.rows)).unwrap();
+    let log = parse_log(Path::new("exact.csv"), log_csv_string(&g.rows)).unwrap();
     let rules = WindowRules {
         horizon: 5,
         burn_in_h: 150,
@@ -350,5 +350,5 @@ fn commands_log_and_identify_a_pipe_heated_greenhouse_and_refuse_mismatched_logs
             ])
             .args(["-o", out.to_str().unwrap()]),
     );
-    assert!(e.contains("bad.csv: line 8: field `pipe_c`"), "{e}");
+    assert!(e.contains("bad.csv: line 8: column `pipe_c`"), "{e}");
 }

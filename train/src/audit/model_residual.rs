@@ -32,7 +32,7 @@ pub(super) fn model_residual_checks(artifact: &Artifact) -> Vec<Check> {
         digest == m.log.sha256,
         format!("{}: SHA-256 {digest}, recorded {}", m.log.path, m.log.sha256),
     )];
-    let log = match crate::identify::log::parse_log(path, &String::from_utf8_lossy(&bytes)) {
+    let log = match crate::formats::log::parse_log(path, &bytes) {
         Ok(l) => l,
         Err(e) => {
             checks.push(check("the model-residual log parses", false, e.to_string()));

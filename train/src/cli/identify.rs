@@ -14,7 +14,7 @@ use ddrmpc_online::encoding::{hex, sha256, write_atomic};
 use ddrmpc_online::time::format_utc;
 
 use crate::discretize::GreenhouseModel;
-use crate::identify::log::read_log;
+use crate::formats::log::read_log;
 use crate::identify::params::Param;
 use crate::identify::record::{spec_toml, IdentificationRecord, Notes, ParameterRecord, RmseRecord};
 use crate::identify::{default_params, identify, Identification, IdentifyOptions, PartRmse, Validation};

@@ -12,7 +12,7 @@ use ddrmpc_online::encoding::write_atomic;
 use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
 
 use crate::cli::identify::sig;
-use crate::identify::log::log_csv_string;
+use crate::formats::log::log_csv_string;
 use crate::identify::params::ALL;
 use crate::identify::record::{spec_toml, Notes};
 use crate::import::{import_site, ImportOptions};

@@ -55,6 +55,8 @@ pub enum Numbers {
 pub const FORECAST_HEADER: &str = "issue_time_utc,valid_time_utc,temp_c,cloud_okta";
 /// Header of the post-processed archive.
 pub const POST_PROCESSED_HEADER: &str = "issue_time_utc,valid_time_utc,temp_c,cloud_okta,ghi_w_m2";
+/// The columns of [`POST_PROCESSED_HEADER`]; the first four are [`FORECAST_HEADER`]'s.
+const POST_PROCESSED_COLUMNS: [&str; 5] = ["issue_time_utc", "valid_time_utc", "temp_c", "cloud_okta", "ghi_w_m2"];
 
 /// `{:.4}` without a negative zero, so equal values print equal bytes.
 pub fn format_fixed4(x: f64) -> String {
@@ -79,14 +81,14 @@ pub fn format_exact(x: f64) -> String {
 /// The archive's bytes for `rows`.
 pub fn archive_csv(rows: &[ArchiveRow], numbers: Numbers) -> Vec<u8> {
     let mut w = super::csv_writer(80 * (rows.len() + 1));
-    let header = match numbers {
-        Numbers::Fixed4 => FORECAST_HEADER,
-        Numbers::Exact => POST_PROCESSED_HEADER,
+    let header: &[&str] = match numbers {
+        Numbers::Fixed4 => &POST_PROCESSED_COLUMNS[..4],
+        Numbers::Exact => &POST_PROCESSED_COLUMNS,
     };
     let put = |w: &mut csv::Writer<Vec<u8>>, fields: &[String]| {
         w.write_record(fields).expect("writing into memory cannot fail")
     };
-    put(&mut w, &header.split(',').map(str::to_string).collect::<Vec<_>>());
+    put(&mut w, &header.iter().map(|c| c.to_string()).collect::<Vec<_>>());
     for r in rows {
         let mut fields = vec![format_utc(r.issue_time_utc), format_utc(r.valid_time_utc)];
         match numbers {

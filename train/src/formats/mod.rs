@@ -1,6 +1,6 @@
-//! The project's own files as typed values: the hourly observation file and
-//! the long-format forecast archive (ARCHITECTURE §3.3), read from and
-//! written to bytes with the `csv` crate. Each value carries the record of
+//! The project's own files as typed values: the hourly observation file,
+//! the long-format forecast archive (ARCHITECTURE §3.3) and the greenhouse
+//! log ([`log`]), read from and written to bytes with the `csv` crate. Each value carries the record of
 //! the file it was read from or written to ([`FileRecord`]: path, SHA-256,
 //! length), so a fit records its inputs without opening them again, and
 //! every stage takes these values instead of paths. Paths appear only at the
@@ -16,6 +16,7 @@ use ddrmpc_online::artifact::InputFile;
 use ddrmpc_online::encoding::{hex, sha256};
 
 pub mod archive;
+pub mod log;
 pub mod observations;
 
 pub use archive::{ArchiveRow, ForecastArchive};
@@ -39,13 +40,15 @@ pub enum FormatError {
         found: Vec<String>,
         need: &'static str,
     },
+    #[error("{path}: line 1: column `{column}` appears twice")]
+    DuplicateColumn { path: PathBuf, column: String },
     #[error("{path}: line {line}: {found} fields, expected {expected} ({header})")]
     FieldCount {
         path: PathBuf,
         line: usize,
         found: usize,
         expected: usize,
-        header: &'static str,
+        header: String,
     },
     #[error("{path}: line {line}: column `{column}`: {reason}")]
     Field {

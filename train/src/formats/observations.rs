@@ -81,9 +81,8 @@ fn row_problem(row: &ObservationRow, previous: Option<i64>) -> Option<(&'static 
 pub fn observations_csv(rows: &[ObservationRow]) -> Vec<u8> {
     let mut w = super::csv_writer(64 * (rows.len() + 1));
     let flag = |b: bool| if b { "1" } else { "0" };
-    let header: Vec<&str> = OBSERVATIONS_HEADER.split(',').collect();
     let mut write = |fields: &[&str]| w.write_record(fields).expect("writing into memory cannot fail");
-    write(&header);
+    write(&FIELDS);
     for r in rows {
         let (time, temp, cloud, ghi) = (
             format_utc(r.time_utc),
@@ -186,7 +185,7 @@ fn parse_row(path: &Path, line: usize, parts: &csv::StringRecord) -> Result<Obse
             line,
             found: parts.len(),
             expected: FIELDS.len(),
-            header: OBSERVATIONS_HEADER,
+            header: OBSERVATIONS_HEADER.to_string(),
         });
     }
     let err = |k: usize, reason: String| field_error(path, line, FIELDS[k], reason);

@@ -77,7 +77,7 @@ use crate::rc::NodeResolution;
 use crate::spec::GreenhouseSpec;
 
 mod covariance;
-pub mod log;
+
 pub mod params;
 pub mod predict;
 mod problem;
@@ -88,7 +88,7 @@ use covariance::{covariances, gram};
 use problem::{half_sum_sq, FitProblem};
 use solver::GaussNewtonTrustRegion;
 
-use log::{GreenhouseLog, LogError};
+use crate::formats::log::{GreenhouseLog, LogError};
 use params::{coordinates, spec_at, Param, PIPE_PARAMS};
 use predict::{
     lead_rmse, pipe_lead_rmse, plan_windows, predict_windows, Gains, LeadRmse, Window, WindowPlan, WindowRules,

@@ -38,8 +38,8 @@
 
 use ddrmpc_online::model::{AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 
-use super::log::GreenhouseLog;
 use crate::discretize::GreenhouseModel;
+use crate::formats::log::GreenhouseLog;
 use crate::rc::{IN_AMBIENT, IN_GROUND, IN_SOLAR};
 
 /// How windows are cut from a log.
@@ -181,7 +181,7 @@ fn initial_state(
 }
 
 /// The measurement update of `post` from the readings of `row` against `prior`.
-fn correct(post: &mut [f64], prior: &[f64], row: &super::log::LogRow, gains: &Gains) {
+fn correct(post: &mut [f64], prior: &[f64], row: &crate::formats::log::LogRow, gains: &Gains) {
     match (row.air_c, row.pipe_c, &gains.air_and_pipe) {
         (Some(y), Some(w), Some((node, l))) => {
             let innovation = [y - prior[AIR], w - prior[*node]];

@@ -1,7 +1,7 @@
 //! What `identify` refuses before it fits (unit tests of [`super::identify`]).
 
 use super::*;
-use crate::identify::log::{LogReport, LogRow};
+use crate::formats::log::{LogReport, LogRow};
 use crate::spec::default_spec_path;
 
 /// `hours` complete hours, the air at 15 °C (below the vents), from 2017-01-01.

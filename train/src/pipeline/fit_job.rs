@@ -12,9 +12,9 @@ use super::{
     fit_sequence, load_site, prepare_site, site_inputs, work_dir, Forecaster, PipelineError, Sequence, SiteData,
 };
 use crate::fit::{FitOptions, SetSummary};
+use crate::formats::log::parse_log;
 use crate::formats::{FileRecord, ForecastArchive};
 use crate::history::{rolling_site, spans_text, HistoryRule};
-use crate::identify::log::parse_log;
 use crate::residual::{fit_model_residual, ResidualOptions};
 use crate::site::Site;
 use crate::spec::SpecFile;
@@ -79,9 +79,7 @@ fn model_residual(
         source,
     };
     let bytes = std::fs::read(path).map_err(read_error)?;
-    let text =
-        std::str::from_utf8(&bytes).map_err(|e| read_error(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))?;
-    let log = parse_log(path, text)?;
+    let log = parse_log(path, &bytes)?;
     let spec = &spec.spec;
     let opts = ResidualOptions {
         epsilon: options.epsilon,

@@ -18,9 +18,9 @@ use ddrmpc_online::encoding::SaveError;
 
 use crate::fit::FitError;
 use crate::forecast::ForecastError;
+use crate::formats::log::LogError;
 use crate::formats::FormatError;
 use crate::history::HistoryError;
-use crate::identify::log::LogError;
 use crate::import::ImportError;
 use crate::mos::MosError;
 use crate::residual::ResidualError;

@@ -51,8 +51,8 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::discretize::{to_mat, to_rows, zoh, DT_S};
+use crate::formats::log::LogRow;
 use crate::formats::observations::ObservationRow;
-use crate::identify::log::LogRow;
 use crate::identify::params::Param;
 use crate::rc::{NodeResolution, RcNetwork, IN_AMBIENT, IN_GROUND, IN_HEATING, IN_SOLAR};
 pub use crate::simulate::plant::sky_temp_c;

@@ -22,10 +22,12 @@
 //! error naming the file, the line and the column. Whether the log must have
 //! `pipe_c` depends on the spec's heater ([`GreenhouseLog::check_heater`]).
 
-use std::fmt::{self, Write as _};
+use std::fmt;
 use std::path::{Path, PathBuf};
 
 use ddrmpc_online::time::{format_utc, parse_utc, HOUR_S};
+
+use super::{FileRecord, FormatError};
 
 /// The columns every log must have, in the order [`log_csv_string`] writes them.
 pub const LOG_COLUMNS: [&str; 5] = ["time_utc", "air_c", "heating_w", "temp_c", "ghi_w_m2"];
@@ -129,28 +131,12 @@ impl fmt::Display for LogReport {
     }
 }
 
+/// Why a log could not be read, or does not fit the spec's heater.
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
-    #[error("{path}: cannot read the log: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
-    #[error("{path}: line 1: the header lacks column `{column}` (a log needs {})", LOG_COLUMNS.join(", "))]
-    MissingColumn { path: PathBuf, column: &'static str },
-    #[error("{path}: line 1: column `{column}` appears twice")]
-    DuplicateColumn { path: PathBuf, column: String },
-    #[error("{path}: line {line}: {found} fields, the header has {expected}")]
-    FieldCount {
-        path: PathBuf,
-        line: usize,
-        found: usize,
-        expected: usize,
-    },
-    #[error("{path}: line {line}: field `{field}`: {reason}")]
-    Field {
-        path: PathBuf,
-        line: usize,
-        field: &'static str,
-        reason: String,
-    },
+    /// The file as a CSV file: unreadable, a missing or repeated column, a bad field.
+    #[error(transparent)]
+    Format(#[from] FormatError),
     #[error("{path}: the log has no rows")]
     Empty { path: PathBuf },
     #[error(
@@ -166,21 +152,18 @@ pub enum LogError {
     UnexpectedPipeColumn { path: PathBuf, column: usize },
 }
 
-/// Read a log file.
+/// Read a log file once.
 pub fn read_log(path: &Path) -> Result<GreenhouseLog, LogError> {
-    let text = std::fs::read_to_string(path).map_err(|source| LogError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    parse_log(path, &text)
+    let (bytes, _) = FileRecord::read(path)?;
+    parse_log(path, &bytes)
 }
 
 fn parse_value(
     raw: &str,
     field: &'static str,
     range: (f64, f64),
-    err: &dyn Fn(&'static str, String) -> LogError,
-) -> Result<Option<f64>, LogError> {
+    err: &dyn Fn(&'static str, String) -> FormatError,
+) -> Result<Option<f64>, FormatError> {
     let t = raw.trim();
     if t.is_empty() {
         return Ok(None);
@@ -202,11 +185,10 @@ fn parse_value(
 type Columns = (Vec<String>, [usize; 5], Option<usize>);
 
 /// The header's columns; duplicates and a missing required column are refused.
-fn header_columns(path: &Path, header: &str) -> Result<Columns, LogError> {
-    let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
+fn header_columns(path: &Path, names: Vec<String>) -> Result<Columns, FormatError> {
     for (i, n) in names.iter().enumerate() {
         if names[..i].contains(n) {
-            return Err(LogError::DuplicateColumn {
+            return Err(FormatError::DuplicateColumn {
                 path: path.to_path_buf(),
                 column: n.clone(),
             });
@@ -217,9 +199,11 @@ fn header_columns(path: &Path, header: &str) -> Result<Columns, LogError> {
         col[k] = names
             .iter()
             .position(|n| n == want)
-            .ok_or_else(|| LogError::MissingColumn {
+            .ok_or_else(|| FormatError::MissingColumn {
                 path: path.to_path_buf(),
                 column: want,
+                found: names.clone(),
+                need: "a log needs time_utc, air_c, heating_w, temp_c and ghi_w_m2",
             })?;
     }
     let pipe_col = names.iter().position(|n| n == PIPE_COLUMN);
@@ -257,15 +241,52 @@ fn on_grid(path: &Path, rows: Vec<LogRow>, mut report: LogReport) -> Result<Gree
     })
 }
 
-/// Parse the text of a log; `path` only names it in errors.
-pub fn parse_log(path: &Path, text: &str) -> Result<GreenhouseLog, LogError> {
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .unwrap_or("")
-        .trim_end_matches('\r')
-        .trim_start_matches('\u{feff}');
-    let (names, col, pipe_col) = header_columns(path, header)?;
+/// One record as a row (not yet checked against the row before).
+fn parse_row(
+    path: &Path,
+    line: usize,
+    parts: &csv::StringRecord,
+    (names, col, pipe_col): &Columns,
+) -> Result<LogRow, FormatError> {
+    if parts.len() != names.len() {
+        return Err(FormatError::FieldCount {
+            path: path.to_path_buf(),
+            line,
+            found: parts.len(),
+            expected: names.len(),
+            header: names.join(","),
+        });
+    }
+    let err = |column: &'static str, reason: String| FormatError::Field {
+        path: path.to_path_buf(),
+        line,
+        column,
+        reason,
+    };
+    let t_text = parts[col[0]].trim();
+    let time_utc = parse_utc(t_text).map_err(|e| err("time_utc", e.to_string()))?;
+    if time_utc.rem_euclid(HOUR_S) != 0 {
+        return Err(err("time_utc", format!("{t_text} is not on the hour")));
+    }
+    Ok(LogRow {
+        time_utc,
+        air_c: parse_value(&parts[col[1]], "air_c", AIR_RANGE_C, &err)?,
+        heating_w: parse_value(&parts[col[2]], "heating_w", (0.0, f64::MAX), &err)?,
+        temp_c: parse_value(&parts[col[3]], "temp_c", TEMP_RANGE_C, &err)?,
+        ghi_w_m2: parse_value(&parts[col[4]], "ghi_w_m2", (0.0, GHI_MAX_W_M2), &err)?,
+        pipe_c: match pipe_col {
+            Some(c) => parse_value(&parts[*c], PIPE_COLUMN, PIPE_RANGE_C, &err)?,
+            None => None,
+        },
+    })
+}
+
+/// Parse the bytes of a log; `path` only names it in errors.
+pub fn parse_log(path: &Path, bytes: impl AsRef<[u8]>) -> Result<GreenhouseLog, LogError> {
+    let body = super::csv_body(bytes.as_ref());
+    let mut reader = super::csv_reader(body);
+    let columns = header_columns(path, super::header(path, &mut reader)?)?;
+    let (names, _, pipe_col) = &columns;
     let mut report = LogReport {
         ignored_columns: names
             .iter()
@@ -276,51 +297,24 @@ pub fn parse_log(path: &Path, text: &str) -> Result<GreenhouseLog, LogError> {
         ..LogReport::default()
     };
     let mut rows: Vec<LogRow> = Vec::new();
-    for (i, raw) in lines.enumerate() {
-        let line = i + 2;
-        let raw = raw.trim_end_matches('\r');
-        if raw.trim().is_empty() {
-            continue;
-        }
-        let parts: Vec<&str> = raw.split(',').collect();
-        if parts.len() != names.len() {
-            return Err(LogError::FieldCount {
-                path: path.to_path_buf(),
-                line,
-                found: parts.len(),
-                expected: names.len(),
-            });
-        }
-        let err = |field: &'static str, reason: String| LogError::Field {
-            path: path.to_path_buf(),
-            line,
-            field,
-            reason,
-        };
-        let t_text = parts[col[0]].trim();
-        let time_utc = parse_utc(t_text).map_err(|e| err("time_utc", e.to_string()))?;
-        if time_utc.rem_euclid(HOUR_S) != 0 {
-            return Err(err("time_utc", format!("{t_text} is not on the hour")));
-        }
+    for record in super::records(path, &mut reader, body) {
+        let (line, parts) = record?;
+        let row = parse_row(path, line, &parts, &columns)?;
         if let Some(prev) = rows.last() {
-            if time_utc <= prev.time_utc {
-                return Err(err(
-                    "time_utc",
-                    format!("{t_text} is not after the previous row's {}", format_utc(prev.time_utc)),
-                ));
+            if row.time_utc <= prev.time_utc {
+                return Err(FormatError::Field {
+                    path: path.to_path_buf(),
+                    line,
+                    column: "time_utc",
+                    reason: format!(
+                        "{} is not after the previous row's {}",
+                        format_utc(row.time_utc),
+                        format_utc(prev.time_utc)
+                    ),
+                }
+                .into());
             }
         }
-        let row = LogRow {
-            time_utc,
-            air_c: parse_value(parts[col[1]], "air_c", AIR_RANGE_C, &err)?,
-            heating_w: parse_value(parts[col[2]], "heating_w", (0.0, f64::MAX), &err)?,
-            temp_c: parse_value(parts[col[3]], "temp_c", TEMP_RANGE_C, &err)?,
-            ghi_w_m2: parse_value(parts[col[4]], "ghi_w_m2", (0.0, GHI_MAX_W_M2), &err)?,
-            pipe_c: match pipe_col {
-                Some(c) => parse_value(parts[c], PIPE_COLUMN, PIPE_RANGE_C, &err)?,
-                None => None,
-            },
-        };
         if pipe_col.is_some() && row.pipe_c.is_none() {
             report.empty_pipe_fields += 1;
         }
@@ -354,33 +348,26 @@ impl GreenhouseLog {
 /// round-trip form.
 pub fn log_csv_string(rows: &[LogRow]) -> String {
     let pipe = rows.iter().any(|r| r.pipe_c.is_some());
-    let mut out = String::with_capacity(56 * (rows.len() + 1));
-    out.push_str(&LOG_COLUMNS.join(","));
+    let mut w = super::csv_writer(56 * (rows.len() + 1));
+    let mut header: Vec<&str> = LOG_COLUMNS.to_vec();
     if pipe {
-        let _ = write!(out, ",{PIPE_COLUMN}");
+        header.push(PIPE_COLUMN);
     }
-    out.push('\n');
+    w.write_record(&header).expect("writing into memory cannot fail");
     let f = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
     for r in rows {
         let values = [r.air_c, r.heating_w, r.temp_c, r.ghi_w_m2, r.pipe_c];
         if values.iter().all(Option::is_none) {
             continue;
         }
-        let _ = write!(
-            out,
-            "{},{},{},{},{}",
-            format_utc(r.time_utc),
-            f(r.air_c),
-            f(r.heating_w),
-            f(r.temp_c),
-            f(r.ghi_w_m2)
-        );
+        let mut fields = vec![format_utc(r.time_utc)];
+        fields.extend(values[..4].iter().map(|&v| f(v)));
         if pipe {
-            let _ = write!(out, ",{}", f(r.pipe_c));
+            fields.push(f(r.pipe_c));
         }
-        out.push('\n');
+        w.write_record(&fields).expect("writing into memory cannot fail");
     }
-    out
+    String::from_utf8(super::finish(w)).expect("the log writer prints UTF-8")
 }
 
 #[cfg(test)]
@@ -455,7 +442,7 @@ mod tests {
         // Without pipe values the column is not written, and a pipe spec refuses the log.
         let air = parse_log(
             Path::new("a.csv"),
-            &log_csv_string(&rows.iter().map(|r| LogRow { pipe_c: None, ..*r }).collect::<Vec<_>>()),
+            log_csv_string(&rows.iter().map(|r| LogRow { pipe_c: None, ..*r }).collect::<Vec<_>>()),
         )
         .unwrap();
         air.check_heater(false).unwrap();
@@ -472,12 +459,12 @@ mod tests {
         ] {
             let e = parse_log(
                 Path::new("p.csv"),
-                &format!("{head}2017-02-01T00:00:00Z,{field},1,0,0,0\n"),
+                format!("{head}2017-02-01T00:00:00Z,{field},1,0,0,0\n"),
             )
             .unwrap_err()
             .to_string();
             assert!(
-                e.starts_with("p.csv: line 2: field `pipe_c`") && e.contains(want),
+                e.starts_with("p.csv: line 2: column `pipe_c`") && e.contains(want),
                 "{e}"
             );
         }
@@ -488,37 +475,40 @@ mod tests {
         let p = Path::new("g.csv");
         let head = "time_utc,air_c,heating_w,temp_c,ghi_w_m2\n";
         let cases = [
-            (format!("{head}2017-02-01T00:00:00Z,x,0,0,0\n"), "line 2: field `air_c`"),
+            (
+                format!("{head}2017-02-01T00:00:00Z,x,0,0,0\n"),
+                "line 2: column `air_c`",
+            ),
             (
                 format!("{head}2017-02-01T00:00:00Z,1,0,0,0\n2017-02-01T00:30:00Z,1,0,0,0\n"),
-                "line 3: field `time_utc`",
+                "line 3: column `time_utc`",
             ),
             (
                 format!("{head}2017-02-01T01:00:00Z,1,0,0,0\n2017-02-01T00:00:00Z,1,0,0,0\n"),
-                "line 3: field `time_utc`",
+                "line 3: column `time_utc`",
             ),
             (
                 format!("{head}2017-02-01T00:00:00Z,1,-5,0,0\n"),
-                "line 2: field `heating_w`",
+                "line 2: column `heating_w`",
             ),
             (
                 format!("{head}2017-02-01T00:00:00Z,1,0,0,2000\n"),
-                "line 2: field `ghi_w_m2`",
+                "line 2: column `ghi_w_m2`",
             ),
             (
                 format!("{head}2017-02-01T00:00:00Z,1,0,NaN,0\n"),
-                "line 2: field `temp_c`",
+                "line 2: column `temp_c`",
             ),
             (format!("{head}2017-02-01T00:00:00Z,1,0,0\n"), "line 2: 4 fields"),
             (
                 "time_utc,air_c,temp_c,ghi_w_m2\n".to_string(),
-                "line 1: the header lacks column `heating_w`",
+                "line 1: missing column `heating_w`",
             ),
             ("time_utc,air_c,air_c\n".to_string(), "column `air_c` appears twice"),
             (head.to_string(), "no rows"),
         ];
         for (text, want) in cases {
-            let e = parse_log(p, &text).unwrap_err().to_string();
+            let e = parse_log(p, text.as_bytes()).unwrap_err().to_string();
             assert!(e.starts_with("g.csv") && e.contains(want), "{e} (wanted {want})");
         }
     }
