@@ -1,5 +1,5 @@
 //! `ddrmpc-train identify`: fit the RC model's physical parameters to a
-//! greenhouse log (`identify/log.rs`), validate on its held-out part, write
+//! greenhouse log (`formats/log.rs`), validate on its held-out part, write
 //! the identified spec. On a pipe-heated spec the log carries the measured
 //! water (`pipe_c`) and the rail's conductance and capacity are fitted too;
 //! the identified spec must still pass the rail's design-load check

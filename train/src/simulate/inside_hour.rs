@@ -14,8 +14,10 @@ use std::time::Instant;
 use super::climate_computer::{ClimateComputer, HeatingCurve, LoopSettings, PipeLoop, PlanSetpoint, Supervision};
 use super::data::EvalWeather;
 use super::plant::Plant;
-use super::strategies::INITIAL_TEMP_C;
 use crate::discretize::discretize;
+
+/// Initial temperature of every node on Jan 1 00:00 local [°C] (ARCHITECTURE §8).
+pub const INITIAL_TEMP_C: f64 = 20.0;
 
 /// The artifact of a controller deciding every `decision_s` inside the hour (a
 /// CEMPC one: [`Artifact::nominal`]):

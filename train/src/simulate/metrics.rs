@@ -10,8 +10,6 @@
 use ddrmpc_online::schedule::Schedule;
 use ddrmpc_online::time::{civil_from_unix, HOUR_S};
 
-use super::strategies::Trajectory;
-
 /// Tolerance below the floor before an hour counts as a violation [K].
 pub const VIOLATION_TOL_K: f64 = 1e-3;
 
@@ -106,6 +104,30 @@ pub fn metrics(traj: &Trajectory, hours_utc: &[i64], schedule: &Schedule, dt_s: 
 /// 100 (E − E_PB) / E_PB [%].
 pub fn extra_energy_pct(energy_mwh: f64, pb_energy_mwh: f64) -> f64 {
     100.0 * (energy_mwh - pb_energy_mwh) / pb_energy_mwh
+}
+
+/// One strategy's closed-loop run, one entry per decision hour t.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    pub name: String,
+    /// u_t [W].
+    pub heating_w: Vec<f64>,
+    /// Air temperature x_{t+1}[air] after venting [°C].
+    pub air_c: Vec<f64>,
+    /// Degree-minutes below the floor over the hour's sub-steps [K·min]
+    /// (each sub-step's end against the floor in force then, deficits over
+    /// the violation tolerance only).
+    pub degree_min_below: Vec<f64>,
+    /// Lowest air temperature at the hour's sub-steps less the floor then [K].
+    pub min_margin_k: Vec<f64>,
+    /// Heat vented during [t, t+1) [J].
+    pub vented_j: Vec<f64>,
+    /// `optimal` | `soft` | `fallback` (MPC), `rule` (RBC).
+    pub status: Vec<&'static str>,
+    /// Wall time of the decision [ms].
+    pub step_ms: Vec<f64>,
+    /// Final plant state [°C].
+    pub final_state_c: Vec<f64>,
 }
 
 #[cfg(test)]

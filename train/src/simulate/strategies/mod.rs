@@ -20,7 +20,8 @@ use ddrmpc_online::time::HOUR_S;
 
 use super::climate_computer::LoopSettings;
 use super::data::EvalWeather;
-pub use super::inside_hour::{initial_state, step_floor_c, substep_artifact};
+pub use super::inside_hour::{initial_state, step_floor_c, substep_artifact, INITIAL_TEMP_C};
+pub use super::metrics::Trajectory;
 use super::plant::Plant;
 use crate::calibrate::theta_for;
 
@@ -28,8 +29,6 @@ use crate::calibrate::theta_for;
 pub const RBC_HEATING_W: f64 = 60_000.0;
 /// RBC switch-off margin δ above the floor [K].
 pub const RBC_DELTA_K: f64 = 7.0;
-/// Initial temperature of every node on Jan 1 00:00 local [°C] (ARCHITECTURE §8).
-pub const INITIAL_TEMP_C: f64 = 20.0;
 pub use super::strategy_id::{
     FrontierPoint, SetFamily, StrategyId, SupervisorPlan, FRONTIER_EPSILONS, RMPC_OMEGAS, SUP_MARGIN_K,
 };
@@ -272,30 +271,6 @@ pub fn strategies(
         out.push(s);
     }
     Ok(out)
-}
-
-/// One strategy's closed-loop run, one entry per decision hour t.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Trajectory {
-    pub name: String,
-    /// u_t [W].
-    pub heating_w: Vec<f64>,
-    /// Air temperature x_{t+1}[air] after venting [°C].
-    pub air_c: Vec<f64>,
-    /// Degree-minutes below the floor over the hour's sub-steps [K·min]
-    /// (each sub-step's end against the floor in force then, deficits over
-    /// the violation tolerance only).
-    pub degree_min_below: Vec<f64>,
-    /// Lowest air temperature at the hour's sub-steps less the floor then [K].
-    pub min_margin_k: Vec<f64>,
-    /// Heat vented during [t, t+1) [J].
-    pub vented_j: Vec<f64>,
-    /// `optimal` | `soft` | `fallback` (MPC), `rule` (RBC).
-    pub status: Vec<&'static str>,
-    /// Wall time of the decision [ms].
-    pub step_ms: Vec<f64>,
-    /// Final plant state [°C].
-    pub final_state_c: Vec<f64>,
 }
 
 /// Run `strategy` over every hour of `weather`; `done` counts finished hours.
