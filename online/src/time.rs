@@ -1,5 +1,6 @@
 //! UTC timestamps as Unix seconds, and the one text form the project speaks:
-//! `YYYY-MM-DDTHH:MM:SSZ`.
+//! `YYYY-MM-DDTHH:MM:SSZ`. The same parser reads the dates (`YYYY-MM-DD`)
+//! and zone-less local times of the site files and raw weather files.
 //!
 //! Civil-date conversion follows H. Hinnant's `days_from_civil` algorithm
 //! (proleptic Gregorian calendar), so no date crate is needed on the
@@ -12,10 +13,43 @@ pub const HOUR_S: i64 = 3600;
 
 /// A timestamp that could not be read.
 #[derive(Debug, Error, Clone, PartialEq, Eq)]
-#[error("invalid UTC time {text:?}: {reason} (expected YYYY-MM-DDTHH:MM:SSZ)")]
+#[error("invalid {} {text:?}: {reason} (expected {})", .form.what(), .form.expected())]
 pub struct TimeError {
     pub text: String,
     pub reason: &'static str,
+    /// The form that was being read.
+    pub form: TimeForm,
+}
+
+/// The text forms of a date or time the parsers read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TimeForm {
+    /// `YYYY-MM-DDTHH:MM:SSZ` ([`parse_utc`]).
+    Utc,
+    /// `YYYY-MM-DD` ([`parse_date`]).
+    Date,
+    /// `YYYY-MM-DDTHH:MM:SS` without a zone ([`parse_local`]).
+    Local,
+}
+
+impl TimeForm {
+    /// What the form is called in an error.
+    pub fn what(self) -> &'static str {
+        match self {
+            TimeForm::Utc => "UTC time",
+            TimeForm::Date => "date",
+            TimeForm::Local => "local time",
+        }
+    }
+
+    /// The form as an error shows it.
+    pub fn expected(self) -> &'static str {
+        match self {
+            TimeForm::Utc => "YYYY-MM-DDTHH:MM:SSZ",
+            TimeForm::Date => "YYYY-MM-DD",
+            TimeForm::Local => "YYYY-MM-DDTHH:MM:SS or YYYY-MM-DD HH:MM",
+        }
+    }
 }
 
 /// Days since 1970-01-01 of a civil date.
@@ -97,21 +131,52 @@ pub fn format_utc(t: i64) -> String {
 /// Parse `YYYY-MM-DDTHH:MM:SSZ` (also accepts `HH:MM` without seconds,
 /// a space instead of `T`, and `+00:00` instead of `Z`) into Unix seconds.
 pub fn parse_utc(text: &str) -> Result<i64, TimeError> {
-    let err = |reason| TimeError {
-        text: text.to_string(),
-        reason,
-    };
     let s = text.trim();
     let s = s
         .strip_suffix('Z')
         .or_else(|| s.strip_suffix("+00:00"))
-        .ok_or_else(|| err("missing the UTC designator 'Z'"))?;
+        .ok_or_else(|| time_error(text, TimeForm::Utc, "missing the UTC designator 'Z'"))?;
+    parse_civil(text, s, TimeForm::Utc)
+}
+
+/// Parse a civil time without a zone, `YYYY-MM-DDTHH:MM:SS` (also accepts
+/// `HH:MM` without seconds and a space instead of `T`), into the Unix
+/// seconds it would be in UTC (shift by the zone's offset for the instant).
+/// The text is read as it is: surrounding whitespace is refused.
+pub fn parse_local(text: &str) -> Result<i64, TimeError> {
+    parse_civil(text, text, TimeForm::Local)
+}
+
+/// Parse a `YYYY-MM-DD` date into days since 1970-01-01. The text is read
+/// as it is: surrounding whitespace is refused.
+pub fn parse_date(text: &str) -> Result<i64, TimeError> {
+    Ok(parse_civil(text, text, TimeForm::Date)?.div_euclid(86_400))
+}
+
+fn time_error(text: &str, form: TimeForm, reason: &'static str) -> TimeError {
+    TimeError {
+        text: text.to_string(),
+        reason,
+        form,
+    }
+}
+
+/// Unix seconds of `s`, the civil date (and for every form but
+/// [`TimeForm::Date`] the time of day) of `text`, its fields range-checked.
+fn parse_civil(text: &str, s: &str, form: TimeForm) -> Result<i64, TimeError> {
+    let err = |reason| time_error(text, form, reason);
     let b = s.as_bytes();
-    if !(b.len() == 16 || b.len() == 19) {
+    let length_ok = match form {
+        TimeForm::Date => b.len() == 10,
+        TimeForm::Utc | TimeForm::Local => b.len() == 16 || b.len() == 19,
+    };
+    if !length_ok {
         return Err(err("wrong length"));
     }
-    let sep_ok = b[4] == b'-' && b[7] == b'-' && (b[10] == b'T' || b[10] == b' ') && b[13] == b':';
-    if !sep_ok || (b.len() == 19 && b[16] != b':') {
+    let date_sep_ok = b[4] == b'-' && b[7] == b'-';
+    let time_sep_ok =
+        b.len() == 10 || ((b[10] == b'T' || b[10] == b' ') && b[13] == b':' && (b.len() == 16 || b[16] == b':'));
+    if !date_sep_ok || !time_sep_ok {
         return Err(err("wrong separators"));
     }
     let num = |from: usize, to: usize| -> Result<u32, TimeError> {
@@ -124,8 +189,11 @@ pub fn parse_utc(text: &str) -> Result<i64, TimeError> {
     let year = num(0, 4)? as i64;
     let month = num(5, 7)?;
     let day = num(8, 10)?;
-    let hour = num(11, 13)?;
-    let minute = num(14, 16)?;
+    let (hour, minute) = if b.len() == 10 {
+        (0, 0)
+    } else {
+        (num(11, 13)?, num(14, 16)?)
+    };
     let second = if b.len() == 19 { num(17, 19)? } else { 0 };
     if !(1..=12).contains(&month) {
         return Err(err("month out of range"));
@@ -169,5 +237,59 @@ mod tests {
         assert!(parse_utc("2017-01-01T24:00:00Z").is_err());
         assert!(parse_utc("2017-01-0xT00:00:00Z").is_err());
         assert!(parse_utc("").is_err());
+    }
+
+    #[test]
+    fn utc_refusal_wording() {
+        assert_eq!(
+            parse_utc("2017-13-01T00:00:00Z").unwrap_err().to_string(),
+            "invalid UTC time \"2017-13-01T00:00:00Z\": month out of range (expected YYYY-MM-DDTHH:MM:SSZ)"
+        );
+    }
+
+    #[test]
+    fn dates_are_days_since_the_epoch() {
+        assert_eq!(parse_date("1970-01-01").unwrap(), 0);
+        assert_eq!(parse_date("1969-12-31").unwrap(), -1);
+        // 2016-01-01T00:00:00Z = 1451606400 = 16801 days.
+        assert_eq!(parse_date("2016-01-01").unwrap(), 16_801);
+        assert_eq!(parse_date("2016-02-29").unwrap(), 16_860);
+        let e = parse_date("2016-06-31").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "invalid date \"2016-06-31\": day out of range (expected YYYY-MM-DD)"
+        );
+        assert_eq!(parse_date("2016-13-01").unwrap_err().reason, "month out of range");
+        assert_eq!(parse_date("2016-6-30").unwrap_err().reason, "wrong length");
+        assert_eq!(parse_date(" 2016-06-30").unwrap_err().reason, "wrong length");
+        assert_eq!(parse_date("2016/06/30").unwrap_err().reason, "wrong separators");
+        assert_eq!(
+            parse_date("2016-0x-30").unwrap_err().reason,
+            "non-digit in a date or time field"
+        );
+        assert!(parse_date("2016-06-30T00:00:00Z").is_err());
+        assert!(parse_date("").is_err());
+    }
+
+    #[test]
+    fn local_times_read_as_utc_without_the_designator() {
+        // 2017-01-01 00:51 as if UTC = 1483231860.
+        assert_eq!(parse_local("2017-01-01 00:51").unwrap(), 1_483_231_860);
+        assert_eq!(parse_local("2017-01-01T00:51:00").unwrap(), 1_483_231_860);
+        assert_eq!(parse_local("2017-01-01T00:51:07").unwrap(), 1_483_231_867);
+        let mut t = parse_utc("1999-12-31T23:00:00Z").unwrap();
+        while t < parse_utc("2030-01-01T00:00:00Z").unwrap() {
+            let text = format_utc(t);
+            assert_eq!(parse_local(text.trim_end_matches('Z')).unwrap(), t);
+            t += 5 * 3600 + 7 * 60 + 11;
+        }
+        let e = parse_local("2017-02-30 00:51").unwrap_err();
+        assert_eq!(e.form, TimeForm::Local);
+        assert!(e.to_string().contains("day out of range"), "{e}");
+        assert!(parse_local("01/02/2017 00:51").is_err());
+        assert!(parse_local("2017-01-01T00:51:00Z").is_err());
+        assert!(parse_local("2017-01-01 00:51 ").is_err());
+        assert!(parse_local("2017-01-01 24:00").is_err());
+        assert!(parse_local("2017-01-01").is_err());
     }
 }

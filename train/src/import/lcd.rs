@@ -14,7 +14,7 @@
 
 use std::path::Path;
 
-use ddrmpc_online::time::{days_in_month, unix_from_civil, HOUR_S};
+use ddrmpc_online::time::{parse_local, HOUR_S};
 
 use super::text::{split_csv_line, strip_flag};
 use super::{read_text, FileReadings, ImportError, Reading, RefusedValue};
@@ -77,35 +77,10 @@ fn columns(path: &Path, header: &[String]) -> Result<Columns, ImportError> {
     })
 }
 
-/// Local civil time of an LCD `DATE` as (Unix seconds as if UTC, minute).
-fn parse_local(text: &str) -> Result<(i64, u32), String> {
-    let b = text.as_bytes();
-    let shape = (b.len() == 16 || (b.len() == 19 && b[16] == b':'))
-        && b[4] == b'-'
-        && b[7] == b'-'
-        && (b[10] == b' ' || b[10] == b'T')
-        && b[13] == b':';
-    let bad = || format!("{text:?} is not a date `YYYY-MM-DD HH:MM` or `YYYY-MM-DDTHH:MM:SS`");
-    if !shape {
-        return Err(bad());
-    }
-    let num = |r: std::ops::Range<usize>| -> Result<u32, String> {
-        let s = &text[r];
-        if s.bytes().all(|c| c.is_ascii_digit()) {
-            s.parse().map_err(|_| bad())
-        } else {
-            Err(bad())
-        }
-    };
-    let (year, month, day, hour, minute) = (num(0..4)?, num(5..7)?, num(8..10)?, num(11..13)?, num(14..16)?);
-    let second = if b.len() == 19 { num(17..19)? } else { 0 };
-    if !(1..=12).contains(&month) || day == 0 || day > days_in_month(year as i64, month) {
-        return Err(format!("{text:?} is not a calendar date"));
-    }
-    if hour > 23 || minute > 59 || second > 59 {
-        return Err(format!("{text:?} has a time of day out of range"));
-    }
-    Ok((unix_from_civil(year as i64, month, day, hour, minute, second), minute))
+/// The full hour nearest to `local`: :51 → the next hour, :05 → this one.
+fn nearest_hour(local: i64) -> i64 {
+    let into = local.rem_euclid(HOUR_S);
+    local - into + if into >= HOUR_S / 2 { HOUR_S } else { 0 }
 }
 
 /// A sky-condition value as read.
@@ -227,13 +202,11 @@ pub fn parse_lcd(
                 reason: format!("{} fields, the header has {}", f.len(), cols.count),
             });
         }
-        let (local, minute) = parse_local(f[cols.date].trim()).map_err(|r| field_err("DATE", r))?;
+        let local = parse_local(f[cols.date].trim()).map_err(|e| field_err("DATE", e.to_string()))?;
         if f[cols.report_type].trim() != "FM-15" {
             continue;
         }
-        // Nearest full hour: :51 → next hour, :05 → this hour.
-        let hour_local = local - local.rem_euclid(HOUR_S) + if minute >= 30 { HOUR_S } else { 0 };
-        let time_utc = hour_local - utc_offset_h as i64 * HOUR_S;
+        let time_utc = nearest_hour(local) - utc_offset_h as i64 * HOUR_S;
 
         let t = strip_flag(&f[cols.temp]);
         let temp_c = if t.value.is_empty() {
@@ -308,11 +281,27 @@ mod tests {
     }
 
     #[test]
-    fn dates_of_both_generations() {
-        // 2017-01-01 00:51 as if UTC = 1483231860.
-        assert_eq!(parse_local("2017-01-01 00:51").unwrap(), (1_483_231_860, 51));
-        assert_eq!(parse_local("2017-01-01T00:51:00").unwrap(), (1_483_231_860, 51));
-        assert!(parse_local("2017-02-30 00:51").is_err());
-        assert!(parse_local("01/02/2017 00:51").is_err());
+    fn reports_go_to_the_nearest_full_hour() {
+        let t = |text: &str| nearest_hour(parse_local(text).unwrap());
+        let hour = parse_local("2017-01-01 01:00").unwrap();
+        assert_eq!(t("2017-01-01 00:51"), hour);
+        assert_eq!(t("2017-01-01T00:30:00"), hour);
+        assert_eq!(t("2017-01-01T00:29:59"), hour - HOUR_S);
+        assert_eq!(t("2017-01-01 01:05"), hour);
+        assert_eq!(t("2017-01-01 01:00"), hour);
+    }
+
+    #[test]
+    fn a_bad_date_names_file_line_and_field() {
+        let text = "DATE,REPORTTPYE,HOURLYSKYCONDITIONS,HOURLYDRYBULBTEMPC\n\
+                    2017-01-01 00:51,FM-15,CLR:00,1.0\n2017-02-30 01:51,FM-15,CLR:00,1.0\n";
+        let e = parse_lcd(Path::new("l.csv"), text, -5, None).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "l.csv: line 3: field `DATE`: invalid local time \"2017-02-30 01:51\": day out of range \
+             (expected YYYY-MM-DDTHH:MM:SS or YYYY-MM-DD HH:MM)"
+        );
+        let text = text.replace("2017-02-30 01:51", "01/02/2017 01:51");
+        assert!(parse_lcd(Path::new("l.csv"), &text, -5, None).is_err());
     }
 }

@@ -32,7 +32,7 @@
 use std::fs;
 use std::path::{Component, Path, PathBuf};
 
-use ddrmpc_online::time::{days_from_civil, days_in_month, HOUR_S};
+use ddrmpc_online::time::{parse_date, HOUR_S};
 use serde::Deserialize;
 use thiserror::Error;
 
@@ -204,22 +204,6 @@ struct RawSite {
     irradiance: Option<RawIrradiance>,
 }
 
-/// Days since 1970-01-01 of a `YYYY-MM-DD` date, or why not.
-fn parse_date(text: &str) -> Result<i64, String> {
-    let b = text.as_bytes();
-    let digits = |r: std::ops::Range<usize>| b[r].iter().all(u8::is_ascii_digit);
-    if b.len() != 10 || b[4] != b'-' || b[7] != b'-' || !digits(0..4) || !digits(5..7) || !digits(8..10) {
-        return Err(format!("{text:?} is not a YYYY-MM-DD date"));
-    }
-    let year: i64 = text[0..4].parse().map_err(|_| format!("{text:?}: bad year"))?;
-    let month: u32 = text[5..7].parse().map_err(|_| format!("{text:?}: bad month"))?;
-    let day: u32 = text[8..10].parse().map_err(|_| format!("{text:?}: bad day"))?;
-    if !(1..=12).contains(&month) || day == 0 || day > days_in_month(year, month) {
-        return Err(format!("{text:?} is not a calendar date"));
-    }
-    Ok(days_from_civil(year, month, day))
-}
-
 /// `base.join(rel)` normalised without touching the file system, if it never
 /// climbs above `base`.
 fn join_within(base: &Path, rel: &Path) -> Option<PathBuf> {
@@ -308,8 +292,8 @@ impl Site {
         }
         let offset_s = raw.utc_offset_h as i64 * HOUR_S;
         let season = |key: &str, s: &RawSeason| -> Result<Season, SiteError> {
-            let start = parse_date(&s.start).map_err(|r| invalid(&format!("{key}.start"), r))?;
-            let end = parse_date(&s.end).map_err(|r| invalid(&format!("{key}.end"), r))?;
+            let start = parse_date(&s.start).map_err(|e| invalid(&format!("{key}.start"), e.to_string()))?;
+            let end = parse_date(&s.end).map_err(|e| invalid(&format!("{key}.end"), e.to_string()))?;
             if end < start {
                 return Err(invalid(
                     &format!("{key}.end"),
