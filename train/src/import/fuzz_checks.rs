@@ -9,7 +9,7 @@
 //! ISD-Lite gives exactly one reading per data line (a missing value is a
 //! reading without that value), and NSRDB's hourly means lie within their
 //! three half-hourly values. Duplicate hours across lines are the
-//! importer's to drop (`import::lay_on_grid`), not the parser's. Each body
+//! importer's to drop (`import::merge_readings`), not the parser's. Each body
 //! returns what it found, so that the corpus tests can check that the
 //! damage reaches both outcomes.
 

@@ -149,6 +149,27 @@ pub fn read_lcd(
     parse_lcd(path, &read_text(path)?, utc_offset_h, temperature_unit)
 }
 
+/// The conversion to °C of the file's temperature column.
+fn to_celsius(
+    path: &Path,
+    names: LcdNames,
+    temperature_unit: Option<TemperatureUnit>,
+) -> Result<fn(f64) -> f64, ImportError> {
+    match (names, temperature_unit) {
+        (LcdNames::Legacy, _) | (LcdNames::Current, Some(TemperatureUnit::Celsius)) => Ok(|c| c),
+        (LcdNames::Current, Some(TemperatureUnit::Fahrenheit)) => Ok(|f| (f - 32.0) * 5.0 / 9.0),
+        (LcdNames::Current, None) => Err(ImportError::Option {
+            site: path.to_path_buf(),
+            key: "weather.temperature_unit".into(),
+            reason: format!(
+                "{} uses the current LCD names, whose `HourlyDryBulbTemperature` is °F or °C \
+                 depending on the download; say which (\"fahrenheit\" or \"celsius\")",
+                path.display()
+            ),
+        }),
+    }
+}
+
 /// Parse LCD text; `path` only names the file in errors and the report.
 pub fn parse_lcd(
     path: &Path,
@@ -160,96 +181,120 @@ pub fn parse_lcd(
     let header_text = lines.next().map(|(_, l)| l).unwrap_or("");
     let header = split_csv_line(header_text.trim_start_matches('\u{feff}')).unwrap_or_default();
     let cols = columns(path, &header)?;
-    let to_c: fn(f64) -> f64 = match (cols.names, temperature_unit) {
-        (LcdNames::Legacy, _) | (LcdNames::Current, Some(TemperatureUnit::Celsius)) => |c| c,
-        (LcdNames::Current, Some(TemperatureUnit::Fahrenheit)) => |f| (f - 32.0) * 5.0 / 9.0,
-        (LcdNames::Current, None) => {
-            return Err(ImportError::Option {
-                site: path.to_path_buf(),
-                key: "weather.temperature_unit".into(),
-                reason: format!(
-                    "{} uses the current LCD names, whose `HourlyDryBulbTemperature` is °F or °C \
-                     depending on the download; say which (\"fahrenheit\" or \"celsius\")",
-                    path.display()
-                ),
-            })
-        }
+    let file = LcdFile {
+        path,
+        to_c: to_celsius(path, cols.names, temperature_unit)?,
+        temp_name: &header[cols.temp],
+        sky_name: &header[cols.sky],
+        cols: &cols,
+        utc_offset_h,
     };
-    let temp_name = &header[cols.temp];
-    let sky_name = &header[cols.sky];
     let mut out = FileReadings::default();
     for (i, raw) in lines {
-        let line = i + 1;
         if raw.trim().is_empty() {
             continue;
         }
         out.lines += 1;
-        let field_err = |field: &str, reason: String| ImportError::Field {
-            path: path.to_path_buf(),
+        if let Some(reading) = file.data_line(i + 1, raw, &mut out)? {
+            out.readings.push(reading);
+        }
+    }
+    Ok(out)
+}
+
+/// What the data lines of one LCD file are read with.
+struct LcdFile<'a> {
+    path: &'a Path,
+    cols: &'a Columns,
+    to_c: fn(f64) -> f64,
+    temp_name: &'a str,
+    sky_name: &'a str,
+    utc_offset_h: i32,
+}
+
+impl LcdFile<'_> {
+    /// Field `field` of line `line` refused for `reason`.
+    fn field_err(&self, line: usize, field: &str, reason: String) -> ImportError {
+        ImportError::Field {
+            path: self.path.to_path_buf(),
             line,
             field: field.to_string(),
             reason,
-        };
-        let f = split_csv_line(raw).ok_or_else(|| ImportError::Line {
-            path: path.to_path_buf(),
-            line,
-            reason: "unterminated quoted field".into(),
-        })?;
-        if f.len() != cols.count {
-            return Err(ImportError::Line {
-                path: path.to_path_buf(),
-                line,
-                reason: format!("{} fields, the header has {}", f.len(), cols.count),
-            });
         }
-        let local = parse_local(f[cols.date].trim()).map_err(|e| field_err("DATE", e.to_string()))?;
-        if f[cols.report_type].trim() != "FM-15" {
-            continue;
-        }
-        let time_utc = nearest_hour(local) - utc_offset_h as i64 * HOUR_S;
+    }
 
-        let t = strip_flag(&f[cols.temp]);
-        let temp_c = if t.value.is_empty() {
-            None
-        } else {
-            let v: f64 = t
-                .value
-                .parse()
-                .map_err(|_| field_err(temp_name, format!("{:?} is not a temperature", f[cols.temp])))?;
-            let c = to_c(v);
-            if !(-90.0..=60.0).contains(&c) {
-                return Err(field_err(temp_name, format!("{c:.1} °C is outside −90..60 °C")));
-            }
-            if t.had_flag {
-                out.repaired += 1;
-            }
-            Some(c)
-        };
-        let cloud_okta = match parse_sky(&f[cols.sky]).map_err(|r| field_err(sky_name, r))? {
-            SkyCover::Okta { okta, flagged } => {
-                out.repaired += flagged as usize;
-                Some(okta)
-            }
-            SkyCover::Missing => None,
-            SkyCover::NoLayer => {
-                out.refused.push(RefusedValue {
-                    file: path.to_path_buf(),
-                    line,
-                    field: sky_name.clone(),
-                    value: f[cols.sky].clone(),
-                    reason: "heights without a cover layer: cover unknown, treated as missing".into(),
-                });
-                None
-            }
-        };
-        out.readings.push(Reading {
+    /// Line `line` refused for `reason`.
+    fn line_err(&self, line: usize, reason: String) -> ImportError {
+        ImportError::Line {
+            path: self.path.to_path_buf(),
+            line,
+            reason,
+        }
+    }
+
+    /// The reading of data line `line` (1-based), `None` for a report other
+    /// than a routine hourly one; repaired and refused values go to `out`.
+    fn data_line(&self, line: usize, raw: &str, out: &mut FileReadings) -> Result<Option<Reading>, ImportError> {
+        let cols = self.cols;
+        let f = split_csv_line(raw).ok_or_else(|| self.line_err(line, "unterminated quoted field".into()))?;
+        if f.len() != cols.count {
+            return Err(self.line_err(line, format!("{} fields, the header has {}", f.len(), cols.count)));
+        }
+        let local = parse_local(f[cols.date].trim()).map_err(|e| self.field_err(line, "DATE", e.to_string()))?;
+        if f[cols.report_type].trim() != "FM-15" {
+            return Ok(None);
+        }
+        let time_utc = nearest_hour(local) - self.utc_offset_h as i64 * HOUR_S;
+        let temp_c = self.temperature(line, &f[cols.temp], out)?;
+        let cloud_okta = self.sky(line, &f[cols.sky], out)?;
+        Ok(Some(Reading {
             time_utc,
             temp_c,
             cloud_okta,
             line,
-        });
+        }))
     }
-    Ok(out)
+
+    /// The temperature [°C] of a `HourlyDryBulb…` value, `None` if empty.
+    fn temperature(&self, line: usize, raw: &str, out: &mut FileReadings) -> Result<Option<f64>, ImportError> {
+        let t = strip_flag(raw);
+        if t.value.is_empty() {
+            return Ok(None);
+        }
+        let v: f64 = t
+            .value
+            .parse()
+            .map_err(|_| self.field_err(line, self.temp_name, format!("{raw:?} is not a temperature")))?;
+        let c = (self.to_c)(v);
+        if !(-90.0..=60.0).contains(&c) {
+            return Err(self.field_err(line, self.temp_name, format!("{c:.1} °C is outside −90..60 °C")));
+        }
+        if t.had_flag {
+            out.repaired += 1;
+        }
+        Ok(Some(c))
+    }
+
+    /// The total sky cover [okta] of a sky-condition value, `None` if unknown.
+    fn sky(&self, line: usize, raw: &str, out: &mut FileReadings) -> Result<Option<f64>, ImportError> {
+        match parse_sky(raw).map_err(|r| self.field_err(line, self.sky_name, r))? {
+            SkyCover::Okta { okta, flagged } => {
+                out.repaired += flagged as usize;
+                Ok(Some(okta))
+            }
+            SkyCover::Missing => Ok(None),
+            SkyCover::NoLayer => {
+                out.refused.push(RefusedValue {
+                    file: self.path.to_path_buf(),
+                    line,
+                    field: self.sky_name.to_string(),
+                    value: raw.to_string(),
+                    reason: "heights without a cover layer: cover unknown, treated as missing".into(),
+                });
+                Ok(None)
+            }
+        }
+    }
 }
 
 #[cfg(test)]

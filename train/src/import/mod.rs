@@ -261,6 +261,67 @@ pub fn assemble(
     longitude_deg: f64,
     irradiance: Option<&HourlyIrradiance>,
 ) -> Result<(Vec<ObservationRow>, ImportReport), ImportError> {
+    let merged = merge_readings(files);
+    let temps: Vec<(i64, f64)> = merged
+        .readings
+        .iter()
+        .filter_map(|r| r.temp_c.map(|v| (r.time_utc, v)))
+        .collect();
+    let clouds: Vec<(i64, f64)> = merged
+        .readings
+        .iter()
+        .filter_map(|r| r.cloud_okta.map(|v| (r.time_utc, v)))
+        .collect();
+    let first_path = merged.summaries.first().map(|s| s.path.clone()).unwrap_or_default();
+    let solar = Solar {
+        irradiance,
+        latitude_deg,
+        longitude_deg,
+    };
+    let mut grid = Grid::default();
+    for season in seasons {
+        let no_data = |variable| ImportError::NoData {
+            path: first_path.clone(),
+            variable,
+        };
+        let temp = fill_series(&temps, season).ok_or_else(|| no_data(Variable::Temperature))?;
+        let cloud = fill_series(&clouds, season).ok_or_else(|| no_data(Variable::Cloud))?;
+        grid.lay_season(season, &temp, &cloud, &solar);
+    }
+    grid.long_gaps.sort_by_key(|g| (g.start_utc, g.variable as u8));
+    let report = ImportReport {
+        site: String::new(),
+        hours: grid.rows.len(),
+        seasons: grid.seasons,
+        files: merged.summaries,
+        repaired_flagged_values: merged.repaired,
+        filled_hours: grid.filled_hours,
+        long_gaps: grid.long_gaps,
+        duplicates_dropped: merged.duplicates_dropped,
+        input_sorted: merged.input_sorted,
+        lines_refused: merged.refused.len(),
+        refused_values: merged.refused,
+        ghi_from_cloud_hours: grid.ghi_from_cloud_hours,
+    };
+    Ok((grid.rows, report))
+}
+
+/// The readings of all files in one time line, and what was found on the way.
+struct Merged {
+    /// Sorted by time, one per hour: the first met in the input.
+    readings: Vec<Reading>,
+    summaries: Vec<FileSummary>,
+    repaired: usize,
+    refused: Vec<RefusedValue>,
+    /// Whether the input had to be sorted (a reading earlier than the one
+    /// read before it).
+    input_sorted: bool,
+    duplicates_dropped: usize,
+}
+
+/// The readings of `files` in file order, sorted by time, duplicated hours
+/// dropped (the first reading of an hour stays).
+fn merge_readings(files: Vec<(PathBuf, FileReadings)>) -> Merged {
     let mut all = Vec::new();
     let mut summaries = Vec::new();
     let mut repaired = 0;
@@ -280,57 +341,53 @@ pub fn assemble(
     all.sort_by_key(|r| r.time_utc);
     let before = all.len();
     all.dedup_by_key(|r| r.time_utc);
-    let duplicates_dropped = before - all.len();
+    Merged {
+        duplicates_dropped: before - all.len(),
+        readings: all,
+        summaries,
+        repaired,
+        refused,
+        input_sorted,
+    }
+}
 
-    let temps: Vec<(i64, f64)> = all.iter().filter_map(|r| r.temp_c.map(|v| (r.time_utc, v))).collect();
-    let clouds: Vec<(i64, f64)> = all
-        .iter()
-        .filter_map(|r| r.cloud_okta.map(|v| (r.time_utc, v)))
-        .collect();
-    let first_path = summaries.first().map(|s| s.path.clone()).unwrap_or_default();
+/// Where an hour's solar comes from: measured irradiance, or the cloud
+/// formula at a position.
+struct Solar<'a> {
+    irradiance: Option<&'a HourlyIrradiance>,
+    latitude_deg: f64,
+    longitude_deg: f64,
+}
 
-    let mut rows = Vec::new();
-    let mut filled_hours = FilledHours::default();
-    let mut long_gaps = Vec::new();
-    let mut ghi_from_cloud_hours = 0;
-    let mut season_summaries = Vec::new();
-    for season in seasons {
-        let temp = fill_series(&temps, season).ok_or_else(|| ImportError::NoData {
-            path: first_path.clone(),
-            variable: Variable::Temperature,
-        })?;
-        let cloud = fill_series(&clouds, season).ok_or_else(|| ImportError::NoData {
-            path: first_path.clone(),
-            variable: Variable::Cloud,
-        })?;
-        long_gaps.extend(long_runs(&temp.filled, season, LONG_GAP_TEMP_H, Variable::Temperature));
-        long_gaps.extend(long_runs(&cloud.filled, season, LONG_GAP_CLOUD_H, Variable::Cloud));
-        season_summaries.push(SeasonSummary {
+/// The rows of the hourly grid so far, and the tallies of the report.
+#[derive(Default)]
+struct Grid {
+    rows: Vec<ObservationRow>,
+    filled_hours: FilledHours,
+    long_gaps: Vec<LongGap>,
+    ghi_from_cloud_hours: usize,
+    seasons: Vec<SeasonSummary>,
+}
+
+impl Grid {
+    /// Add the hours of `season` with their filled temperature and cloud.
+    fn lay_season(&mut self, season: &Season, temp: &FilledSeries, cloud: &FilledSeries, solar: &Solar) {
+        self.long_gaps
+            .extend(long_runs(&temp.filled, season, LONG_GAP_TEMP_H, Variable::Temperature));
+        self.long_gaps
+            .extend(long_runs(&cloud.filled, season, LONG_GAP_CLOUD_H, Variable::Cloud));
+        self.seasons.push(SeasonSummary {
             start_utc: season.start_utc,
             end_utc: season.end_utc,
             hours: season.hours(),
         });
         for k in 0..season.hours() {
             let t = season.start_utc + k as i64 * HOUR_S;
-            let (ghi_w_m2, ghi_filled, ghi_from_irradiance) = match irradiance {
-                Some(ir) => match ir.ghi_w_m2.get(&t) {
-                    Some(&g) => (g, false, true),
-                    None => {
-                        ghi_from_cloud_hours += 1;
-                        let g = ghi_from_cloud_w_m2(t, cloud.values[k], ir.latitude_deg, ir.longitude_deg);
-                        (g, true, false)
-                    }
-                },
-                None => (
-                    ghi_from_cloud_w_m2(t, cloud.values[k], latitude_deg, longitude_deg),
-                    cloud.filled[k],
-                    false,
-                ),
-            };
-            filled_hours.temp += temp.filled[k] as usize;
-            filled_hours.cloud += cloud.filled[k] as usize;
-            filled_hours.ghi += ghi_filled as usize;
-            rows.push(ObservationRow {
+            let (ghi_w_m2, ghi_filled, ghi_from_irradiance) = self.ghi(t, cloud.values[k], cloud.filled[k], solar);
+            self.filled_hours.temp += temp.filled[k] as usize;
+            self.filled_hours.cloud += cloud.filled[k] as usize;
+            self.filled_hours.ghi += ghi_filled as usize;
+            self.rows.push(ObservationRow {
                 time_utc: t,
                 temp_c: temp.values[k],
                 cloud_okta: cloud.values[k],
@@ -342,22 +399,26 @@ pub fn assemble(
             });
         }
     }
-    long_gaps.sort_by_key(|g| (g.start_utc, g.variable as u8));
-    let report = ImportReport {
-        site: String::new(),
-        hours: rows.len(),
-        seasons: season_summaries,
-        files: summaries,
-        repaired_flagged_values: repaired,
-        filled_hours,
-        long_gaps,
-        duplicates_dropped,
-        input_sorted,
-        lines_refused: refused.len(),
-        refused_values: refused,
-        ghi_from_cloud_hours,
-    };
-    Ok((rows, report))
+
+    /// GHI of the hour starting at `t` with cloud `cloud_okta` (filled or
+    /// not): (W/m², filled, from irradiance).
+    fn ghi(&mut self, t: i64, cloud_okta: f64, cloud_filled: bool, solar: &Solar) -> (f64, bool, bool) {
+        match solar.irradiance {
+            Some(ir) => match ir.ghi_w_m2.get(&t) {
+                Some(&g) => (g, false, true),
+                None => {
+                    self.ghi_from_cloud_hours += 1;
+                    let g = ghi_from_cloud_w_m2(t, cloud_okta, ir.latitude_deg, ir.longitude_deg);
+                    (g, true, false)
+                }
+            },
+            None => (
+                ghi_from_cloud_w_m2(t, cloud_okta, solar.latitude_deg, solar.longitude_deg),
+                cloud_filled,
+                false,
+            ),
+        }
+    }
 }
 
 /// Read a file's bytes as text, gunzipping when it starts with the gzip magic.

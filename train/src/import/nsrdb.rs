@@ -45,118 +45,189 @@ pub fn read_nsrdb(path: &Path) -> Result<NsrdbFile, ImportError> {
 /// Parse NSRDB text; `path` only names the file in errors.
 pub fn parse_nsrdb(path: &Path, text: &str) -> Result<NsrdbFile, ImportError> {
     let mut lines = text.lines();
-    let line_err = |line: usize, reason: String| ImportError::Line {
-        path: path.to_path_buf(),
-        line,
-        reason,
+    let meta = Metadata {
+        names: header_line(path, 1, lines.next())?,
+        values: header_line(path, 2, lines.next())?,
     };
-    let split = |line: usize, s: Option<&str>| -> Result<Vec<String>, ImportError> {
-        let s = s.ok_or_else(|| line_err(line, "file ends before the header".into()))?;
-        split_csv_line(s.trim_start_matches('\u{feff}')).ok_or_else(|| line_err(line, "unterminated quote".into()))
-    };
-    let meta_names = split(1, lines.next())?;
-    let meta_values = split(2, lines.next())?;
-    let meta = |name: &str| {
-        meta_names
-            .iter()
-            .position(|n| n.trim() == name)
-            .and_then(|k| meta_values.get(k))
-            .map(|v| v.trim().to_string())
-    };
-    let tz_text = meta("Time Zone").ok_or_else(|| ImportError::Field {
-        path: path.to_path_buf(),
-        line: 2,
-        field: "Time Zone".into(),
-        reason: "metadata has no `Time Zone`: the timestamps' offset from UTC is unknown".into(),
-    })?;
-    let time_zone_h: i32 = tz_text.parse().map_err(|_| ImportError::Field {
-        path: path.to_path_buf(),
-        line: 2,
-        field: "Time Zone".into(),
-        reason: format!("{tz_text:?} is not a whole-hour offset"),
-    })?;
-    let header = split(3, lines.next())?;
-    let col = |name: &str| header.iter().position(|h| h.trim() == name);
-    let need = |name: &str| {
-        col(name).ok_or_else(|| ImportError::Field {
-            path: path.to_path_buf(),
-            line: 3,
-            field: name.to_string(),
-            reason: "column missing from the header".into(),
-        })
-    };
-    let (cy, cm, cd, ch, cmin, cghi) = (
-        need("Year")?,
-        need("Month")?,
-        need("Day")?,
-        need("Hour")?,
-        need("Minute")?,
-        need("GHI")?,
-    );
-    let czen = col("Solar Zenith Angle");
+    let time_zone_h = time_zone(path, &meta)?;
+    let header = header_line(path, 3, lines.next())?;
+    let cols = NsrdbColumns::find(path, &header)?;
     let mut records = Vec::new();
     for (i, raw) in lines.enumerate() {
         let line = i + 4;
         if raw.trim().is_empty() {
             continue;
         }
-        let f = split_csv_line(raw).ok_or_else(|| line_err(line, "unterminated quote".into()))?;
-        if f.len() != header.len() {
-            return Err(line_err(
-                line,
-                format!("{} fields, the header has {}", f.len(), header.len()),
-            ));
-        }
-        let field_err = |k: usize, reason: String| ImportError::Field {
-            path: path.to_path_buf(),
-            line,
-            field: header[k].trim().to_string(),
-            reason,
-        };
-        let int = |k: usize| -> Result<u32, ImportError> {
-            f[k].trim()
-                .parse::<u32>()
-                .map_err(|_| field_err(k, format!("{:?} is not a whole number", f[k])))
-        };
-        let (year, month, day, hour, minute) = (int(cy)?, int(cm)?, int(cd)?, int(ch)?, int(cmin)?);
-        if !(1..=12).contains(&month) {
-            return Err(field_err(cm, format!("{month} is not a month")));
-        }
-        if day == 0 || day > days_in_month(year as i64, month) {
-            return Err(field_err(cd, format!("{day} is not a day of {year}-{month:02}")));
-        }
-        if hour > 23 {
-            return Err(field_err(ch, format!("{hour} is not an hour 0..=23")));
-        }
-        if minute > 59 {
-            return Err(field_err(cmin, format!("{minute} is not a minute 0..=59")));
-        }
-        let num = |k: usize| -> Result<f64, ImportError> {
-            f[k].trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| field_err(k, format!("{:?} is not a number", f[k])))
-        };
-        let ghi_w_m2 = num(cghi)?;
-        if !(0.0..=1500.0).contains(&ghi_w_m2) {
-            return Err(field_err(cghi, format!("{ghi_w_m2} W/m² is outside 0..=1500")));
-        }
-        let solar_zenith_deg = czen.map(num).transpose()?;
-        let local = unix_from_civil(year as i64, month, day, hour, minute, 0);
-        records.push(NsrdbRecord {
-            time_utc: local - time_zone_h as i64 * HOUR_S,
-            ghi_w_m2,
-            solar_zenith_deg,
-            line,
-        });
+        records.push(record(path, &header, &cols, time_zone_h, line, raw)?);
     }
     Ok(NsrdbFile {
         records,
-        latitude_deg: meta("Latitude").and_then(|v| v.parse().ok()),
-        longitude_deg: meta("Longitude").and_then(|v| v.parse().ok()),
+        latitude_deg: meta.get("Latitude").and_then(|v| v.parse().ok()),
+        longitude_deg: meta.get("Longitude").and_then(|v| v.parse().ok()),
         time_zone_h,
     })
+}
+
+/// Line `line` of `path` refused for `reason`.
+fn line_err(path: &Path, line: usize, reason: String) -> ImportError {
+    ImportError::Line {
+        path: path.to_path_buf(),
+        line,
+        reason,
+    }
+}
+
+/// The fields of header line `line` (1..=3), which the file must have.
+fn header_line(path: &Path, line: usize, s: Option<&str>) -> Result<Vec<String>, ImportError> {
+    let s = s.ok_or_else(|| line_err(path, line, "file ends before the header".into()))?;
+    split_csv_line(s.trim_start_matches('\u{feff}')).ok_or_else(|| line_err(path, line, "unterminated quote".into()))
+}
+
+/// Lines 1 and 2: metadata names and their values.
+struct Metadata {
+    names: Vec<String>,
+    values: Vec<String>,
+}
+
+impl Metadata {
+    /// The value of metadata `name`, trimmed.
+    fn get(&self, name: &str) -> Option<String> {
+        self.names
+            .iter()
+            .position(|n| n.trim() == name)
+            .and_then(|k| self.values.get(k))
+            .map(|v| v.trim().to_string())
+    }
+}
+
+/// The `Time Zone` of the metadata: the timestamps' offset from UTC [h].
+fn time_zone(path: &Path, meta: &Metadata) -> Result<i32, ImportError> {
+    let err = |reason: String| ImportError::Field {
+        path: path.to_path_buf(),
+        line: 2,
+        field: "Time Zone".into(),
+        reason,
+    };
+    let tz_text = meta
+        .get("Time Zone")
+        .ok_or_else(|| err("metadata has no `Time Zone`: the timestamps' offset from UTC is unknown".into()))?;
+    tz_text
+        .parse()
+        .map_err(|_| err(format!("{tz_text:?} is not a whole-hour offset")))
+}
+
+/// Positions of the columns read, in the header of line 3.
+struct NsrdbColumns {
+    year: usize,
+    month: usize,
+    day: usize,
+    hour: usize,
+    minute: usize,
+    ghi: usize,
+    zenith: Option<usize>,
+}
+
+impl NsrdbColumns {
+    /// The columns in `header`, refusing a header without a required one.
+    fn find(path: &Path, header: &[String]) -> Result<NsrdbColumns, ImportError> {
+        let col = |name: &str| header.iter().position(|h| h.trim() == name);
+        let need = |name: &str| {
+            col(name).ok_or_else(|| ImportError::Field {
+                path: path.to_path_buf(),
+                line: 3,
+                field: name.to_string(),
+                reason: "column missing from the header".into(),
+            })
+        };
+        Ok(NsrdbColumns {
+            year: need("Year")?,
+            month: need("Month")?,
+            day: need("Day")?,
+            hour: need("Hour")?,
+            minute: need("Minute")?,
+            ghi: need("GHI")?,
+            zenith: col("Solar Zenith Angle"),
+        })
+    }
+}
+
+/// The record of data line `line` (1-based), whose timestamps are
+/// `time_zone_h` hours off UTC.
+fn record(
+    path: &Path,
+    header: &[String],
+    cols: &NsrdbColumns,
+    time_zone_h: i32,
+    line: usize,
+    raw: &str,
+) -> Result<NsrdbRecord, ImportError> {
+    let f = split_csv_line(raw).ok_or_else(|| line_err(path, line, "unterminated quote".into()))?;
+    if f.len() != header.len() {
+        return Err(line_err(
+            path,
+            line,
+            format!("{} fields, the header has {}", f.len(), header.len()),
+        ));
+    }
+    let field_err = |k: usize, reason: String| ImportError::Field {
+        path: path.to_path_buf(),
+        line,
+        field: header[k].trim().to_string(),
+        reason,
+    };
+    let local = local_time(cols, &f, &field_err)?;
+    let num = |k: usize| -> Result<f64, ImportError> {
+        f[k].trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| field_err(k, format!("{:?} is not a number", f[k])))
+    };
+    let ghi_w_m2 = num(cols.ghi)?;
+    if !(0.0..=1500.0).contains(&ghi_w_m2) {
+        return Err(field_err(cols.ghi, format!("{ghi_w_m2} W/m² is outside 0..=1500")));
+    }
+    let solar_zenith_deg = cols.zenith.map(num).transpose()?;
+    Ok(NsrdbRecord {
+        time_utc: local - time_zone_h as i64 * HOUR_S,
+        ghi_w_m2,
+        solar_zenith_deg,
+        line,
+    })
+}
+
+/// The local time of a record's `Year`…`Minute` fields `f`, as Unix seconds
+/// as if UTC; `field_err` names the field refused.
+fn local_time(
+    cols: &NsrdbColumns,
+    f: &[String],
+    field_err: &dyn Fn(usize, String) -> ImportError,
+) -> Result<i64, ImportError> {
+    let int = |k: usize| -> Result<u32, ImportError> {
+        f[k].trim()
+            .parse::<u32>()
+            .map_err(|_| field_err(k, format!("{:?} is not a whole number", f[k])))
+    };
+    let (year, month, day, hour, minute) = (
+        int(cols.year)?,
+        int(cols.month)?,
+        int(cols.day)?,
+        int(cols.hour)?,
+        int(cols.minute)?,
+    );
+    if !(1..=12).contains(&month) {
+        return Err(field_err(cols.month, format!("{month} is not a month")));
+    }
+    if day == 0 || day > days_in_month(year as i64, month) {
+        return Err(field_err(cols.day, format!("{day} is not a day of {year}-{month:02}")));
+    }
+    if hour > 23 {
+        return Err(field_err(cols.hour, format!("{hour} is not an hour 0..=23")));
+    }
+    if minute > 59 {
+        return Err(field_err(cols.minute, format!("{minute} is not a minute 0..=59")));
+    }
+    Ok(unix_from_civil(year as i64, month, day, hour, minute, 0))
 }
 
 /// Hourly mean GHI [W/m²] for every hour [h, h + 1) (UTC start) whose values

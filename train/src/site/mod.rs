@@ -239,6 +239,163 @@ fn project_root(dir: &Path) -> Option<PathBuf> {
         .map(Path::to_path_buf)
 }
 
+/// Refusals of a site file's keys, naming the file.
+struct Keys<'a> {
+    path: &'a Path,
+}
+
+impl Keys<'_> {
+    /// Key `key` refused for `reason`.
+    fn invalid(&self, key: &str, reason: String) -> SiteError {
+        SiteError::Invalid {
+            path: self.path.to_path_buf(),
+            key: key.to_string(),
+            reason,
+        }
+    }
+
+    /// `v` must be a latitude [degrees north].
+    fn latitude(&self, key: &str, v: f64) -> Result<(), SiteError> {
+        if v.is_finite() && (-90.0..=90.0).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.invalid(key, format!("{v} is not a latitude in [-90, 90] degrees")))
+        }
+    }
+
+    /// `v` must be a longitude [degrees east].
+    fn longitude(&self, key: &str, v: f64) -> Result<(), SiteError> {
+        if v.is_finite() && (-180.0..=180.0).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.invalid(key, format!("{v} is not a longitude in [-180, 180] degrees east")))
+        }
+    }
+
+    /// The name, position and clock of the site.
+    fn place(&self, raw: &RawSite) -> Result<(), SiteError> {
+        if raw.name.trim().is_empty() {
+            return Err(self.invalid("name", "must not be empty".into()));
+        }
+        self.latitude("latitude_deg", raw.latitude_deg)?;
+        self.longitude("longitude_deg", raw.longitude_deg)?;
+        if !(-12..=14).contains(&raw.utc_offset_h) {
+            return Err(self.invalid(
+                "utc_offset_h",
+                format!("{} is not a UTC offset in -12..=14 hours", raw.utc_offset_h),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The ground temperature, or the default.
+    fn ground_c(&self, ground_c: Option<f64>) -> Result<f64, SiteError> {
+        let ground_c = ground_c.unwrap_or(DEFAULT_GROUND_C);
+        if !ground_c.is_finite() || !(-50.0..=60.0).contains(&ground_c) {
+            return Err(self.invalid(
+                "ground_c",
+                format!("{ground_c} °C is not a plausible ground temperature"),
+            ));
+        }
+        Ok(ground_c)
+    }
+
+    /// The season `key` of local dates, both inclusive, in UTC hours of a
+    /// clock `offset_s` seconds ahead of UTC.
+    fn season(&self, key: &str, s: &RawSeason, offset_s: i64) -> Result<Season, SiteError> {
+        let date =
+            |end: &str, text: &str| parse_date(text).map_err(|e| self.invalid(&format!("{key}.{end}"), e.to_string()));
+        let start = date("start", &s.start)?;
+        let end = date("end", &s.end)?;
+        if end < start {
+            return Err(self.invalid(
+                &format!("{key}.end"),
+                format!("{} is before {key}.start {}", s.end, s.start),
+            ));
+        }
+        // Local midnight → UTC: subtract the offset (UTC−5 midnight is 05:00 UTC).
+        Ok(Season {
+            start_utc: start * 86_400 - offset_s,
+            end_utc: (end + 1) * 86_400 - offset_s,
+        })
+    }
+}
+
+/// Where the relative data paths of a site file are looked up.
+struct DataPaths<'a> {
+    /// The site file.
+    path: &'a Path,
+    site_dir: PathBuf,
+    root: Option<PathBuf>,
+}
+
+impl<'a> DataPaths<'a> {
+    /// The lookup directories of the site file `path`.
+    fn new(path: &'a Path) -> DataPaths<'a> {
+        let site_dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let site_dir = fs::canonicalize(&site_dir).unwrap_or(site_dir);
+        let root = project_root(&site_dir);
+        DataPaths { path, site_dir, root }
+    }
+
+    /// The files of key `key` resolved, in the order given.
+    fn resolve(&self, key: &str, files: &[PathBuf]) -> Result<Vec<PathBuf>, SiteError> {
+        if files.is_empty() {
+            return Err(Keys { path: self.path }.invalid(key, "lists no files".into()));
+        }
+        files.iter().map(|f| self.resolve_one(key, f)).collect()
+    }
+
+    /// One file: an absolute path as it is, a relative one against the site
+    /// file's directory, then the project root.
+    fn resolve_one(&self, key: &str, f: &Path) -> Result<PathBuf, SiteError> {
+        let not_found = |tried: Vec<PathBuf>| SiteError::FileNotFound {
+            path: self.path.to_path_buf(),
+            key: key.to_string(),
+            file: f.to_path_buf(),
+            tried,
+        };
+        if f.is_absolute() {
+            return if f.is_file() {
+                Ok(f.to_path_buf())
+            } else {
+                Err(not_found(vec![f.to_path_buf()]))
+            };
+        }
+        let mut tried = Vec::new();
+        tried.extend(join_within(&self.site_dir, f));
+        if let Some(r) = &self.root {
+            tried.extend(join_within(r, f));
+        }
+        if tried.is_empty() {
+            return Err(SiteError::PathEscapes {
+                path: self.path.to_path_buf(),
+                key: key.to_string(),
+                file: f.to_path_buf(),
+            });
+        }
+        match tried.iter().find(|p| p.is_file()) {
+            Some(p) => Ok(p.clone()),
+            None => Err(not_found(tried)),
+        }
+    }
+}
+
+/// The irradiance source of a site file, checked and resolved.
+fn irradiance_source(keys: &Keys, paths: &DataPaths, ir: RawIrradiance) -> Result<IrradianceSource, SiteError> {
+    keys.latitude("irradiance.latitude_deg", ir.latitude_deg)?;
+    keys.longitude("irradiance.longitude_deg", ir.longitude_deg)?;
+    Ok(IrradianceSource {
+        format: ir.format,
+        files: paths.resolve("irradiance.files", &ir.files)?,
+        latitude_deg: ir.latitude_deg,
+        longitude_deg: ir.longitude_deg,
+    })
+}
+
 impl Site {
     /// Read, validate and resolve a site file.
     pub fn load(path: &Path) -> Result<Site, SiteError> {
@@ -250,132 +407,21 @@ impl Site {
             path: path.to_path_buf(),
             source,
         })?;
-        let invalid = |key: &str, reason: String| SiteError::Invalid {
-            path: path.to_path_buf(),
-            key: key.to_string(),
-            reason,
-        };
-        if raw.name.trim().is_empty() {
-            return Err(invalid("name", "must not be empty".into()));
-        }
-        let check_lat = |key: &str, v: f64| {
-            if v.is_finite() && (-90.0..=90.0).contains(&v) {
-                Ok(())
-            } else {
-                Err(invalid(key, format!("{v} is not a latitude in [-90, 90] degrees")))
-            }
-        };
-        let check_lon = |key: &str, v: f64| {
-            if v.is_finite() && (-180.0..=180.0).contains(&v) {
-                Ok(())
-            } else {
-                Err(invalid(
-                    key,
-                    format!("{v} is not a longitude in [-180, 180] degrees east"),
-                ))
-            }
-        };
-        check_lat("latitude_deg", raw.latitude_deg)?;
-        check_lon("longitude_deg", raw.longitude_deg)?;
-        if !(-12..=14).contains(&raw.utc_offset_h) {
-            return Err(invalid(
-                "utc_offset_h",
-                format!("{} is not a UTC offset in -12..=14 hours", raw.utc_offset_h),
-            ));
-        }
-        let ground_c = raw.ground_c.unwrap_or(DEFAULT_GROUND_C);
-        if !ground_c.is_finite() || !(-50.0..=60.0).contains(&ground_c) {
-            return Err(invalid(
-                "ground_c",
-                format!("{ground_c} °C is not a plausible ground temperature"),
-            ));
-        }
+        let keys = Keys { path };
+        keys.place(&raw)?;
+        let ground_c = keys.ground_c(raw.ground_c)?;
         let offset_s = raw.utc_offset_h as i64 * HOUR_S;
-        let season = |key: &str, s: &RawSeason| -> Result<Season, SiteError> {
-            let start = parse_date(&s.start).map_err(|e| invalid(&format!("{key}.start"), e.to_string()))?;
-            let end = parse_date(&s.end).map_err(|e| invalid(&format!("{key}.end"), e.to_string()))?;
-            if end < start {
-                return Err(invalid(
-                    &format!("{key}.end"),
-                    format!("{} is before {key}.start {}", s.end, s.start),
-                ));
-            }
-            // Local midnight → UTC: subtract the offset (UTC−5 midnight is 05:00 UTC).
-            Ok(Season {
-                start_utc: start * 86_400 - offset_s,
-                end_utc: (end + 1) * 86_400 - offset_s,
-            })
-        };
-        let train = season("train", &raw.train)?;
-        let eval = season("eval", &raw.eval)?;
-
-        let site_dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        let site_dir = fs::canonicalize(&site_dir).unwrap_or(site_dir);
-        let root = project_root(&site_dir);
-        let resolve = |key: &str, files: &[PathBuf]| -> Result<Vec<PathBuf>, SiteError> {
-            if files.is_empty() {
-                return Err(invalid(key, "lists no files".into()));
-            }
-            files
-                .iter()
-                .map(|f| {
-                    if f.is_absolute() {
-                        return if f.is_file() {
-                            Ok(f.clone())
-                        } else {
-                            Err(SiteError::FileNotFound {
-                                path: path.to_path_buf(),
-                                key: key.to_string(),
-                                file: f.clone(),
-                                tried: vec![f.clone()],
-                            })
-                        };
-                    }
-                    let mut tried = Vec::new();
-                    tried.extend(join_within(&site_dir, f));
-                    if let Some(r) = &root {
-                        tried.extend(join_within(r, f));
-                    }
-                    if tried.is_empty() {
-                        return Err(SiteError::PathEscapes {
-                            path: path.to_path_buf(),
-                            key: key.to_string(),
-                            file: f.clone(),
-                        });
-                    }
-                    tried
-                        .iter()
-                        .find(|p| p.is_file())
-                        .cloned()
-                        .ok_or_else(|| SiteError::FileNotFound {
-                            path: path.to_path_buf(),
-                            key: key.to_string(),
-                            file: f.clone(),
-                            tried: tried.clone(),
-                        })
-                })
-                .collect()
-        };
+        let train = keys.season("train", &raw.train, offset_s)?;
+        let eval = keys.season("eval", &raw.eval, offset_s)?;
+        let paths = DataPaths::new(path);
         let weather = WeatherSource {
             format: raw.weather.format,
-            files: resolve("weather.files", &raw.weather.files)?,
+            files: paths.resolve("weather.files", &raw.weather.files)?,
             temperature_unit: raw.weather.temperature_unit,
         };
         let irradiance = match raw.irradiance {
             None => None,
-            Some(ir) => {
-                check_lat("irradiance.latitude_deg", ir.latitude_deg)?;
-                check_lon("irradiance.longitude_deg", ir.longitude_deg)?;
-                Some(IrradianceSource {
-                    format: ir.format,
-                    files: resolve("irradiance.files", &ir.files)?,
-                    latitude_deg: ir.latitude_deg,
-                    longitude_deg: ir.longitude_deg,
-                })
-            }
+            Some(ir) => Some(irradiance_source(&keys, &paths, ir)?),
         };
         Ok(Site {
             name: raw.name,
