@@ -27,9 +27,7 @@ pub enum Forecaster {
 
 /// A site file, read once, and its record.
 pub fn load_site(path: &Path) -> Result<(Site, FileRecord), PipelineError> {
-    let site = Site::load(path)?;
-    let (_, record) = FileRecord::read(path)?;
-    Ok((site, record))
+    Ok(Site::load_recorded(path)?)
 }
 
 /// A site's data in memory: each file read or written once.

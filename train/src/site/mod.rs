@@ -36,6 +36,8 @@ use ddrmpc_online::time::{parse_date, HOUR_S};
 use serde::Deserialize;
 use thiserror::Error;
 
+use crate::formats::FileRecord;
+
 /// Ground temperature under the greenhouse when the site file gives none [°C].
 pub const DEFAULT_GROUND_C: f64 = 18.0;
 
@@ -399,11 +401,26 @@ fn irradiance_source(keys: &Keys, paths: &DataPaths, ir: RawIrradiance) -> Resul
 impl Site {
     /// Read, validate and resolve a site file.
     pub fn load(path: &Path) -> Result<Site, SiteError> {
-        let text = fs::read_to_string(path).map_err(|source| SiteError::Io {
+        Ok(Site::load_recorded(path)?.0)
+    }
+
+    /// [`Site::load`], and the record of the file (read once).
+    pub fn load_recorded(path: &Path) -> Result<(Site, FileRecord), SiteError> {
+        let bytes = fs::read(path).map_err(|source| SiteError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        let raw: RawSite = toml::from_str(&text).map_err(|source| SiteError::Parse {
+        let text = std::str::from_utf8(&bytes).map_err(|e| SiteError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::new(std::io::ErrorKind::InvalidData, e),
+        })?;
+        let site = Site::parse(path, text)?;
+        Ok((site, FileRecord::of(path, &bytes)))
+    }
+
+    /// Validate and resolve the text of the site file at `path`.
+    fn parse(path: &Path, text: &str) -> Result<Site, SiteError> {
+        let raw: RawSite = toml::from_str(text).map_err(|source| SiteError::Parse {
             path: path.to_path_buf(),
             source,
         })?;
