@@ -12,7 +12,7 @@ use ddrmpc_online::encoding::load;
 
 use crate::audit::{audit, AuditSeason};
 use crate::cli::args::SiteData;
-use crate::pipeline::{artifact_forecasts, load_site, site_inputs, work_dir};
+use crate::pipeline::artifact_inputs;
 
 /// Exit code of an audit whose recomputation or rule check failed: not 1
 /// (any other error), not clap's 2 (a usage error), not 10–20 (an unusable
@@ -42,24 +42,8 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let artifact = load(&args.artifact)?;
-    let (site, site_file) = load_site(&args.data.site)?;
     // A rolling artifact is audited on the spans it learned from.
-    let site = match crate::history::recorded_spans(&artifact) {
-        Some(spans) if !spans.is_empty() => site.with_train_spans(spans),
-        _ => site,
-    };
-    let data = site_inputs(
-        &site,
-        site_file,
-        args.data.observations.as_deref(),
-        args.data.forecasts.as_deref(),
-        args.data.work.as_deref(),
-        artifact.horizon,
-    )?;
-    // The sets of an artifact with a post-processing are about the
-    // post-processed forecast: apply it to the provider's archive.
-    let work = work_dir(&site, args.data.work.as_deref());
-    let forecasts = artifact_forecasts(&artifact, &site, &data, &work)?;
+    let (site, data, forecasts) = artifact_inputs(&artifact, &args.data.files(), true)?;
     let season = match args.season {
         Season::Eval => AuditSeason::Eval,
         Season::Train => AuditSeason::Train,

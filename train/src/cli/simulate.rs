@@ -14,7 +14,7 @@ use ddrmpc_online::time::{format_utc, HOUR_S};
 
 use crate::cli::args::{PlantArgs, SiteData};
 use crate::formats::{ForecastArchive, Observations};
-use crate::pipeline::{artifact_forecasts, load_site, site_inputs, work_dir};
+use crate::pipeline::artifact_inputs;
 use crate::plantlog::{design, LinearPlant, PlantDesign, DESIGNS};
 use crate::simulate::climate_computer::{LoopSettings, Tuning};
 use crate::simulate::data::{eval_weather, Location};
@@ -322,24 +322,12 @@ pub fn plant_design(name: &str, spec: Option<&Path>) -> anyhow::Result<PlantDesi
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let (site, site_file) = load_site(&args.data.site)?;
     let artifact = Arc::new(load(&args.artifact)?.into_inner());
     let wide = match &args.artifact_wide {
         Some(p) => Some(Arc::new(load(p)?.into_inner())),
         None => None,
     };
-    let data = site_inputs(
-        &site,
-        site_file,
-        args.data.observations.as_deref(),
-        args.data.forecasts.as_deref(),
-        args.data.work.as_deref(),
-        artifact.horizon,
-    )?;
-    // An artifact with a post-processing plans with the post-processed
-    // forecast: apply it to the provider's archive, as the controller does.
-    let work = work_dir(&site, args.data.work.as_deref());
-    let forecasts = artifact_forecasts(&artifact, &site, &data, &work)?;
+    let (site, data, forecasts) = artifact_inputs(&artifact, &args.data.files(), false)?;
     if let Some(w) = &wide {
         if w.post_processing != artifact.post_processing {
             anyhow::bail!("--artifact-wide has another post-processing than --artifact: the strategies would plan with different forecasts");

@@ -148,3 +148,31 @@ pub fn artifact_forecasts(
     );
     Ok(ForecastArchive::write(&work.join(POST_PROCESSED_FILE), &bytes)?)
 }
+
+/// An existing artifact's inputs, as `audit` and `simulate` take them: the
+/// site of `files` (with `recorded_spans`, a rolling artifact's site
+/// trains on the spans it recorded), its data, and the archive the
+/// artifact's sets are about ([`artifact_forecasts`]).
+pub fn artifact_inputs(
+    artifact: &Artifact,
+    files: &super::SiteFiles,
+    recorded_spans: bool,
+) -> Result<(Site, SiteData, ForecastArchive), PipelineError> {
+    let (site, site_file) = load_site(&files.site)?;
+    let site = match crate::history::recorded_spans(artifact) {
+        Some(spans) if recorded_spans && !spans.is_empty() => site.with_train_spans(spans),
+        _ => site,
+    };
+    let data = site_inputs(
+        &site,
+        site_file,
+        files.observations.as_deref(),
+        files.forecasts.as_deref(),
+        files.work.as_deref(),
+        artifact.horizon,
+    )?;
+    // An artifact with a post-processing is about the post-processed
+    // forecast: apply it to the provider's archive, as the controller does.
+    let forecasts = artifact_forecasts(artifact, &site, &data, &work_dir(&site, files.work.as_deref()))?;
+    Ok((site, data, forecasts))
+}

@@ -32,7 +32,9 @@ mod inputs;
 mod sequence;
 
 pub use fit_job::{fit_to_file, FitDone, FitJob, SiteFiles};
-pub use inputs::{artifact_forecasts, load_site, prepare_site, site_inputs, work_dir, Forecaster, SiteData};
+pub use inputs::{
+    artifact_forecasts, artifact_inputs, load_site, prepare_site, site_inputs, work_dir, Forecaster, SiteData,
+};
 pub use sequence::{fit_sequence, Fits, Sequence, TrainingForecasts};
 
 /// Why a step of the pipeline failed.
