@@ -220,7 +220,7 @@ fn write_audit(
 }
 
 /// The simulation's configuration from the arguments.
-fn simulate_config(args: &Args, spec: &Path) -> SimulateConfig {
+fn simulate_config(args: &Args, spec: &SpecFile) -> SimulateConfig {
     let mut config = SimulateConfig {
         strategies: strategy_names(&args.strategies, true, args.regimes),
         ventilation: !args.plant.no_ventilation,
@@ -228,7 +228,7 @@ fn simulate_config(args: &Args, spec: &Path) -> SimulateConfig {
         plant_nodes_per_layer: args.plant.plant_nodes_per_layer,
         custom_plant: None,
         observe_air_only: false,
-        spec_path: spec.to_path_buf(),
+        spec: spec.clone(),
         threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),
         substep_s: args.plant.substep_s,
         loop_settings: None,
@@ -263,7 +263,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     let (forecasts, [artifact, wide]) = fit_artifacts(&args, &site, &data, &spec, &options)?;
     write_audit(out, &artifact, &site, &data, &forecasts)?;
-    let config = simulate_config(&args, &spec.file.path);
+    let config = simulate_config(&args, &spec);
     if let Some((rule, nights)) = nightly {
         let inputs = NightlyInputs {
             site: &site,

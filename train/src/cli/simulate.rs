@@ -23,7 +23,7 @@ use crate::simulate::report::{write_reports, ReportContext, Written};
 use crate::simulate::strategies::{all_names, decides_inside_the_hour, default_names, needs_loop_tuning};
 use crate::simulate::{simulate, tune_loop, SimulateConfig, Simulation};
 use crate::site::{Season, Site};
-use crate::spec::{default_spec_path, GreenhouseSpec};
+use crate::spec::{default_spec_path, GreenhouseSpec, SpecFile};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum SeasonArg {
@@ -351,7 +351,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                     .with_context(|| format!("--plant-design {name}"))?,
             ),
         },
-        spec_path: args.spec.clone().unwrap_or_else(default_spec_path),
+        spec: SpecFile::read(&args.spec.clone().unwrap_or_else(default_spec_path))?,
         threads: args.threads.map_or_else(default_threads, NonZeroUsize::get),
         substep_s: args.plant.substep_s,
         loop_settings: None,

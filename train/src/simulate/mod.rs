@@ -27,8 +27,9 @@ pub mod report;
 pub mod strategies;
 pub mod strategy_id;
 
-use crate::discretize::{greenhouse_model, ModelError};
+use crate::discretize::{greenhouse_model_of, ModelError};
 use crate::rc::NodeResolution;
+use crate::spec::SpecFile;
 use climate_computer::{Candidate, LoopSettings, Tuning};
 use data::EvalWeather;
 use metrics::StrategyMetrics;
@@ -79,8 +80,8 @@ pub struct SimulateConfig {
     /// The controllers see the air temperature only (their Kalman predictor
     /// estimates the rest), as on `air_c` requests.
     pub observe_air_only: bool,
-    /// Greenhouse spec the artifact was fitted with.
-    pub spec_path: PathBuf,
+    /// Greenhouse spec the artifact was fitted with, as read from its file.
+    pub spec: SpecFile,
     /// Worker threads (strategies run in parallel).
     pub threads: usize,
     /// The plant's sub-step [s] (ARCHITECTURE §8.1; 3600: the hourly plant).
@@ -121,12 +122,12 @@ fn max_rel_diff(a: &[f64], b: &[f64]) -> f64 {
 
 /// The plant for `artifact`: its own model (or the spec's finer model) plus vents.
 pub fn build_plant(artifact: &Artifact, config: &SimulateConfig) -> Result<Plant, SimulateError> {
-    let path = &config.spec_path;
+    let path = &config.spec.file.path;
     let model_err = |source| SimulateError::Model {
         path: path.clone(),
         source,
     };
-    let coarse = greenhouse_model(path, NodeResolution::PerElement).map_err(model_err)?;
+    let coarse = greenhouse_model_of(&config.spec, NodeResolution::PerElement).map_err(model_err)?;
     let m = &artifact.model;
     let flat = |rows: &[Vec<f64>]| rows.concat();
     for (field, diff) in [
@@ -173,7 +174,7 @@ pub fn build_plant(artifact: &Artifact, config: &SimulateConfig) -> Result<Plant
             p
         }
         Some(n) => {
-            let fine = greenhouse_model(path, NodeResolution::PerLayer(n)).map_err(model_err)?;
+            let fine = greenhouse_model_of(&config.spec, NodeResolution::PerLayer(n)).map_err(model_err)?;
             let vent = config.ventilation.then(|| Ventilation::for_model(&fine));
             let mut p = Plant::new(
                 fine.discrete.clone(),

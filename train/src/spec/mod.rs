@@ -284,7 +284,7 @@ pub struct GreenhouseSpec {
 }
 
 /// A spec as read from its file, with the file's record (for the artifact's provenance).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct SpecFile {
     pub spec: GreenhouseSpec,
     pub file: crate::formats::FileRecord,
