@@ -153,124 +153,11 @@ pub struct MpcLp {
 
 impl MpcLp {
     pub fn build(spec: &LpSpec) -> MpcLp {
-        let hz = spec.horizon;
-        let h = hz.h;
-        let robust = !matches!(spec.set, LpSet::Nominal);
-        let mut lp = LpBuilder::new();
-        let h0 = lp.vars(h);
-        let s0 = lp.vars(h);
-        let m0 = (robust && h > 1).then(|| lp.vars(h * (h - 1)));
-        let layout = Layout {
-            horizon: h,
-            h0,
-            s0,
-            m0: if robust { m0 } else { None },
-        };
-        for j in 0..h {
-            lp.set_cost(layout.h(j), spec.dt_h);
-        }
-        for k in 1..=h {
-            lp.set_cost(layout.s(k), spec.penalty_kwh_per_k);
-            lp.nonneg(layout.s(k));
-        }
-        let mut forecast: Vec<ForecastEntry> = Vec::new();
-        let knapsack = matches!(spec.formulation, Formulation::Knapsack | Formulation::Generated);
-        let pieces: Vec<Pieces> = match spec.set {
-            LpSet::Svc { ambient, solar } if knapsack => [ambient, solar].iter().flat_map(|s| Pieces::all(s)).collect(),
-            LpSet::SvcLead { ambient, solar } if knapsack => ambient
-                .iter()
-                .zip(solar)
-                .flat_map(|(a, s)| Pieces::all(a).into_iter().chain(Pieces::all(s)))
-                .collect(),
-            _ => Vec::new(),
-        };
-        let mut groups: Vec<PieceGroup> = Vec::new();
-        let mut floor_rows = Vec::with_capacity(h);
-        let mut solar_rhs: Vec<(Row, usize, f64)> = Vec::new();
-        let scale = &spec.scale.s;
-        // Floor rows: −Σ g h − s_k + b(z)ᵀw̃ ≤ c_k − floor_k with
-        // b = −(d̃ + Σ_j g M̃) the negated air response to w̃.
-        for k in 1..=h {
-            let row = lp.le_row(0.0);
-            floor_rows.push(row);
-            for j in 0..k {
-                lp.push(row, layout.h(j), -hz.gain(k, j));
-            }
-            lp.push(row, layout.s(k), -1.0);
-            if robust {
-                let mut b = vec![Affine::default(); 2 * h];
-                for i in 0..k {
-                    for c in 0..2 {
-                        let bm = &mut b[c * h + i];
-                        bm.constant = -hz.dist_gain(k, i, c) * scale[c * h + i];
-                        for j in (i + 1)..k {
-                            let var = layout.m(j, i, c).expect("robust layout has M");
-                            bm.terms.push((var, -hz.gain(k, j)));
-                        }
-                    }
-                }
-                let solar_rows = add_robust(&mut lp, row, spec, &b, k, &pieces, &mut forecast, &mut groups);
-                if spec.solar_scale_per_step {
-                    assert!(knapsack, "a per-step solar scale needs the knapsack or generated form");
-                    for (i, &r) in solar_rows.iter().enumerate().take(k) {
-                        solar_rhs.push((r, i, -hz.dist_gain(k, i, 1)));
-                    }
-                }
-            }
-        }
-        // Limit rows on the nominal plan.
-        let mut limit_rows = Vec::new();
-        if let (Some(_), Some(l)) = (spec.limit_max_c, hz.limit.as_ref()) {
-            for k in 1..=h {
-                let row = lp.le_row(0.0);
-                for j in 0..k {
-                    lp.push(row, layout.h(j), l.gain(k, j));
-                }
-                limit_rows.push(row);
-            }
-        }
-        // Input rows.
-        for j in 0..h {
-            for (sign, rhs) in [(1.0, spec.u_max_kw), (-1.0, 0.0)] {
-                let row = lp.le_row(rhs);
-                lp.push(row, layout.h(j), sign);
-                if robust && j > 0 {
-                    let mut b = vec![Affine::default(); 2 * h];
-                    for i in 0..j {
-                        for c in 0..2 {
-                            let var = layout.m(j, i, c).expect("robust layout has M");
-                            b[c * h + i].terms.push((var, sign));
-                        }
-                    }
-                    add_robust(&mut lp, row, spec, &b, j, &pieces, &mut forecast, &mut groups);
-                }
-            }
-        }
-        let problem = lp.finish();
-        let floor_rows = floor_rows.into_iter().map(|r| problem.row_index(r)).collect();
-        let limit_rows: Vec<usize> = limit_rows.into_iter().map(|r| problem.row_index(r)).collect();
-        let limit_rhs = vec![0.0; limit_rows.len()];
-        let forecast_nz = forecast.iter().map(|f| problem.nz_index(f.handle)).collect();
-        let forecast_lead = forecast.iter().map(|f| f.lead).collect();
-        let groups = resolve_groups(&problem, groups);
-        let solar_rhs = solar_rhs
-            .into_iter()
-            .map(|(r, lead, g)| (problem.row_index(r), lead, g))
-            .collect();
-        MpcLp {
-            problem,
-            layout,
-            floor_rows,
-            limit_rows,
-            limit_max_c: spec.limit_max_c.unwrap_or(f64::INFINITY),
-            limit_rhs,
-            forecast_nz,
-            forecast_lead,
-            solar_scale: scale[h..].to_vec(),
-            solar_rhs,
-            groups,
-            pieces,
-        }
+        let mut asm = Assembly::new(spec);
+        let (floor_rows, solar_rhs) = asm.floor_rows();
+        let limit_rows = asm.limit_rows();
+        asm.input_rows();
+        asm.finish(floor_rows, limit_rows, solar_rhs)
     }
 
     /// Right-hand side for this step into `b` (length = rows): the static
@@ -311,6 +198,195 @@ impl MpcLp {
     /// (variables, rows, nonzeros).
     pub fn dims(&self) -> (usize, usize, usize) {
         (self.problem.n_vars(), self.problem.n_rows(), self.problem.nnz())
+    }
+}
+
+/// An [`MpcLp`] being assembled: the builder with the plan's variables and
+/// costs, and what the robust rows collect on the way.
+struct Assembly<'s> {
+    spec: &'s LpSpec<'s>,
+    lp: LpBuilder,
+    layout: Layout,
+    /// The rows are robust over a set (not [`LpSet::Nominal`]).
+    robust: bool,
+    /// The knapsack or generated form.
+    knapsack: bool,
+    /// Knapsack pieces of every coordinate (see [`piece_offset`]).
+    pieces: Vec<Pieces>,
+    forecast: Vec<ForecastEntry>,
+    groups: Vec<PieceGroup>,
+}
+
+impl<'s> Assembly<'s> {
+    /// The variables h, s (and M̃ in robust modes) with their costs, s ≥ 0,
+    /// and the knapsack pieces of the mode's sets.
+    fn new(spec: &'s LpSpec<'s>) -> Assembly<'s> {
+        let h = spec.horizon.h;
+        let robust = !matches!(spec.set, LpSet::Nominal);
+        let mut lp = LpBuilder::new();
+        let h0 = lp.vars(h);
+        let s0 = lp.vars(h);
+        let m0 = (robust && h > 1).then(|| lp.vars(h * (h - 1)));
+        let layout = Layout {
+            horizon: h,
+            h0,
+            s0,
+            m0: if robust { m0 } else { None },
+        };
+        for j in 0..h {
+            lp.set_cost(layout.h(j), spec.dt_h);
+        }
+        for k in 1..=h {
+            lp.set_cost(layout.s(k), spec.penalty_kwh_per_k);
+            lp.nonneg(layout.s(k));
+        }
+        let knapsack = matches!(spec.formulation, Formulation::Knapsack | Formulation::Generated);
+        let pieces: Vec<Pieces> = match spec.set {
+            LpSet::Svc { ambient, solar } if knapsack => [ambient, solar].iter().flat_map(|s| Pieces::all(s)).collect(),
+            LpSet::SvcLead { ambient, solar } if knapsack => ambient
+                .iter()
+                .zip(solar)
+                .flat_map(|(a, s)| Pieces::all(a).into_iter().chain(Pieces::all(s)))
+                .collect(),
+            _ => Vec::new(),
+        };
+        Assembly {
+            spec,
+            lp,
+            layout,
+            robust,
+            knapsack,
+            pieces,
+            forecast: Vec::new(),
+            groups: Vec::new(),
+        }
+    }
+
+    /// The robust counterpart of `row` (see [`add_robust`]).
+    fn add_robust(&mut self, row: Row, b: &[Affine], leads: usize) -> Vec<Row> {
+        add_robust(
+            &mut self.lp,
+            row,
+            self.spec,
+            b,
+            leads,
+            &self.pieces,
+            &mut self.forecast,
+            &mut self.groups,
+        )
+    }
+
+    /// Floor rows: −Σ g h − s_k + b(z)ᵀw̃ ≤ c_k − floor_k with
+    /// b = −(d̃ + Σ_j g M̃) the negated air response to w̃. Returns the rows
+    /// and, with a per-step solar scale, the solar equalities' (row, lead, −d_k,i).
+    fn floor_rows(&mut self) -> (Vec<Row>, Vec<(Row, usize, f64)>) {
+        let (spec, layout) = (self.spec, self.layout);
+        let hz = spec.horizon;
+        let h = hz.h;
+        let scale = &spec.scale.s;
+        let mut floor_rows = Vec::with_capacity(h);
+        let mut solar_rhs: Vec<(Row, usize, f64)> = Vec::new();
+        for k in 1..=h {
+            let row = self.lp.le_row(0.0);
+            floor_rows.push(row);
+            for j in 0..k {
+                self.lp.push(row, layout.h(j), -hz.gain(k, j));
+            }
+            self.lp.push(row, layout.s(k), -1.0);
+            if self.robust {
+                let mut b = vec![Affine::default(); 2 * h];
+                for i in 0..k {
+                    for c in 0..2 {
+                        let bm = &mut b[c * h + i];
+                        bm.constant = -hz.dist_gain(k, i, c) * scale[c * h + i];
+                        for j in (i + 1)..k {
+                            let var = layout.m(j, i, c).expect("robust layout has M");
+                            bm.terms.push((var, -hz.gain(k, j)));
+                        }
+                    }
+                }
+                let solar_rows = self.add_robust(row, &b, k);
+                if spec.solar_scale_per_step {
+                    assert!(
+                        self.knapsack,
+                        "a per-step solar scale needs the knapsack or generated form"
+                    );
+                    for (i, &r) in solar_rows.iter().enumerate().take(k) {
+                        solar_rhs.push((r, i, -hz.dist_gain(k, i, 1)));
+                    }
+                }
+            }
+        }
+        (floor_rows, solar_rhs)
+    }
+
+    /// Limit rows on the nominal plan, k = 1..H (none without a limit).
+    fn limit_rows(&mut self) -> Vec<Row> {
+        let hz = self.spec.horizon;
+        let mut limit_rows = Vec::new();
+        if let (Some(_), Some(l)) = (self.spec.limit_max_c, hz.limit.as_ref()) {
+            for k in 1..=hz.h {
+                let row = self.lp.le_row(0.0);
+                for j in 0..k {
+                    self.lp.push(row, self.layout.h(j), l.gain(k, j));
+                }
+                limit_rows.push(row);
+            }
+        }
+        limit_rows
+    }
+
+    /// Input rows ±u_j(w̃) ≤ (u_max, 0), robust for j ≥ 1.
+    fn input_rows(&mut self) {
+        let (spec, layout) = (self.spec, self.layout);
+        let h = spec.horizon.h;
+        for j in 0..h {
+            for (sign, rhs) in [(1.0, spec.u_max_kw), (-1.0, 0.0)] {
+                let row = self.lp.le_row(rhs);
+                self.lp.push(row, layout.h(j), sign);
+                if self.robust && j > 0 {
+                    let mut b = vec![Affine::default(); 2 * h];
+                    for i in 0..j {
+                        for c in 0..2 {
+                            let var = layout.m(j, i, c).expect("robust layout has M");
+                            b[c * h + i].terms.push((var, sign));
+                        }
+                    }
+                    self.add_robust(row, &b, j);
+                }
+            }
+        }
+    }
+
+    /// The finished LP, with the rows and entries the per-step update
+    /// rewrites as indices in b and A.nzval.
+    fn finish(self, floor_rows: Vec<Row>, limit_rows: Vec<Row>, solar_rhs: Vec<(Row, usize, f64)>) -> MpcLp {
+        let spec = self.spec;
+        let problem = self.lp.finish();
+        let floor_rows = floor_rows.into_iter().map(|r| problem.row_index(r)).collect();
+        let limit_rows: Vec<usize> = limit_rows.into_iter().map(|r| problem.row_index(r)).collect();
+        let limit_rhs = vec![0.0; limit_rows.len()];
+        let forecast_nz = self.forecast.iter().map(|f| problem.nz_index(f.handle)).collect();
+        let forecast_lead = self.forecast.iter().map(|f| f.lead).collect();
+        let groups = resolve_groups(&problem, self.groups);
+        let solar_rhs = solar_rhs
+            .into_iter()
+            .map(|(r, lead, g)| (problem.row_index(r), lead, g))
+            .collect();
+        MpcLp {
+            problem,
+            layout: self.layout,
+            floor_rows,
+            limit_rows,
+            limit_max_c: spec.limit_max_c.unwrap_or(f64::INFINITY),
+            limit_rhs,
+            forecast_nz,
+            forecast_lead,
+            solar_scale: spec.scale.s[spec.horizon.h..].to_vec(),
+            solar_rhs,
+            groups,
+            pieces: self.pieces,
+        }
     }
 }
 

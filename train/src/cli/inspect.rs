@@ -11,8 +11,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use ddrmpc_online::artifact::{Artifact, SvcSet};
+use ddrmpc_online::artifact::{Artifact, ClearSkySet, Estimator, ModelResidual, Provenance, SolarRegimes, SvcSet};
 use ddrmpc_online::encoding::{hex, load, sha256};
+use ddrmpc_online::model::DiscreteModel;
+use ddrmpc_online::mos::PostProcessing;
 use ddrmpc_online::time::format_utc;
 use serde_json::{json, Value};
 
@@ -111,6 +113,18 @@ fn iso_hours(hours: &[i64]) -> Value {
 pub fn to_text(a: &Artifact, file: &FileInfo) -> String {
     let mut s = String::new();
     let w = &mut s;
+    summary_text(w, a, file);
+    model_text(w, &a.model);
+    sets_text(w, a);
+    estimator_text(w, &a.estimator);
+    post_processing_text(w, a.post_processing.as_ref());
+    model_residual_text(w, a.model_residual.as_ref());
+    provenance_text(w, &a.provenance);
+    s
+}
+
+/// The summary lines: file, format, site, horizon, heater, penalty, schedule.
+fn summary_text(w: &mut String, a: &Artifact, file: &FileInfo) {
     let _ = writeln!(
         w,
         "artifact     {} ({} bytes, SHA-256 {})",
@@ -146,7 +160,10 @@ pub fn to_text(a: &Artifact, file: &FileInfo) -> String {
         sc.utc_offset_h,
         g(sc.night_floor_c)
     );
-    let m = &a.model;
+}
+
+/// The model's states and disturbances, and its matrices.
+fn model_text(w: &mut String, m: &DiscreteModel) {
     let _ = writeln!(
         w,
         "model        {} states ({}); disturbances v = ({}); w = (ambient, solar)",
@@ -158,6 +175,10 @@ pub fn to_text(a: &Artifact, file: &FileInfo) -> String {
     vector(w, "B_u [K/W]", &m.b_u);
     matrix(w, "B_v (columns solar [K per W/m²], ambient, ground)", &m.b_v);
     matrix(w, "B_w (columns ambient, solar)", &m.b_w);
+}
+
+/// Every uncertainty set (pooled, clear-sky, regimes) and the RMPC σ.
+fn sets_text(w: &mut String, a: &Artifact) {
     let _ = writeln!(w);
     let _ = writeln!(
         w,
@@ -167,7 +188,16 @@ pub fn to_text(a: &Artifact, file: &FileInfo) -> String {
     for (name, set) in [("ambient [K]", &a.sets.ambient), ("solar [W/m²]", &a.sets.solar)] {
         svc_set(w, name, set);
     }
-    match &a.sets.solar_clear_sky {
+    clear_sky_text(w, a.sets.solar_clear_sky.as_ref());
+    regimes_text(w, a.sets.solar_regimes.as_ref());
+    let h = a.horizon.min(a.rmpc_sigma.len());
+    vector(w, "RMPC σ ambient [K]", &a.rmpc_sigma[..h]);
+    vector(w, "RMPC σ solar [W/m²]", &a.rmpc_sigma[h..]);
+}
+
+/// The pooled solar set in clear-sky units, or that it was not fitted.
+fn clear_sky_text(w: &mut String, clear_sky: Option<&ClearSkySet>) {
+    match clear_sky {
         Some(cs) => {
             svc_set(
                 w,
@@ -183,46 +213,48 @@ pub fn to_text(a: &Artifact, file: &FileInfo) -> String {
             let _ = writeln!(w, "  solar in clear-sky units: not fitted");
         }
     }
-    match &a.sets.solar_regimes {
-        Some(r) => {
-            let _ = writeln!(
-                w,
-                "  solar regimes (context-conditioned, clear-sky units): dark when R0(t) < {} W/m², \
-                 else forecast clear when the forecast of hour t >= {} · R0(t), else forecast cloudy",
-                g(r.sun_min_w_m2),
-                g(r.clear_index_min)
-            );
-            for reg in &r.regimes {
-                match &reg.set {
-                    Some(cs) => {
-                        svc_set(
-                            w,
-                            &format!(
-                                "solar regime {} ({} training-season hours) [1]",
-                                reg.name, reg.season_hours
-                            ),
-                            &cs.set,
-                        );
-                        vector(w, "  scale σ_r", &cs.scale);
-                    }
-                    None => {
-                        let _ = writeln!(
-                            w,
-                            "  solar regime {} ({} training-season hours): the pooled clear-sky set ({})",
-                            reg.name, reg.season_hours, reg.fallback_reason
-                        );
-                    }
-                }
+}
+
+/// The context-conditioned solar sets: the regime rule, then each regime's
+/// set or the reason it falls back to the pooled clear-sky set.
+fn regimes_text(w: &mut String, regimes: Option<&SolarRegimes>) {
+    let Some(r) = regimes else {
+        let _ = writeln!(w, "  solar regimes: not fitted");
+        return;
+    };
+    let _ = writeln!(
+        w,
+        "  solar regimes (context-conditioned, clear-sky units): dark when R0(t) < {} W/m², \
+         else forecast clear when the forecast of hour t >= {} · R0(t), else forecast cloudy",
+        g(r.sun_min_w_m2),
+        g(r.clear_index_min)
+    );
+    for reg in &r.regimes {
+        match &reg.set {
+            Some(cs) => {
+                svc_set(
+                    w,
+                    &format!(
+                        "solar regime {} ({} training-season hours) [1]",
+                        reg.name, reg.season_hours
+                    ),
+                    &cs.set,
+                );
+                vector(w, "  scale σ_r", &cs.scale);
+            }
+            None => {
+                let _ = writeln!(
+                    w,
+                    "  solar regime {} ({} training-season hours): the pooled clear-sky set ({})",
+                    reg.name, reg.season_hours, reg.fallback_reason
+                );
             }
         }
-        None => {
-            let _ = writeln!(w, "  solar regimes: not fitted");
-        }
     }
-    let h = a.horizon.min(a.rmpc_sigma.len());
-    vector(w, "RMPC σ ambient [K]", &a.rmpc_sigma[..h]);
-    vector(w, "RMPC σ solar [W/m²]", &a.rmpc_sigma[h..]);
-    let e = &a.estimator;
+}
+
+/// The steady-state Kalman predictor: noise, gain.
+fn estimator_text(w: &mut String, e: &Estimator) {
     let _ = writeln!(w);
     let _ = writeln!(
         w,
@@ -231,64 +263,69 @@ pub fn to_text(a: &Artifact, file: &FileInfo) -> String {
     );
     vector(w, "gain L", &e.gain);
     vector(w, "process noise [K²]", &e.process_noise_k2);
+}
+
+/// The forecast's post-processing: features and coefficients per lead.
+fn post_processing_text(w: &mut String, post_processing: Option<&PostProcessing>) {
     let _ = writeln!(w);
-    match &a.post_processing {
-        None => {
-            let _ = writeln!(w, "forecast     the provider's, not post-processed");
-        }
-        Some(pp) => {
-            let names = |f: Vec<&str>| f.join(", ");
-            let _ = writeln!(
-                w,
-                "forecast     post-processed per lead (needs measured_temp_c, measured_ghi_w_m2); {} hours held out of its fit",
-                pp.held_out_hours_utc.len()
-            );
-            let _ = writeln!(
-                w,
-                "  temperature  {}",
-                names(pp.temp_features.iter().map(|f| f.name()).collect())
-            );
-            matrix(w, "  coefficients", &pp.temp_coef);
-            let _ = writeln!(
-                w,
-                "  solar        {}",
-                names(pp.solar_features.iter().map(|f| f.name()).collect())
-            );
-            matrix(w, "  coefficients", &pp.solar_coef);
-            for (k, v) in &pp.provenance {
-                let _ = writeln!(w, "  {k} = {v}");
-            }
-        }
+    let Some(pp) = post_processing else {
+        let _ = writeln!(w, "forecast     the provider's, not post-processed");
+        return;
+    };
+    let names = |f: Vec<&str>| f.join(", ");
+    let _ = writeln!(
+        w,
+        "forecast     post-processed per lead (needs measured_temp_c, measured_ghi_w_m2); {} hours held out of its fit",
+        pp.held_out_hours_utc.len()
+    );
+    let _ = writeln!(
+        w,
+        "  temperature  {}",
+        names(pp.temp_features.iter().map(|f| f.name()).collect())
+    );
+    matrix(w, "  coefficients", &pp.temp_coef);
+    let _ = writeln!(
+        w,
+        "  solar        {}",
+        names(pp.solar_features.iter().map(|f| f.name()).collect())
+    );
+    matrix(w, "  coefficients", &pp.solar_coef);
+    for (k, v) in &pp.provenance {
+        let _ = writeln!(w, "  {k} = {v}");
     }
+}
+
+/// The bound on the model's own error, or that the plan trusts the model.
+fn model_residual_text(w: &mut String, residual: Option<&ModelResidual>) {
     let _ = writeln!(w);
-    match &a.model_residual {
-        None => {
-            let _ = writeln!(
-                w,
-                "model error  not bounded: the plan trusts the model (no --model-log)"
-            );
-        }
-        Some(r) => {
-            let _ = writeln!(
-                w,
-                "model error  the robust modes raise lead k's floor by δ_k; log {} ({} bytes, SHA-256 {})",
-                r.log.path, r.log.bytes, r.log.sha256
-            );
-            let _ = writeln!(
-                w,
-                "  score max_k −r_k/σ_k ≤ θ = {} with probability ≥ {} at confidence {} ({}-th of {} calibration hours; σ from {} hours)",
-                g(r.theta),
-                g(1.0 - r.epsilon),
-                g(1.0 - r.beta),
-                r.order_statistic_k,
-                r.calibration_scores.len(),
-                r.n_shape
-            );
-            vector(w, "σ_k [K]", &r.scale_k);
-            vector(w, "δ_k [K]", &r.floor_raise_k);
-        }
-    }
-    let p = &a.provenance;
+    let Some(r) = residual else {
+        let _ = writeln!(
+            w,
+            "model error  not bounded: the plan trusts the model (no --model-log)"
+        );
+        return;
+    };
+    let _ = writeln!(
+        w,
+        "model error  the robust modes raise lead k's floor by δ_k; log {} ({} bytes, SHA-256 {})",
+        r.log.path, r.log.bytes, r.log.sha256
+    );
+    let _ = writeln!(
+        w,
+        "  score max_k −r_k/σ_k ≤ θ = {} with probability ≥ {} at confidence {} ({}-th of {} calibration hours; σ from {} hours)",
+        g(r.theta),
+        g(1.0 - r.epsilon),
+        g(1.0 - r.beta),
+        r.order_statistic_k,
+        r.calibration_scores.len(),
+        r.n_shape
+    );
+    vector(w, "σ_k [K]", &r.scale_k);
+    vector(w, "δ_k [K]", &r.floor_raise_k);
+}
+
+/// Tool, site file, season, seed, inputs and settings the artifact came from.
+fn provenance_text(w: &mut String, p: &Provenance) {
     let _ = writeln!(w);
     let _ = writeln!(
         w,
@@ -308,7 +345,6 @@ pub fn to_text(a: &Artifact, file: &FileInfo) -> String {
     for (k, v) in &p.settings {
         let _ = writeln!(w, "  setting    {k} = {v}");
     }
-    s
 }
 
 fn svc_set(w: &mut String, name: &str, s: &SvcSet) {

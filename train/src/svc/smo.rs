@@ -86,18 +86,7 @@ pub fn solve(dist: &[f64], n: usize, c_box: f64, settings: SmoSettings) -> Resul
     );
     let scale = dist.iter().fold(1.0_f64, |m, &v| m.max(v));
     let tol_abs = settings.tol * scale;
-
-    // Feasible start: the first ⌊1/C⌋ at the bound, the remainder on the next
-    // (LIBSVM's one-class start); it begins sparse, as the optimum is.
-    let mut alpha = vec![0.0; n];
-    let mut left = 1.0;
-    for a in alpha.iter_mut() {
-        if left <= 0.0 {
-            break;
-        }
-        *a = c_box.min(left);
-        left -= *a;
-    }
+    let mut alpha = feasible_start(n, c_box);
     // s = Dα; G = −2s, so −G = 2s and comparisons can use s directly.
     let mut s = vec![0.0; n];
     for (j, &a) in alpha.iter().enumerate() {
@@ -107,43 +96,14 @@ pub fn solve(dist: &[f64], n: usize, c_box: f64, settings: SmoSettings) -> Resul
             }
         }
     }
-    let upper = |a: f64| a < c_box;
-    let lower = |a: f64| a > 0.0;
     let mut iterations = 0;
     loop {
-        // −G_t = 2 s_t.
-        let mut i_sel = usize::MAX;
-        let mut g_max = f64::NEG_INFINITY;
-        for t in 0..n {
-            if upper(alpha[t]) && 2.0 * s[t] > g_max {
-                g_max = 2.0 * s[t];
-                i_sel = t;
-            }
-        }
-        let mut g_min = f64::INFINITY;
-        let mut j_sel = usize::MAX;
-        let mut best = f64::INFINITY;
-        for t in 0..n {
-            if !lower(alpha[t]) {
-                continue;
-            }
-            let mg = 2.0 * s[t];
-            g_min = g_min.min(mg);
-            if i_sel != usize::MAX {
-                let b = g_max - mg;
-                if b > 0.0 {
-                    let a = 4.0 * dist[i_sel * n + t];
-                    let a = if a > 0.0 { a } else { TAU };
-                    let v = -b * b / a;
-                    if v < best {
-                        best = v;
-                        j_sel = t;
-                    }
-                }
-            }
-        }
-        let gap = g_max - g_min;
-        if i_sel == usize::MAX || j_sel == usize::MAX || gap <= tol_abs {
+        let pair = select_pair(dist, n, c_box, &alpha, &s);
+        let gap = pair.g_max - pair.g_min;
+        let (Some(i), Some(j)) = (pair.i, pair.j) else {
+            return Ok(finish(dist, n, alpha, gap.max(0.0), iterations));
+        };
+        if gap <= tol_abs {
             return Ok(finish(dist, n, alpha, gap.max(0.0), iterations));
         }
         if iterations >= settings.max_iter {
@@ -154,35 +114,112 @@ pub fn solve(dist: &[f64], n: usize, c_box: f64, settings: SmoSettings) -> Resul
             });
         }
         iterations += 1;
-        let (i, j) = (i_sel, j_sel);
-        let a_ij = {
-            let a = 4.0 * dist[i * n + j];
-            if a > 0.0 {
-                a
-            } else {
-                TAU
-            }
-        };
-        let b_ij = 2.0 * s[i] - 2.0 * s[j];
-        let delta = (b_ij / a_ij).min(c_box - alpha[i]).min(alpha[j]);
-        if delta <= 0.0 {
+        if !move_pair(dist, n, c_box, &mut alpha, &mut s, i, j) {
             // Round-off left nothing to move; the pair is optimal to machine precision.
             return Ok(finish(dist, n, alpha, gap, iterations));
         }
-        alpha[i] += delta;
-        alpha[j] -= delta;
-        // Snap to the bounds so that the index sets are exact.
-        if c_box - alpha[i] <= 1e-15 * c_box {
-            alpha[i] = c_box;
+    }
+}
+
+/// LIBSVM's one-class start: the first ⌊1/C⌋ at the bound, the remainder
+/// on the next; it begins sparse, as the optimum is.
+fn feasible_start(n: usize, c_box: f64) -> Vec<f64> {
+    let mut alpha = vec![0.0; n];
+    let mut left = 1.0;
+    for a in alpha.iter_mut() {
+        if left <= 0.0 {
+            break;
         }
-        if alpha[j] <= 1e-15 * c_box {
-            alpha[j] = 0.0;
-        }
-        let (row_i, row_j) = (&dist[i * n..(i + 1) * n], &dist[j * n..(j + 1) * n]);
-        for t in 0..n {
-            s[t] += delta * (row_i[t] - row_j[t]);
+        *a = c_box.min(left);
+        left -= *a;
+    }
+    alpha
+}
+
+/// The working set of one iteration and the KKT bounds m = `g_max`,
+/// M = `g_min` (in −G = 2s).
+struct Pair {
+    /// argmax_{I_up} −G_t (first order), `None` when I_up is empty.
+    i: Option<usize>,
+    /// The second-order choice in I_low, `None` when no t improves on i.
+    j: Option<usize>,
+    g_max: f64,
+    g_min: f64,
+}
+
+/// Working set selection (WSS 1 with the τ rule, see the module docs).
+fn select_pair(dist: &[f64], n: usize, c_box: f64, alpha: &[f64], s: &[f64]) -> Pair {
+    let upper = |a: f64| a < c_box;
+    let lower = |a: f64| a > 0.0;
+    // −G_t = 2 s_t.
+    let mut i_sel = usize::MAX;
+    let mut g_max = f64::NEG_INFINITY;
+    for t in 0..n {
+        if upper(alpha[t]) && 2.0 * s[t] > g_max {
+            g_max = 2.0 * s[t];
+            i_sel = t;
         }
     }
+    let mut g_min = f64::INFINITY;
+    let mut j_sel = usize::MAX;
+    let mut best = f64::INFINITY;
+    for t in 0..n {
+        if !lower(alpha[t]) {
+            continue;
+        }
+        let mg = 2.0 * s[t];
+        g_min = g_min.min(mg);
+        if i_sel != usize::MAX {
+            let b = g_max - mg;
+            if b > 0.0 {
+                let a = 4.0 * dist[i_sel * n + t];
+                let a = if a > 0.0 { a } else { TAU };
+                let v = -b * b / a;
+                if v < best {
+                    best = v;
+                    j_sel = t;
+                }
+            }
+        }
+    }
+    Pair {
+        i: (i_sel != usize::MAX).then_some(i_sel),
+        j: (j_sel != usize::MAX).then_some(j_sel),
+        g_max,
+        g_min,
+    }
+}
+
+/// Move δ = b_ij / a_ij, clipped to the box, from α_j to α_i and update
+/// s = Dα; false (nothing changed) when round-off leaves δ ≤ 0.
+fn move_pair(dist: &[f64], n: usize, c_box: f64, alpha: &mut [f64], s: &mut [f64], i: usize, j: usize) -> bool {
+    let a_ij = {
+        let a = 4.0 * dist[i * n + j];
+        if a > 0.0 {
+            a
+        } else {
+            TAU
+        }
+    };
+    let b_ij = 2.0 * s[i] - 2.0 * s[j];
+    let delta = (b_ij / a_ij).min(c_box - alpha[i]).min(alpha[j]);
+    if delta <= 0.0 {
+        return false;
+    }
+    alpha[i] += delta;
+    alpha[j] -= delta;
+    // Snap to the bounds so that the index sets are exact.
+    if c_box - alpha[i] <= 1e-15 * c_box {
+        alpha[i] = c_box;
+    }
+    if alpha[j] <= 1e-15 * c_box {
+        alpha[j] = 0.0;
+    }
+    let (row_i, row_j) = (&dist[i * n..(i + 1) * n], &dist[j * n..(j + 1) * n]);
+    for t in 0..n {
+        s[t] += delta * (row_i[t] - row_j[t]);
+    }
+    true
 }
 
 /// The solution with Dα recomputed from scratch (no drift from the updates).

@@ -222,16 +222,59 @@ pub fn write_reports(
         path: dir.to_path_buf(),
         source,
     })?;
-    let mut files = Vec::new();
-    let mut put = |name: &str, bytes: &[u8]| -> Result<(), ReportError> {
-        let path = dir.join(name);
+    let mut out = ReportDir { dir, files: Vec::new() };
+    let tables = write_tables(&mut out, sim)?;
+    let sets = set_summaries(artifact, &sim.weather);
+    let preamble = tables_preamble(sim, ctx, &sets);
+    let [t1, t2, t3, tf] = &tables;
+    let md = tables::tables_markdown(&preamble, &[t1, t2, t3, tf]);
+    out.put("tables.md", md.as_bytes())?;
+    let schedule = &artifact.schedule;
+    out.put(
+        "trajectories.csv",
+        trajectories_csv(sim, |t| schedule.floor_c(t)).as_bytes(),
+    )?;
+    let summary = summary_json(sim, ctx, &sets);
+    let mut text = serde_json::to_string_pretty(&summary).expect("a JSON value always serializes");
+    text.push('\n');
+    out.put("summary.json", text.as_bytes())?;
+    for (name, bytes) in plot::plot_files(
+        &ctx.site,
+        &sim.weather.hours_utc,
+        &sim.trajectories,
+        &sim.metrics,
+        schedule,
+    )? {
+        out.put(name, &bytes)?;
+    }
+    Ok(Written {
+        files: out.files,
+        tables_markdown: md,
+    })
+}
+
+/// The report directory and the files written into it so far.
+struct ReportDir<'a> {
+    dir: &'a Path,
+    files: Vec<PathBuf>,
+}
+
+impl ReportDir<'_> {
+    /// Write `bytes` atomically as `name` in the directory and record the path.
+    fn put(&mut self, name: &str, bytes: &[u8]) -> Result<(), ReportError> {
+        let path = self.dir.join(name);
         write_file_atomic(&path, bytes).map_err(|source| ReportError::Write {
             path: path.clone(),
             source,
         })?;
-        files.push(path);
+        self.files.push(path);
         Ok(())
-    };
+    }
+}
+
+/// Tables I–III and the frontier comparison, each written as `.md` and
+/// `.csv`; returned in that order.
+fn write_tables(out: &mut ReportDir, sim: &Simulation) -> Result<[tables::Table; 4], ReportError> {
     let t1 = tables::table_energy(&sim.metrics);
     let t2 = tables::table_violation(&sim.metrics);
     let t3 = tables::table_totals(&sim.metrics);
@@ -242,13 +285,18 @@ pub fn write_reports(
         ("table3_totals", &t3),
         ("frontier", &tf),
     ] {
-        put(
+        out.put(
             &format!("{stem}.md"),
             format!("# {}\n\n{}", t.title, t.markdown).as_bytes(),
         )?;
-        put(&format!("{stem}.csv"), t.csv.as_bytes())?;
+        out.put(&format!("{stem}.csv"), t.csv.as_bytes())?;
     }
-    let sets = set_summaries(artifact, &sim.weather);
+    Ok([t1, t2, t3, tf])
+}
+
+/// The preamble of `tables.md`: the run's seasons, plant and sets, with
+/// each set's evaluation coverage.
+fn tables_preamble(sim: &Simulation, ctx: &ReportContext, sets: &[(&'static str, SetSummary)]) -> String {
     let c = &sim.config;
     let mut preamble = format!(
         "# Closed-loop evaluation: {}\n\nEvaluation {} to {} ({} decision hours), training season {} to {}.\n\
@@ -277,7 +325,7 @@ pub fn write_reports(
             "without physical bounds"
         },
     );
-    for (name, s) in &sets {
+    for (name, s) in sets {
         let _ = write!(
             preamble,
             "\n{name} set: {} support vectors ({} boundary), N_train {}, N_calib {}, ν {}, θ {:.6}",
@@ -297,28 +345,5 @@ pub fn write_reports(
         "\n\nEach set holds the next error with probability ≥ 1 − ε (confidence 1 − β); the joint set \
          D_amb × D_sol holds with probability ≥ 1 − 2ε by the union bound.\n",
     );
-    let md = tables::tables_markdown(&preamble, &[&t1, &t2, &t3, &tf]);
-    put("tables.md", md.as_bytes())?;
-    let schedule = &artifact.schedule;
-    put(
-        "trajectories.csv",
-        trajectories_csv(sim, |t| schedule.floor_c(t)).as_bytes(),
-    )?;
-    let summary = summary_json(sim, ctx, &sets);
-    let mut text = serde_json::to_string_pretty(&summary).expect("a JSON value always serializes");
-    text.push('\n');
-    put("summary.json", text.as_bytes())?;
-    for (name, bytes) in plot::plot_files(
-        &ctx.site,
-        &sim.weather.hours_utc,
-        &sim.trajectories,
-        &sim.metrics,
-        schedule,
-    )? {
-        put(name, &bytes)?;
-    }
-    Ok(Written {
-        files,
-        tables_markdown: md,
-    })
+    preamble
 }

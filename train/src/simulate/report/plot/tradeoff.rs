@@ -1,6 +1,8 @@
 //! The energy–violation trade-off: the RMPC Ω sweep and the DDRMPC
 //! frontiers on a symmetric-log violation axis.
 
+use plotters::coord::types::RangedCoordf64;
+
 use super::*;
 
 /// Position of violation share `v_pct` on the trade-off axis.
@@ -127,6 +129,9 @@ pub(super) fn symlog_ticks(x_max: f64) -> (Vec<(f64, String)>, Vec<f64>) {
     (bold, light)
 }
 
+/// The trade-off chart on its axes of [`tradeoff_chart`].
+type TradeoffChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<TickedAxis, RangedCoordf64>>;
+
 pub(super) fn draw_tradeoff<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     t: &Tradeoff,
@@ -134,6 +139,18 @@ pub(super) fn draw_tradeoff<DB: DrawingBackend>(
     root.fill(&WHITE)?;
     let (w, _) = root.dim_in_pixel();
     let (plot_area, legend_area) = root.split_horizontally(w - LEGEND_W);
+    let mut chart = tradeoff_chart(&plot_area, t)?;
+    let tag_font = (FONT_FAMILY, 14).into_font();
+    let mut entries = Vec::new();
+    draw_curves(&mut chart, t, &tag_font, &mut entries)?;
+    draw_singles(&mut chart, t, &tag_font, &mut entries)?;
+    draw_legend(&legend_area, &entries)?;
+    root.present()
+}
+
+/// The axes' extent (x0, x1, y0, y1): every point, 0 % and 1 % violation
+/// shown, room left of 0 % for the RMPC tags.
+fn tradeoff_extent(t: &Tradeoff) -> (f64, f64, f64, f64) {
     let all: Vec<&TradeoffPoint> = t
         .rmpc
         .iter()
@@ -152,6 +169,15 @@ pub(super) fn draw_tradeoff<DB: DrawingBackend>(
     let x1 = (x_hi * 1.08).max(symlog_x(1.0));
     // Room left of 0 % for the RMPC tags, which sit left of their points.
     let x0 = -0.10 * x1;
+    (x0, x1, y0, y1)
+}
+
+/// The chart with its caption, symmetric-log violation axis and mesh drawn.
+fn tradeoff_chart<'a, DB: DrawingBackend>(
+    plot_area: &'a DrawingArea<DB, Shift>,
+    t: &Tradeoff,
+) -> Result<TradeoffChart<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let (x0, x1, y0, y1) = tradeoff_extent(t);
     let (bold, light) = symlog_ticks(x1);
     let labels = bold.clone();
     let fmt = move |u: &f64| {
@@ -160,7 +186,7 @@ pub(super) fn draw_tradeoff<DB: DrawingBackend>(
             .find(|(b, _)| (b - u).abs() < 1e-9)
             .map_or_else(String::new, |(_, l)| l.clone())
     };
-    let mut chart = ChartBuilder::on(&plot_area)
+    let mut chart = ChartBuilder::on(plot_area)
         .caption(&t.title, (FONT_FAMILY, 22))
         .margin(14)
         .x_label_area_size(56)
@@ -186,9 +212,17 @@ pub(super) fn draw_tradeoff<DB: DrawingBackend>(
         .light_line_style(RGBColor(0xf2, 0xf2, 0xf2))
         .bold_line_style(RGBColor(0xcc, 0xcc, 0xcc))
         .draw()?;
-    let tag_font = (FONT_FAMILY, 14).into_font();
-    let mut entries = Vec::new();
-    for (points, color, label, side, dx) in [
+    Ok(chart)
+}
+
+/// One curve of the plot: its points, colour, legend label, and the side
+/// and offset [px] of the tags beside its points.
+type Curve<'t> = (&'t Vec<TradeoffPoint>, RGBColor, &'static str, HPos, i32);
+
+/// The plot's curves in drawing order: the RMPC sweep (tags on the left),
+/// the four DDRMPC frontiers and the LOOP margin sweep.
+fn curves(t: &Tradeoff) -> [Curve<'_>; 6] {
+    [
         (&t.rmpc, RMPC_COLOR, "RMPC Ω sweep (Ω = 0 … 6)", HPos::Right, -8),
         (&t.ddrmpc, DDRMPC_COLOR, "DDRMPC frontier (ε, wide)", HPos::Left, 8),
         (
@@ -219,7 +253,17 @@ pub(super) fn draw_tradeoff<DB: DrawingBackend>(
             HPos::Left,
             8,
         ),
-    ] {
+    ]
+}
+
+/// Each non-empty curve as a line with tagged points; adds its legend entry.
+fn draw_curves<DB: DrawingBackend>(
+    chart: &mut TradeoffChart<'_, DB>,
+    t: &Tradeoff,
+    tag_font: &FontDesc,
+    entries: &mut Vec<(String, ShapeStyle, bool)>,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    for (points, color, label, side, dx) in curves(t) {
         if points.is_empty() {
             continue;
         }
@@ -240,6 +284,17 @@ pub(super) fn draw_tradeoff<DB: DrawingBackend>(
         }))?;
         entries.push((label.to_string(), st, false));
     }
+    Ok(())
+}
+
+/// The single strategies (RBC, CEMPC, PB, …) as large tagged points; adds
+/// their legend entries.
+fn draw_singles<DB: DrawingBackend>(
+    chart: &mut TradeoffChart<'_, DB>,
+    t: &Tradeoff,
+    tag_font: &FontDesc,
+    entries: &mut Vec<(String, ShapeStyle, bool)>,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     for (p, color) in &t.singles {
         let c = (symlog_x(p.violation_pct), p.extra_energy_pct);
         chart.draw_series(std::iter::once(
@@ -249,6 +304,5 @@ pub(super) fn draw_tradeoff<DB: DrawingBackend>(
         ))?;
         entries.push((p.tag.clone(), color.stroke_width(2), true));
     }
-    draw_legend(&legend_area, &entries)?;
-    root.present()
+    Ok(())
 }
