@@ -23,6 +23,7 @@
 //! measurement: the floor constraints are on the air, which is measured.
 
 use crate::artifact::Artifact;
+use crate::linalg::mat_mul;
 use crate::model::{DiscreteModel, AIR};
 
 /// How the state for a request was obtained.
@@ -148,13 +149,6 @@ pub struct RiccatiNoConvergence {
     pub iterations: usize,
     /// The last max |P_{k+1} − P_k| [K²].
     pub change_k2: f64,
-}
-
-fn mat_mul(a: &[Vec<f64>], b: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let (n, m, k) = (a.len(), b[0].len(), b.len());
-    (0..n)
-        .map(|i| (0..m).map(|j| (0..k).map(|l| a[i][l] * b[l][j]).sum()).collect())
-        .collect()
 }
 
 fn transpose(a: &[Vec<f64>]) -> Vec<Vec<f64>> {

@@ -15,6 +15,7 @@ pub mod estimator;
 #[cfg(feature = "test-support")]
 #[doc(hidden)]
 pub mod fuzz_checks;
+mod linalg;
 pub mod lp;
 pub mod mode;
 pub mod model;

@@ -322,7 +322,7 @@ pub fn error_dynamics(model: &DiscreteModel, gain: &[f64]) -> Vec<Vec<f64>> {
 #[allow(clippy::needless_range_loop)] // index loops mirror the matrix formulas
 mod tests {
     use super::*;
-    use crate::discretize::{greenhouse_model, spectral_radius};
+    use crate::discretize::{greenhouse_model, spectral_radius, to_mat, to_rows};
     use crate::rc::NodeResolution;
     use crate::spec::default_spec_path;
     use rand::{RngExt, SeedableRng};
@@ -334,15 +334,10 @@ mod tests {
             .discrete
     }
 
-    fn mat_mul(a: &[Vec<f64>], b: &[Vec<f64>]) -> Vec<Vec<f64>> {
-        let (n, m, k) = (a.len(), b[0].len(), b.len());
-        (0..n)
-            .map(|i| (0..m).map(|j| (0..k).map(|l| a[i][l] * b[l][j]).sum()).collect())
-            .collect()
-    }
-
-    fn transpose(a: &[Vec<f64>]) -> Vec<Vec<f64>> {
-        (0..a[0].len()).map(|j| a.iter().map(|row| row[j]).collect()).collect()
+    /// F S Fᵀ.
+    fn congruence(f: &[Vec<f64>], s: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        let f = to_mat(f);
+        to_rows((&f * to_mat(s) * f.transpose()).as_ref())
     }
 
     fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
@@ -357,12 +352,11 @@ mod tests {
     fn error_covariance(model: &DiscreteModel, l: &[f64], noise: &NoiseAssumptions) -> Vec<Vec<f64>> {
         let n = model.n_states();
         let f = error_dynamics(model, l);
-        let f_t = transpose(&f);
         let q = noise.process_noise_k2(n);
         let r = noise.measurement_std_k.powi(2);
         let mut s = vec![vec![0.0; n]; n];
         for _ in 0..20_000 {
-            let mut next = mat_mul(&mat_mul(&f, &s), &f_t);
+            let mut next = congruence(&f, &s);
             for i in 0..n {
                 for j in 0..n {
                     next[i][j] += l[i] * l[j] * r;
@@ -520,10 +514,9 @@ mod tests {
         assert!(spectral_radius(&f).unwrap() < 1.0);
         let q = noise.process_noise_k2(n);
         let r = [0.04, 0.25];
-        let f_t = transpose(&f);
         let mut sigma = vec![vec![0.0; n]; n];
         for _ in 0..5_000 {
-            let mut next = mat_mul(&mat_mul(&f, &sigma), &f_t);
+            let mut next = congruence(&f, &sigma);
             for i in 0..n {
                 for j in 0..n {
                     next[i][j] += (0..2).map(|k| pred.gain[i][k] * pred.gain[j][k] * r[k]).sum::<f64>();

@@ -8,6 +8,7 @@ use crate::artifact::{
     Artifact, ClearSkySet, Cost, Estimator, InputFile, PrefixSet, Provenance, RegimeSet, Sets, SiteInfo, SolarRegimes,
     SvcSet, ValidArtifact, FORMAT_VERSION,
 };
+use crate::linalg::mat_mul;
 use crate::model::DiscreteModel;
 use crate::schedule::Schedule;
 use crate::solar::SolarRegime;
@@ -231,7 +232,7 @@ pub fn greenhouse_model() -> DiscreteModel {
     let dt_s = 3600.0;
     let doublings = 12;
     let delta = dt_s / f64::from(1u32 << doublings);
-    let a2 = matmul(&a_c, &a_c);
+    let a2 = mat_mul(&a_c, &a_c);
     let mut phi: Vec<Vec<f64>> = (0..4)
         .map(|i| {
             (0..4)
@@ -246,15 +247,15 @@ pub fn greenhouse_model() -> DiscreteModel {
                 .collect()
         })
         .collect();
-    let mut gamma = matmul(&gamma_left, &b_c);
+    let mut gamma = mat_mul(&gamma_left, &b_c);
     for _ in 0..doublings {
-        let phi_gamma = matmul(&phi, &gamma);
+        let phi_gamma = mat_mul(&phi, &gamma);
         for i in 0..4 {
             for j in 0..4 {
                 gamma[i][j] += phi_gamma[i][j];
             }
         }
-        phi = matmul(&phi, &phi);
+        phi = mat_mul(&phi, &phi);
     }
     DiscreteModel {
         states: ["air", "floor", "roof", "wall"].map(String::from).to_vec(),
@@ -265,14 +266,6 @@ pub fn greenhouse_model() -> DiscreteModel {
         b_v: gamma.iter().map(|row| row[1..4].to_vec()).collect(),
         b_w: gamma.iter().map(|row| vec![row[2], row[1]]).collect(),
     }
-}
-
-fn matmul(x: &[Vec<f64>], y: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let inner = y.len();
-    let cols = y[0].len();
-    x.iter()
-        .map(|row| (0..cols).map(|j| (0..inner).map(|l| row[l] * y[l][j]).sum()).collect())
-        .collect()
 }
 
 /// 25 support vectors (all boundary: α = 1/25 < 1/(Nν) = 0.1) with equal weights drawn around 0 with scales

@@ -1,8 +1,9 @@
 //! Standard errors of the identified coordinates: the sandwich covariance
 //! with Newey–West weights over overlapping windows, and the small dense
-//! helpers it needs (Gram matrix, PSD inverse, products).
+//! helpers it needs (Gram matrix, PSD inverse; products are faer's).
 
 use super::*;
+use crate::discretize::{to_mat, to_rows};
 
 /// JᵀJ of Jacobian rows.
 pub(super) fn gram(rows: &[Vec<f64>]) -> Vec<Vec<f64>> {
@@ -43,13 +44,6 @@ pub(super) fn psd_inverse(m: &[Vec<f64>]) -> Vec<Vec<f64>> {
         }
     }
     out
-}
-
-pub(super) fn mat_mul(a: &[Vec<f64>], b: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let (n, k, m) = (a.len(), b.len(), b.first().map_or(0, Vec::len));
-    (0..n)
-        .map(|i| (0..m).map(|j| (0..k).map(|l| a[i][l] * b[l][j]).sum()).collect())
-        .collect()
 }
 
 /// The sandwich covariance of the coordinates: (JᵀJ)⁻¹ S (JᵀJ)⁻¹ with S the
@@ -98,7 +92,8 @@ pub(super) fn covariances(
             }
         }
     }
-    let sandwich = mat_mul(&mat_mul(&bread, &meat), &bread);
+    let bread_m = to_mat(&bread);
+    let sandwich = to_rows((&bread_m * to_mat(&meat) * &bread_m).as_ref());
     let n_res = r.iter().filter(|v| **v != 0.0).count();
     let dof = n_res.saturating_sub(p).max(1) as f64;
     let sigma2 = 2.0 * half_sum_sq(r) / dof;
