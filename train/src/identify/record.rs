@@ -103,25 +103,33 @@ pub struct IdentificationRecord {
     pub rmse: Vec<RmseRecord>,
 }
 
+/// The spec error for `key` = `value` of the record in `origin`.
+fn invalid_key(origin: &str, key: String, value: f64, why: &str) -> SpecError {
+    SpecError::Invalid {
+        origin: origin.to_string(),
+        key,
+        value,
+        why: why.to_string(),
+    }
+}
+
+/// Refuse a value of the record that is not a finite number.
+fn finite_key(origin: &str, key: String, v: f64) -> Result<(), SpecError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid_key(origin, key, v, "must be a finite number"))
+    }
+}
+
 /// Relative tolerance between a record's value and the spec's.
 const VALUE_MATCH_REL_TOL: f64 = 1e-9;
 
 impl IdentificationRecord {
     /// Check the record against the validated `spec` it came with.
     pub fn check(&self, origin: &str, spec: &GreenhouseSpec) -> Result<(), SpecError> {
-        let invalid = |key: String, value: f64, why: &str| SpecError::Invalid {
-            origin: origin.to_string(),
-            key,
-            value,
-            why: why.to_string(),
-        };
-        let finite = |key: String, v: f64| {
-            if v.is_finite() {
-                Ok(())
-            } else {
-                Err(invalid(key, v, "must be a finite number"))
-            }
-        };
+        let invalid = |key: String, value: f64, why: &str| invalid_key(origin, key, value, why);
+        let finite = |key: String, v: f64| finite_key(origin, key, v);
         for (key, v) in [
             ("cost_start", self.cost_start),
             ("cost_end", self.cost_end),
@@ -183,19 +191,8 @@ impl IdentificationRecord {
 
     /// The `[[identification.rmse]]` entries: known model, part and output, RMSE finite and not negative.
     fn check_rmse(&self, origin: &str) -> Result<(), SpecError> {
-        let invalid = |key: String, value: f64, why: &str| SpecError::Invalid {
-            origin: origin.to_string(),
-            key,
-            value,
-            why: why.to_string(),
-        };
-        let finite = |key: String, v: f64| {
-            if v.is_finite() {
-                Ok(())
-            } else {
-                Err(invalid(key, v, "must be a finite number"))
-            }
-        };
+        let invalid = |key: String, value: f64, why: &str| invalid_key(origin, key, value, why);
+        let finite = |key: String, v: f64| finite_key(origin, key, v);
         for (i, r) in self.rmse.iter().enumerate() {
             let key = |f: &str| format!("identification.rmse[{i}].{f}");
             if !matches!(r.model.as_str(), "spec" | "identified") || !matches!(r.part.as_str(), "fit" | "holdout") {
