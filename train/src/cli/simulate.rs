@@ -122,6 +122,48 @@ pub fn strategy_names(given: &[String], have_wide: bool, have_regimes: bool) -> 
     }
 }
 
+/// Tune the climate computer's loop on the training season when a strategy
+/// needs it and the configuration does not carry tuned settings.
+fn tune_if_needed(
+    req: &EvalRequest,
+    artifact: &Arc<Artifact>,
+    config: &mut SimulateConfig,
+) -> anyhow::Result<Option<crate::simulate::climate_computer::Tuning>> {
+    if config.loop_settings.is_some() || !config.strategies.iter().any(|n| needs_loop_tuning(n)) {
+        return Ok(None);
+    }
+    let site = req.site;
+    let started = Instant::now();
+    let train = eval_weather(
+        &req.observations.rows,
+        &req.forecasts.rows,
+        Location {
+            latitude_deg: site.latitude_deg,
+            longitude_deg: site.longitude_deg,
+        },
+        site.train.start_utc,
+        config
+            .loop_tuning_hours
+            .map_or(site.train.hours(), |h| h.min(site.train.hours())),
+        artifact.horizon,
+    )
+    .with_context(|| {
+        format!(
+            "the training season's weather for tuning LOOP, from {}",
+            req.observations.file.path.display()
+        )
+    })?;
+    let tuning = tune_loop(artifact, &train, config)?;
+    eprintln!(
+        "tuned LOOP on the training season ({} settings) in {:.1} s: {}",
+        tuning.candidates.len(),
+        started.elapsed().as_secs_f64(),
+        describe(&tuning.chosen)
+    );
+    config.loop_settings = Some(tuning.chosen);
+    Ok(Some(tuning))
+}
+
 /// Simulate and write the reports; prints progress on a terminal.
 pub fn evaluate(
     req: &EvalRequest,
@@ -167,36 +209,7 @@ pub fn evaluate(
         )
     })?;
     let mut config = req.config.clone();
-    let tuning = if config.loop_settings.is_none() && config.strategies.iter().any(|n| needs_loop_tuning(n)) {
-        let started = Instant::now();
-        let train = eval_weather(
-            observations,
-            archive,
-            location,
-            site.train.start_utc,
-            config
-                .loop_tuning_hours
-                .map_or(site.train.hours(), |h| h.min(site.train.hours())),
-            artifact.horizon,
-        )
-        .with_context(|| {
-            format!(
-                "the training season's weather for tuning LOOP, from {}",
-                req.observations.file.path.display()
-            )
-        })?;
-        let tuning = tune_loop(artifact, &train, &config)?;
-        eprintln!(
-            "tuned LOOP on the training season ({} settings) in {:.1} s: {}",
-            tuning.candidates.len(),
-            started.elapsed().as_secs_f64(),
-            describe(&tuning.chosen)
-        );
-        config.loop_settings = Some(tuning.chosen);
-        Some(tuning)
-    } else {
-        None
-    };
+    let tuning = tune_if_needed(req, artifact, &mut config)?;
     let started = Instant::now();
     let mut progress = Progress::stderr(config.strategies.len(), weather.len());
     let sim = simulate(artifact, wide, weather, &config, |done, _total| progress.tick(done))?;
