@@ -1,8 +1,12 @@
 //! A small, valid, self-consistent artifact for tests and examples: the
 //! default greenhouse as a 4-node RC model (ARCHITECTURE §2 reference values),
-//! SVC sets over Gaussian-looking errors, θ calibrated as in ARCHITECTURE §4.2, and
-//! a steady-state Kalman gain. Not a trained controller: `ddrmpc-train fit`
-//! makes those from real data.
+//! SVC sets over Gaussian errors (ChaCha8 and rand_distr's `StandardNormal`),
+//! θ calibrated as in ARCHITECTURE §4.2, and a steady-state Kalman gain. Not a
+//! trained controller: `ddrmpc-train fit` makes those from real data.
+
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
 
 use crate::artifact::{
     Artifact, ClearSkySet, Cost, Estimator, InputFile, PrefixSet, Provenance, RegimeSet, Sets, SiteInfo, SolarRegimes,
@@ -30,7 +34,7 @@ pub fn example_artifact(horizon: usize) -> Artifact {
     let n_train = 200;
     let ambient_sigma: Vec<f64> = (0..horizon).map(|k| 0.8 + 0.15 * k as f64).collect();
     let solar_sigma: Vec<f64> = (0..horizon).map(|k| 40.0 + 5.0 * k as f64).collect();
-    let mut rng = Lcg(0x5eed_0001);
+    let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_0001);
     let ambient = svc_set(&ambient_sigma, n_train, &mut rng);
     let solar = svc_set(&solar_sigma, n_train, &mut rng);
     let clear_sky_sigma: Vec<f64> = (0..horizon).map(|k| 0.2 + 0.02 * k as f64).collect();
@@ -95,8 +99,8 @@ pub fn example_artifact(horizon: usize) -> Artifact {
 }
 
 /// Regimes: two with sets of their own, the clear one falling back.
-fn example_regimes(clear_sky_sigma: &[f64], n_train: usize, rng: &mut Lcg) -> SolarRegimes {
-    let regime_set = |rng: &mut Lcg| ClearSkySet {
+fn example_regimes(clear_sky_sigma: &[f64], n_train: usize, rng: &mut ChaCha8Rng) -> SolarRegimes {
+    let regime_set = |rng: &mut ChaCha8Rng| ClearSkySet {
         floor_w_m2: 50.0,
         set: svc_set(clear_sky_sigma, n_train, rng),
         scale: clear_sky_sigma.to_vec(),
@@ -271,14 +275,19 @@ pub fn greenhouse_model() -> DiscreteModel {
 /// 25 support vectors (all boundary: α = 1/25 < 1/(Nν) = 0.1) with equal weights drawn around 0 with scales
 /// `sigma`, Q = diag(1/σ), θ the largest score of 45 calibration draws
 /// (ε = 0.05, β = 0.10: k* = N_calib, ARCHITECTURE §4.2).
-fn svc_set(sigma: &[f64], n_train: usize, rng: &mut Lcg) -> SvcSet {
+fn svc_set(sigma: &[f64], n_train: usize, rng: &mut ChaCha8Rng) -> SvcSet {
     let h = sigma.len();
     let n_sv = 25;
     let n_calib = 45;
     let q: Vec<Vec<f64>> = (0..h)
         .map(|i| (0..h).map(|j| if i == j { 1.0 / sigma[i] } else { 0.0 }).collect())
         .collect();
-    let draw = |rng: &mut Lcg| -> Vec<f64> { sigma.iter().map(|s| s * rng.normal()).collect() };
+    let draw = |rng: &mut ChaCha8Rng| -> Vec<f64> {
+        sigma
+            .iter()
+            .map(|s| s * Distribution::<f64>::sample(&StandardNormal, rng))
+            .collect()
+    };
     let support_vectors: Vec<Vec<f64>> = (0..n_sv).map(|_| draw(rng)).collect();
     let alpha = vec![1.0 / n_sv as f64; n_sv];
     let l: Vec<f64> = (0..h)
@@ -333,24 +342,4 @@ fn svc_set(sigma: &[f64], n_train: usize, rng: &mut Lcg) -> SvcSet {
         p.calibration_scores = sc;
     }
     set
-}
-
-/// Knuth's MMIX linear congruential generator: enough for example data
-/// and free of dependencies.
-struct Lcg(u64);
-
-impl Lcg {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-
-    /// Box–Muller.
-    fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-    }
 }
