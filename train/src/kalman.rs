@@ -327,6 +327,7 @@ mod tests {
     use crate::spec::default_spec_path;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+    use rand_distr::StandardNormal;
 
     fn model() -> DiscreteModel {
         greenhouse_model(&default_spec_path(), NodeResolution::PerElement)
@@ -338,13 +339,6 @@ mod tests {
     fn congruence(f: &[Vec<f64>], s: &[Vec<f64>]) -> Vec<Vec<f64>> {
         let f = to_mat(f);
         to_rows((&f * to_mat(s) * f.transpose()).as_ref())
-    }
-
-    fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-        // Box–Muller; 1 − U keeps the log argument in (0, 1].
-        let u1: f64 = 1.0 - rng.random::<f64>();
-        let u2: f64 = rng.random::<f64>();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     }
 
     /// Steady-state error covariance of the predictor with gain `l`:
@@ -453,7 +447,7 @@ mod tests {
         for hour in 0..hours {
             let v = [0.0, -5.0 + 5.0 * (hour as f64 * 0.26).sin(), 18.0];
             let u = 80_000.0;
-            let y = x[AIR] + noise.measurement_std_k * gaussian(&mut rng);
+            let y = x[AIR] + noise.measurement_std_k * rng.sample::<f64, _>(StandardNormal);
             let innovation = y - xh[AIR];
             if hour == 0 {
                 first_err = (x[AIR] - xh[AIR]).abs();
@@ -464,7 +458,7 @@ mod tests {
             }
             x = m.step(&x, u, &v);
             for i in 0..4 {
-                x[i] += q_std[i] * gaussian(&mut rng);
+                x[i] += q_std[i] * rng.sample::<f64, _>(StandardNormal);
             }
             if hour >= burn_in {
                 sq += (x[AIR] - xh[AIR]).powi(2);

@@ -71,13 +71,6 @@ pub enum PlantLogError {
     BadOption(&'static str, String),
 }
 
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    // Box–Muller; 1 − U keeps the log argument in (0, 1].
-    let u1: f64 = 1.0 - rng.random::<f64>();
-    let u2: f64 = rng.random::<f64>();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
-
 /// A generated log and what the plant did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GeneratedLog {
@@ -135,7 +128,7 @@ pub fn generate_log(
             hold_left = rng.random_range(t.hold_h.0..=t.hold_h.1);
         }
         hold_left -= 1;
-        let measured = x[AIR] + options.measurement_std_k * gaussian(&mut rng);
+        let measured = x[AIR] + options.measurement_std_k * rng.sample::<f64, _>(StandardNormal);
         let dither = t.dither_w * (2.0 * rng.random::<f64>() - 1.0);
         let error_k = setpoint - measured;
         integral_w = (integral_w + t.integral_w_per_kh * error_k).clamp(0.0, plant.max_power_w);
@@ -144,7 +137,7 @@ pub fn generate_log(
         // Drawn on pipe plants only: an air plant's log keeps its random stream.
         let pipe_c = plant
             .pipe
-            .map(|(node, _)| x[node] + options.pipe_measurement_std_k * gaussian(&mut rng));
+            .map(|(node, _)| x[node] + options.pipe_measurement_std_k * rng.sample::<f64, _>(StandardNormal));
         if i >= options.warmup_h {
             out.rows.push(LogRow {
                 time_utc: w.time_utc,
@@ -160,7 +153,7 @@ pub fn generate_log(
             }
         }
         let vented = plant.step(&mut x, u, w);
-        x[AIR] += options.process_std_air_k * gaussian(&mut rng);
+        x[AIR] += options.process_std_air_k * rng.sample::<f64, _>(StandardNormal);
         if vented > 0.0 && i >= options.warmup_h {
             out.vented_hours += 1;
         }

@@ -34,7 +34,8 @@
 //! high limit: the hour's power is at most what ends the hour with the
 //! water at `max_water_c`. Weather: the
 //! observed hours of a real site (`import::import_site`). Everything random
-//! comes from one ChaCha8 seed.
+//! comes from one ChaCha8 seed (the Gaussian draws through rand_distr's
+//! `StandardNormal`).
 //!
 //! ## References
 //! W. C. Swinbank, "Long-wave radiation from clear skies", Q. J. R.
@@ -49,6 +50,7 @@ use ddrmpc_online::model::{DiscreteModel, AIR, V_AMBIENT, V_GROUND, V_SOLAR};
 use ddrmpc_online::time::{format_utc, HOUR_S};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
 
 use crate::discretize::{to_mat, to_rows, zoh, DT_S};
 use crate::identify::log::LogRow;

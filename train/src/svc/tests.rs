@@ -1,5 +1,6 @@
-use rand::{Rng, SeedableRng};
+use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
 
 use super::*;
 
@@ -7,18 +8,14 @@ fn uniform(rng: &mut ChaCha8Rng) -> f64 {
     (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
 }
 
-fn normal(rng: &mut ChaCha8Rng) -> f64 {
-    (0..12).map(|_| uniform(rng)).sum::<f64>() - 6.0
-}
-
 /// Correlated, skewed 5-lead errors: an AR(1)-like ambient error.
 fn ambient_like(rng: &mut ChaCha8Rng, n: usize) -> Vec<Vec<f64>> {
     (0..n)
         .map(|_| {
-            let mut e = 0.8 * normal(rng);
+            let mut e = 0.8 * rng.sample::<f64, _>(StandardNormal);
             (0..5)
                 .map(|_| {
-                    e = 0.9 * e + 0.6 * normal(rng) + 0.3 * uniform(rng).powi(3);
+                    e = 0.9 * e + 0.6 * rng.sample::<f64, _>(StandardNormal) + 0.3 * uniform(rng).powi(3);
                     e
                 })
                 .collect()
@@ -38,7 +35,7 @@ fn solar_like(rng: &mut ChaCha8Rng, n: usize) -> Vec<Vec<f64>> {
                     if k >= dark_from {
                         0.0
                     } else {
-                        120.0 * normal(rng) * (1.0 + uniform(rng))
+                        120.0 * rng.sample::<f64, _>(StandardNormal) * (1.0 + uniform(rng))
                     }
                 })
                 .collect()

@@ -132,25 +132,18 @@ pub fn distance_matrix(whitened: &[Vec<f64>]) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{Rng, SeedableRng};
+    use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
-
-    fn gaussianish(rng: &mut ChaCha8Rng) -> f64 {
-        // Sum of 12 uniforms − 6: mean 0, variance 1.
-        (0..12)
-            .map(|_| (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
-            .sum::<f64>()
-            - 6.0
-    }
+    use rand_distr::StandardNormal;
 
     #[test]
     fn whitened_samples_have_unit_covariance() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let samples: Vec<Vec<f64>> = (0..400)
             .map(|_| {
-                let a = gaussianish(&mut rng);
-                let b = gaussianish(&mut rng);
-                let c = gaussianish(&mut rng);
+                let a: f64 = rng.sample(StandardNormal);
+                let b: f64 = rng.sample(StandardNormal);
+                let c: f64 = rng.sample(StandardNormal);
                 vec![3.0 * a, a + 0.5 * b, -2.0 * b + 0.1 * a + 0.3 * c]
             })
             .collect();
@@ -205,7 +198,7 @@ mod tests {
     fn wgik_gram_matrix_is_positive_semidefinite() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let samples: Vec<Vec<f64>> = (0..40)
-            .map(|_| (0..4).map(|_| gaussianish(&mut rng)).collect())
+            .map(|_| (0..4).map(|_| rng.sample(StandardNormal)).collect())
             .collect();
         let q = whitening(&samples).unwrap();
         let z: Vec<Vec<f64>> = samples.iter().map(|s| apply(&q, s)).collect();
