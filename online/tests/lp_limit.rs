@@ -24,6 +24,17 @@ fn rollout(art: &Artifact, x0: &[f64], h_w: &[f64], ambient: &[f64], solar: &[f6
     out
 }
 
+/// The planned node stays at or below `max_c` at every step and reaches it at one.
+fn assert_held_and_binding(mode: Mode, slab: &[f64], max_c: f64) {
+    for (k, t) in slab.iter().enumerate() {
+        assert!(*t <= max_c + 1e-6, "{mode:?}: step {} at {t} above {max_c}", k + 1);
+    }
+    assert!(
+        slab.iter().any(|t| (t - max_c).abs() < 1e-3),
+        "{mode:?}: the limit binds somewhere: {slab:?}"
+    );
+}
+
 #[test]
 fn the_plan_keeps_the_limited_state_below_its_limit() {
     let h = 5;
@@ -61,13 +72,10 @@ fn the_plan_keeps_the_limited_state_below_its_limit() {
             "{mode:?}: {}",
             out.status.as_str()
         );
-        let slab = rollout(&art, &x0, &out.policy.h_w, &ambient, &solar, node);
-        for (k, t) in slab.iter().enumerate() {
-            assert!(*t <= max_c + 1e-6, "{mode:?}: step {} at {t} above {max_c}", k + 1);
-        }
-        assert!(
-            slab.iter().any(|t| (t - max_c).abs() < 1e-3),
-            "{mode:?}: the limit binds somewhere: {slab:?}"
+        assert_held_and_binding(
+            mode,
+            &rollout(&art, &x0, &out.policy.h_w, &ambient, &solar, node),
+            max_c,
         );
     }
     // A node that is not a state is refused.
@@ -112,13 +120,10 @@ fn the_artifacts_limit_holds_without_options() {
         let out = Controller::new(&art, mode, ControllerOptions::default())
             .unwrap()
             .step(&input);
-        let slab = rollout(&art, &x0, &out.policy.h_w, &ambient, &solar, node);
-        for (k, t) in slab.iter().enumerate() {
-            assert!(*t <= max_c + 1e-6, "{mode:?}: step {} at {t} above {max_c}", k + 1);
-        }
-        assert!(
-            slab.iter().any(|t| (t - max_c).abs() < 1e-3),
-            "{mode:?}: binds: {slab:?}"
+        assert_held_and_binding(
+            mode,
+            &rollout(&art, &x0, &out.policy.h_w, &ambient, &solar, node),
+            max_c,
         );
         let given = ControllerOptions {
             node_limit: Some(NodeLimit { node, max_c }),

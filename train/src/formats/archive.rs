@@ -27,16 +27,16 @@ pub struct ArchiveRow {
     pub ghi_w_m2: Option<f64>,
 }
 
-/// A forecast archive in memory: its rows, the file line of each, which
-/// optional columns it has, and the record of its file.
+/// A forecast archive in memory: its header, its rows, the file line of
+/// each, and the record of its file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ForecastArchive {
     pub file: FileRecord,
     pub rows: Vec<ArchiveRow>,
     /// `lines[i]`: the file line of `rows[i]`.
     pub lines: Vec<usize>,
-    pub has_cloud: bool,
-    pub has_ghi: bool,
+    /// The header's column names, trimmed.
+    pub header: Vec<String>,
 }
 
 const NEED: &str = "need issue_time_utc, valid_time_utc, temp_c and cloud_okta or ghi_w_m2";
@@ -220,8 +220,7 @@ impl ForecastArchive {
             file,
             rows,
             lines,
-            has_cloud: c.cloud.is_some(),
-            has_ghi: c.ghi.is_some(),
+            header,
         })
     }
 
@@ -229,24 +228,30 @@ impl ForecastArchive {
         &self.file.path
     }
 
+    /// Whether the archive has a `cloud_okta` column.
+    pub fn has_cloud(&self) -> bool {
+        self.header.iter().any(|h| h == "cloud_okta")
+    }
+
+    /// Whether the archive has a `ghi_w_m2` column (then the rows' forecast solar).
+    pub fn has_ghi(&self) -> bool {
+        self.header.iter().any(|h| h == "ghi_w_m2")
+    }
+
     /// What error samples need beyond a readable archive: a `cloud_okta`
     /// column (forecast solar comes from it where there is no `ghi_w_m2`),
     /// and, when there is a `ghi_w_m2` column, a value on every row (the
     /// samples take the column for the forecast solar).
     pub fn check_for_samples(&self) -> Result<(), FormatError> {
-        if !self.has_cloud {
-            let mut found = vec!["issue_time_utc", "valid_time_utc", "temp_c"];
-            if self.has_ghi {
-                found.push("ghi_w_m2");
-            }
+        if !self.has_cloud() {
             return Err(FormatError::MissingColumn {
                 path: self.file.path.clone(),
                 column: "cloud_okta",
-                found: found.into_iter().map(String::from).collect(),
+                found: self.header.clone(),
                 need: "error samples need issue_time_utc, valid_time_utc, temp_c and cloud_okta",
             });
         }
-        if self.has_ghi {
+        if self.has_ghi() {
             if let Some(i) = self.rows.iter().position(|r| r.ghi_w_m2.is_none()) {
                 return Err(FormatError::Field {
                     path: self.file.path.clone(),
@@ -326,6 +331,6 @@ mod tests {
             fixed,
             format!("{FORECAST_HEADER}\n2017-01-01T00:00:00Z,2017-01-01T00:00:00Z,0.0000,7.1235\n2017-01-01T00:00:00Z,2017-01-01T01:00:00Z,-0.3333,8.0000\n")
         );
-        assert!(!parse(&fixed).unwrap().has_ghi);
+        assert!(!parse(&fixed).unwrap().has_ghi());
     }
 }

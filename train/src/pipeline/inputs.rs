@@ -8,9 +8,8 @@ use std::path::{Path, PathBuf};
 use ddrmpc_online::artifact::Artifact;
 
 use super::PipelineError;
-use crate::forecast::forecast_observations;
-use crate::formats::archive::{archive_csv, Numbers};
-use crate::formats::{ArchiveRow, FileRecord, ForecastArchive, Observations};
+use crate::forecast::{forecast_csv, forecast_observations};
+use crate::formats::{FileRecord, ForecastArchive, Observations};
 use crate::import::{import_site, ImportOptions, ImportReport};
 use crate::mos::{post_processed_archive, POST_PROCESSED_FILE};
 use crate::site::Site;
@@ -71,8 +70,7 @@ pub fn prepare_site(
         source,
     };
     let forecasts = forecast_observations(&observations.rows, horizon).map_err(forecast_error)?;
-    let rows: Vec<ArchiveRow> = forecasts.iter().map(ArchiveRow::from).collect();
-    let provider = ForecastArchive::write(&work.join("forecasts.csv"), &archive_csv(&rows, Numbers::Fixed4))?;
+    let provider = ForecastArchive::write(&work.join("forecasts.csv"), forecast_csv(&forecasts).as_bytes())?;
     Ok(SiteData {
         site_file,
         weather_files,

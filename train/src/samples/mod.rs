@@ -190,6 +190,7 @@ pub fn error_samples_at(
             grid_v.push(t + k as i64 * HOUR_S);
         }
     }
+    let has_ghi = archive.has_ghi();
     let matched = latest_issue_rows(archive.path(), &archive.rows, &order, grid_t, grid_v)?;
 
     let mut out = ErrorSamples::empty(horizon);
@@ -209,7 +210,7 @@ pub fn error_samples_at(
             };
             let (f, o) = (&archive.rows[row], &obs[o]);
             let fs = match f.ghi_w_m2 {
-                Some(g) if archive.has_ghi => g,
+                Some(g) if has_ghi => g,
                 _ => ghi_from_cloud_w_m2(v, f.cloud_okta, latitude_deg, longitude_deg),
             };
             w_amb.push(o.temp_c - f.temp_c);
